@@ -1,0 +1,404 @@
+"""Numba kernels: feasibility, stability scores, scans. The hot path of every decision.
+
+All kernels are `njit(cache=True, nogil=True)`: compiled once (cached on disk), and they release
+the GIL so the service can run decisions in worker threads. Heightmaps are int32 arrays of shape
+(L, W) indexed [x, y]; a shipment's containers are stacked as `heights[c]`, shape (C, L, W).
+Orientation extents come as int64 arrays of shape (n, 3): dx, dy, dz.
+
+Candidate order. Ranked candidates are kept best first by the key (-score, c, x, y, o): on equal
+scores the earlier container, then lower x, then lower y, then the earlier orientation wins, so
+every decision is deterministic. With `in_order` the key is (c, -score, x, y, o): any candidate in
+an earlier container outranks every candidate in a later one (containers are filled in order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+NONE = 0
+CORNERS = 1
+FULL = 2
+
+MODE_FIRST = 0
+MODE_LOWEST = 1
+MODE_HIGHEST = 2
+
+
+@njit(cache=True, nogil=True)
+def rest_level(hm: np.ndarray, x: int, y: int, dx: int, dy: int, dz: int, height: int, support: int) -> int:
+    """Level z at which a (dx, dy, dz) box rests with its minimum corner at (x, y); -1 if infeasible."""
+    length, width = hm.shape
+    if x < 0 or y < 0 or x + dx > length or y + dy > width:
+        return -1
+    x1 = x + dx - 1
+    y1 = y + dy - 1
+    if support == CORNERS:
+        z = hm[x, y]
+        if hm[x1, y] != z or hm[x, y1] != z or hm[x1, y1] != z or z + dz > height:
+            return -1
+        for i in range(x, x1 + 1):
+            for j in range(y, y1 + 1):
+                if hm[i, j] > z:
+                    return -1
+        return z
+    if support == FULL:
+        z = hm[x, y]
+        if z + dz > height:
+            return -1
+        for i in range(x, x1 + 1):
+            for j in range(y, y1 + 1):
+                if hm[i, j] != z:
+                    return -1
+        return z
+    z = 0
+    for i in range(x, x1 + 1):
+        for j in range(y, y1 + 1):
+            if hm[i, j] > z:
+                z = hm[i, j]
+    if z + dz > height:
+        return -1
+    return z
+
+
+@njit(cache=True, nogil=True)
+def score_terms(hm: np.ndarray, x: int, y: int, dx: int, dy: int, top: int) -> tuple[int, int, int]:
+    """(G_var, G_high, G_flush) over the ring of cells bordering the footprint.
+
+    The ring is the cells sharing an edge with the footprint (the four side strips, no diagonal
+    corner cells), inside the container: walls contribute nothing. `top` is z + dz, the level of
+    the box's top surface after placing.
+    """
+    length, width = hm.shape
+    g_var = 0
+    g_high = 0
+    g_flush = 0
+    for side in range(4):
+        if side == 0:
+            if x == 0:
+                continue
+            i0, i1, j0, j1 = x - 1, x, y, y + dy
+        elif side == 1:
+            if x + dx >= length:
+                continue
+            i0, i1, j0, j1 = x + dx, x + dx + 1, y, y + dy
+        elif side == 2:
+            if y == 0:
+                continue
+            i0, i1, j0, j1 = x, x + dx, y - 1, y
+        else:
+            if y + dy >= width:
+                continue
+            i0, i1, j0, j1 = x, x + dx, y + dy, y + dy + 1
+        for i in range(i0, i1):
+            for j in range(j0, j1):
+                h = hm[i, j]
+                if h > top:
+                    g_high += 1
+                    g_var += h - top
+                elif h == top:
+                    g_flush += 1
+                else:
+                    g_var += top - h
+    return g_var, g_high, g_flush
+
+
+@njit(cache=True, nogil=True)
+def stability_score(
+    hm: np.ndarray, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int, alphas: np.ndarray
+) -> float:
+    """The seed's S = -a1*G_var + a2*G_high + a3*G_flush - a4*(i+j) - a5*h.
+
+    i + j is measured on the containers lined up along x (container c starts at x = c * L), so
+    earlier containers and the corner at the origin are preferred; h is the resting level z.
+    """
+    g_var, g_high, g_flush = score_terms(hm, x, y, dx, dy, z + dz)
+    ij = c * hm.shape[0] + x + y
+    return (
+        -alphas[0] * g_var + alphas[1] * g_high + alphas[2] * g_flush - alphas[3] * ij - alphas[4] * z
+    )
+
+
+@njit(cache=True, nogil=True)
+def _push_topk(
+    k: int, n: int, s: float, c: int, x: int, y: int, z: int, o: int,
+    out_s: np.ndarray, out_i: np.ndarray, in_order: bool,
+) -> int:
+    """Insert a candidate into the best-first top-k arrays, skipping exact duplicates; returns new n.
+
+    out_i rows are (c, x, y, z, o).
+    """
+    # find insertion slot by key (-s, c, x, y, o)
+    pos = n
+    for t in range(n):
+        if out_i[t, 0] == c and out_i[t, 1] == x and out_i[t, 2] == y and out_i[t, 4] == o:
+            return n  # already present (reached from another search point)
+    for t in range(n):
+        ts = out_s[t]
+        if in_order and c != out_i[t, 0]:
+            if c < out_i[t, 0]:
+                pos = t
+                break
+            continue
+        if s > ts:
+            pos = t
+            break
+        if s == ts:
+            tc, tx, ty, to = out_i[t, 0], out_i[t, 1], out_i[t, 2], out_i[t, 4]
+            if (c, x, y, o) < (tc, tx, ty, to):
+                pos = t
+                break
+    if pos >= k:
+        return n
+    last = n if n < k else k - 1
+    for t in range(last, pos, -1):
+        out_s[t] = out_s[t - 1]
+        for q in range(5):
+            out_i[t, q] = out_i[t - 1, q]
+    out_s[pos] = s
+    out_i[pos, 0] = c
+    out_i[pos, 1] = x
+    out_i[pos, 2] = y
+    out_i[pos, 3] = z
+    out_i[pos, 4] = o
+    return n + 1 if n < k else k
+
+
+@njit(cache=True, nogil=True)
+def rank_points(
+    heights: np.ndarray, height: int, points: np.ndarray, n_points: int, ext: np.ndarray,
+    support: int, alphas: np.ndarray, in_order: bool, k: int, out_s: np.ndarray, out_i: np.ndarray,
+) -> int:
+    """WallE over the seed's search space: every point (c, px, py) and orientation, at the anchors
+    (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many."""
+    n = 0
+    for p in range(n_points):
+        c = points[p, 0]
+        px = points[p, 1]
+        py = points[p, 2]
+        hm = heights[c]
+        for o in range(ext.shape[0]):
+            dx = ext[o, 0]
+            dy = ext[o, 1]
+            dz = ext[o, 2]
+            for sx in range(-1, 2):
+                x = px + sx * dx
+                for sy in range(-1, 2):
+                    y = py + sy * dy
+                    z = rest_level(hm, x, y, dx, dy, dz, height, support)
+                    if z < 0:
+                        continue
+                    s = stability_score(hm, c, x, y, z, dx, dy, dz, alphas)
+                    n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _slide_max_x(src: np.ndarray, w: int, dst: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
+    """dst[i, j] = max(src[i:i+w, j]) (van Herk / Gil-Werman, O(n) per line)."""
+    n = src.shape[0]
+    for j in range(src.shape[1]):
+        for i in range(n):
+            v = src[i, j]
+            g[i] = v if i % w == 0 else max(g[i - 1], v)
+        for i in range(n - 1, -1, -1):
+            v = src[i, j]
+            h[i] = v if (i == n - 1 or (i + 1) % w == 0) else max(h[i + 1], v)
+        for i in range(n - w + 1):
+            dst[i, j] = max(h[i], g[i + w - 1])
+
+
+@njit(cache=True, nogil=True)
+def _slide_max_y(src: np.ndarray, w: int, dst: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
+    """dst[i, j] = max(src[i, j:j+w])."""
+    n = src.shape[1]
+    for i in range(src.shape[0]):
+        for j in range(n):
+            v = src[i, j]
+            g[j] = v if j % w == 0 else max(g[j - 1], v)
+        for j in range(n - 1, -1, -1):
+            v = src[i, j]
+            h[j] = v if (j == n - 1 or (j + 1) % w == 0) else max(h[j + 1], v)
+        for j in range(n - w + 1):
+            dst[i, j] = max(h[j], g[j + w - 1])
+
+
+@njit(cache=True, nogil=True)
+def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: int) -> np.ndarray:
+    """Resting level of a (dx, dy, dz) box at every anchor: int32 (L-dx+1, W-dy+1), -1 = infeasible."""
+    length, width = hm.shape
+    nx = length - dx + 1
+    ny = width - dy + 1
+    out = np.full((max(nx, 0), max(ny, 0)), -1, dtype=np.int32)
+    if nx <= 0 or ny <= 0 or dz > height:
+        return out
+    line = max(length, width)
+    g = np.empty(line, dtype=np.int32)
+    h = np.empty(line, dtype=np.int32)
+    tmp = np.empty((nx, width), dtype=np.int32)
+    wmax = np.empty((nx, ny), dtype=np.int32)
+    _slide_max_x(hm, dx, tmp, g, h)
+    _slide_max_y(tmp, dy, wmax, g, h)
+    if support == FULL:
+        # window min via max of the negated map
+        neg = -hm
+        _slide_max_x(neg, dx, tmp, g, h)
+        wneg = np.empty((nx, ny), dtype=np.int32)
+        _slide_max_y(tmp, dy, wneg, g, h)
+        for x in range(nx):
+            for y in range(ny):
+                z = wmax[x, y]
+                if z == -wneg[x, y] and z + dz <= height:
+                    out[x, y] = z
+        return out
+    for x in range(nx):
+        for y in range(ny):
+            z = wmax[x, y]
+            if z + dz > height:
+                continue
+            if support == CORNERS:
+                if hm[x, y] != z or hm[x + dx - 1, y] != z or hm[x, y + dy - 1] != z or hm[x + dx - 1, y + dy - 1] != z:
+                    continue
+            out[x, y] = z
+    return out
+
+
+@njit(cache=True, nogil=True)
+def rank_cells(
+    heights: np.ndarray, c_lo: int, c_hi: int, height: int, ext: np.ndarray, support: int,
+    alphas: np.ndarray, in_order: bool, k: int, out_s: np.ndarray, out_i: np.ndarray,
+) -> int:
+    """WallE over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
+    n = 0
+    for c in range(c_lo, c_hi):
+        hm = heights[c]
+        for o in range(ext.shape[0]):
+            dx = ext[o, 0]
+            dy = ext[o, 1]
+            dz = ext[o, 2]
+            levels = level_map(hm, dx, dy, dz, height, support)
+            for x in range(levels.shape[0]):
+                for y in range(levels.shape[1]):
+                    z = levels[x, y]
+                    if z < 0:
+                        continue
+                    s = stability_score(hm, c, x, y, z, dx, dy, dz, alphas)
+                    n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
+    return n
+
+
+@njit(cache=True, nogil=True)
+def scan(
+    heights: np.ndarray, c_lo: int, c_hi: int, height: int, ext: np.ndarray, support: int, mode: int,
+    out: np.ndarray,
+) -> bool:
+    """The baselines' scan over every anchor. out <- (c, x, y, z, o) of the chosen one.
+
+    MODE_FIRST (first fit): orientation outermost, then container, then the top view row by row
+    (y outer, x inner); the first feasible anchor wins.
+    MODE_LOWEST / MODE_HIGHEST (floor / column building): the lowest / highest resting level z over
+    all containers and orientations; ties go to the earlier container, then row-major scan order
+    (y, then x), then the earlier orientation.
+    """
+    found = False
+    best_z = 0
+    best_c = 0
+    best_x = 0
+    best_y = 0
+    best_o = 0
+    for o in range(ext.shape[0]):
+        dx = ext[o, 0]
+        dy = ext[o, 1]
+        dz = ext[o, 2]
+        for c in range(c_lo, c_hi):
+            levels = level_map(heights[c], dx, dy, dz, height, support)
+            for y in range(levels.shape[1]):
+                for x in range(levels.shape[0]):
+                    z = levels[x, y]
+                    if z < 0:
+                        continue
+                    if mode == MODE_FIRST:
+                        out[0], out[1], out[2], out[3], out[4] = c, x, y, z, o
+                        return True
+                    better = False
+                    if not found:
+                        better = True
+                    elif (mode == MODE_LOWEST and z < best_z) or (mode == MODE_HIGHEST and z > best_z):
+                        better = True
+                    elif z == best_z and (c, y, x, o) < (best_c, best_y, best_x, best_o):
+                        better = True
+                    if better:
+                        found = True
+                        best_z, best_c, best_x, best_y, best_o = z, c, x, y, o
+    if found:
+        out[0], out[1], out[2], out[3], out[4] = best_c, best_x, best_y, best_z, best_o
+    return found
+
+
+@njit(cache=True, nogil=True)
+def apply_box(hm: np.ndarray, x: int, y: int, dx: int, dy: int, top: int) -> None:
+    """Set the footprint to the box's top level."""
+    for i in range(x, x + dx):
+        for j in range(y, y + dy):
+            hm[i, j] = top
+
+
+@njit(cache=True, nogil=True)
+def update_points(
+    points: np.ndarray, n_points: int, c: int, x: int, y: int, dx: int, dy: int, length: int, width: int
+) -> int:
+    """Search-space update after placing a box in container c; returns the new point count.
+
+    Points of container c inside the half-open footprint [x, x+dx) x [y, y+dy) are removed, except
+    the box's own corner (x, y), which stays as the anchor for stacking on its top. Then the
+    box's corners (x, y), (x+dx, y), (x, y+dy), (x+dx, y+dy) are added where not present. Points
+    on the far walls (x = L or y = W) are kept: the anchors with negative offsets use them.
+    `points` must have room for n_points + 4 rows.
+    """
+    m = 0
+    for p in range(n_points):
+        pc = points[p, 0]
+        px = points[p, 1]
+        py = points[p, 2]
+        inside = pc == c and x <= px < x + dx and y <= py < y + dy and not (px == x and py == y)
+        if not inside:
+            points[m, 0] = pc
+            points[m, 1] = px
+            points[m, 2] = py
+            m += 1
+    for corner in range(4):
+        qx = x + dx if corner & 1 else x
+        qy = y + dy if corner & 2 else y
+        if qx > length or qy > width:
+            continue
+        present = False
+        for p in range(m):
+            if points[p, 0] == c and points[p, 1] == qx and points[p, 2] == qy:
+                present = True
+                break
+        if not present:
+            points[m, 0] = c
+            points[m, 1] = qx
+            points[m, 2] = qy
+            m += 1
+    return m
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) every kernel with the argument types used at run time."""
+    heights = np.zeros((2, 6, 5), dtype=np.int32)
+    ext = np.array([[2, 2, 2], [3, 1, 2]], dtype=np.int64)
+    alphas = np.array([0.75, 1.0, 1.0, 0.01, 1.0], dtype=np.float64)
+    points = np.zeros((8, 3), dtype=np.int32)
+    out_s = np.empty(4, dtype=np.float64)
+    out_i = np.empty((4, 5), dtype=np.int64)
+    out = np.empty(5, dtype=np.int64)
+    n = update_points(points, 1, 0, 0, 0, 2, 2, 6, 5)
+    apply_box(heights[0], 0, 0, 2, 2, 2)
+    for support in (NONE, CORNERS, FULL):
+        rest_level(heights[0], 0, 0, 2, 2, 2, 9, support)
+        for in_order in (False, True):
+            rank_points(heights, 9, points, n, ext, support, alphas, in_order, 4, out_s, out_i)
+            rank_cells(heights, 0, 2, 9, ext, support, alphas, in_order, 4, out_s, out_i)
+        for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST):
+            scan(heights, 0, 2, 9, ext, support, mode, out)

@@ -1,0 +1,185 @@
+"""Value types of the packing world: containers, boxes, orientations, placements.
+
+Units: every size and coordinate is an integer number of grid cells (1 cell = 1 cm).
+Axes: x along the container's length, y along its width, z up.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+DIMENSIONS = ("length", "width", "height")
+"""The three box dimensions, in the order used for `vertical` and orientation names."""
+
+_LETTER = {"length": "l", "width": "w", "height": "h"}
+
+
+class InvalidInput(ValueError):
+    """Raised for input the engine refuses; the shipment state is left unchanged."""
+
+
+class Support(enum.IntEnum):
+    """What a box must rest on. The integer values are the codes the numba kernels take."""
+
+    NONE = 0
+    """Only the no-floating rule: z is the maximum height under the footprint."""
+    CORNERS = 1
+    """The seed's rule (default): the four corner cells of the footprint are all at level z."""
+    FULL = 2
+    """Every footprint cell is at level z."""
+
+    @classmethod
+    def parse(cls, value: str | Support) -> Support:
+        if isinstance(value, Support):
+            return value
+        try:
+            return cls[str(value).upper()]
+        except KeyError:
+            raise InvalidInput(f"support must be one of none, corners, full; got {value!r}") from None
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+def _check_side(name: str, value: object) -> int:
+    # bool is an int subclass; True as a side length is a client bug, not 1 cm.
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InvalidInput(f"{name} must be an integer number of grid cells, got {value!r}")
+    if value < 1:
+        raise InvalidInput(f"{name} must be >= 1, got {value}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class ContainerSpec:
+    """A container type. length (x), width (y), height (z), in grid cells."""
+
+    length: int
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        for name in DIMENSIONS:
+            object.__setattr__(self, name, _check_side(f"container {name}", getattr(self, name)))
+
+    @property
+    def volume(self) -> int:
+        return self.length * self.width * self.height
+
+    @property
+    def cells(self) -> int:
+        """Number of heightmap cells, length x width."""
+        return self.length * self.width
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """One way to put a box down: its extent along x, y, z and a three-letter name.
+
+    The name says which box dimension lies along x, y and z: "wlh" means width along x,
+    length along y, height up.
+    """
+
+    name: str
+    dx: int
+    dy: int
+    dz: int
+
+
+@dataclass(frozen=True)
+class Box:
+    """A cuboid parcel. Sides in grid cells; `vertical` lists the dimensions allowed to point up.
+
+    Each allowed up-dimension gives two orientations (the other two sides swapped); duplicates
+    from equal sides are removed, so a box has 1 to 6 distinct orientations.
+    """
+
+    length: int
+    width: int
+    height: int
+    vertical: frozenset[str] = field(default=frozenset(DIMENSIONS))
+
+    def __post_init__(self) -> None:
+        for name in DIMENSIONS:
+            object.__setattr__(self, name, _check_side(f"box {name}", getattr(self, name)))
+        vertical = self.vertical
+        if isinstance(vertical, str):
+            raise InvalidInput("vertical must be a list of dimension names, not a string")
+        vertical = frozenset(vertical)
+        if not vertical:
+            raise InvalidInput("vertical must name at least one of length, width, height")
+        unknown = sorted(str(v) for v in vertical - set(DIMENSIONS))
+        if unknown:
+            raise InvalidInput(f"vertical has unknown dimensions {unknown}; allowed: length, width, height")
+        object.__setattr__(self, "vertical", vertical)
+
+    @property
+    def volume(self) -> int:
+        return self.length * self.width * self.height
+
+    @cached_property
+    def orientations(self) -> tuple[Orientation, ...]:
+        """Distinct orientations, in a fixed order: up = height, then width, then length."""
+        sides = {"length": self.length, "width": self.width, "height": self.height}
+        result: list[Orientation] = []
+        seen: set[tuple[int, int, int]] = set()
+        for up in ("height", "width", "length"):
+            if up not in self.vertical:
+                continue
+            a, b = (d for d in DIMENSIONS if d != up)
+            for along_x, along_y in ((a, b), (b, a)):
+                extent = (sides[along_x], sides[along_y], sides[up])
+                if extent in seen:
+                    continue
+                seen.add(extent)
+                name = _LETTER[along_x] + _LETTER[along_y] + _LETTER[up]
+                result.append(Orientation(name, *extent))
+        return tuple(result)
+
+    @cached_property
+    def extents(self) -> np.ndarray:
+        """Orientation extents as an int64 array of shape (n_orientations, 3): dx, dy, dz."""
+        return np.array([(o.dx, o.dy, o.dz) for o in self.orientations], dtype=np.int64)
+
+    def fitting_extents(self, container: ContainerSpec) -> tuple[np.ndarray, np.ndarray]:
+        """Extents of the orientations that fit an empty container, and their indices.
+
+        Raises InvalidInput when no orientation fits: the box is larger than the container.
+        """
+        ext = self.extents
+        ok = (ext[:, 0] <= container.length) & (ext[:, 1] <= container.width) & (ext[:, 2] <= container.height)
+        if not ok.any():
+            raise InvalidInput(
+                f"box {self.length}x{self.width}x{self.height} (vertical: {sorted(self.vertical)}) does not fit "
+                f"container {container.length}x{container.width}x{container.height} in any allowed orientation"
+            )
+        idx = np.flatnonzero(ok)
+        return np.ascontiguousarray(ext[idx]), idx
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a box goes: container index, minimum corner (x, y, z) and extent (dx, dy, dz).
+
+    `orientation` names the box dimensions along x, y, z (see Orientation); `score` is the
+    policy's score for this choice where it has one (WallE's stability score S).
+    """
+
+    container: int
+    x: int
+    y: int
+    z: int
+    dx: int
+    dy: int
+    dz: int
+    orientation: str = ""
+    score: float | None = None
+
+    @property
+    def volume(self) -> int:
+        return self.dx * self.dy * self.dz

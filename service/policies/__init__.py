@@ -1,0 +1,32 @@
+"""Placement policies, one per file, all behind `Policy.choose(state, box)`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .base import Policy
+from .column_building import ColumnBuilding
+from .first_fit import FirstFit
+from .floor_building import FloorBuilding
+from .walle import DEFAULT_ALPHAS, WallE
+
+HEURISTICS: dict[str, type[Any]] = {
+    "first_fit": FirstFit,
+    "floor_building": FloorBuilding,
+    "column_building": ColumnBuilding,
+    "walle": WallE,
+}
+"""The model-free policies by name."""
+
+
+def make_policy(name: str, **options: Any) -> Policy:
+    """A heuristic policy by name (options go to its constructor, e.g. WallE(search="cells"))."""
+    try:
+        cls = HEURISTICS[name]
+    except KeyError:
+        raise ValueError(f"unknown policy {name!r}; known: {', '.join(HEURISTICS)}") from None
+    policy: Policy = cls(**options)
+    return policy
+
+
+__all__ = ["DEFAULT_ALPHAS", "HEURISTICS", "ColumnBuilding", "FirstFit", "FloorBuilding", "Policy", "WallE", "make_policy"]

@@ -1,0 +1,167 @@
+"""Box sequences for evaluation and training, deterministic by seed.
+
+Every dataset yields `Episode`s: a container type, how many containers may be used, the boxes in
+arrival order, and the optimum number of containers where it is known.
+
+- `cut`: the seed's set. N containers (default 10 of 80 x 45 x 45) are cut into boxes by random
+  guillotine cuts: a piece whose longest side exceeds `max_side` (25) is cut across one of its
+  sides longer than `max_side` (chosen with probability proportional to length), at a uniform
+  integer position that leaves both parts at least `min_side` (5) long. So every side lies in
+  [min_side, max_side] (except a container side that is already shorter), the boxes fill the N
+  containers exactly, and the optimum is N containers. Boxes arrive shuffled; all three
+  dimensions may point up. max_containers defaults to 16 (the seed's line of containers).
+- `rs`: random sizes, each side uniform in 1..5, one 10 x 10 x 10 bin (the PCT paper's setting);
+  the episode ends at the first box that fits nowhere (`stop_at_first_unplaced`).
+- `thpack`: OR-Library files thpack1..9 (Bischoff & Ratcliff BR1-7, Loh & Nee, Ivancic). Each
+  box type line is `i l fl w fw h fh q`: the flag after a dimension says whether it may stand
+  vertical. Boxes arrive in a seeded random order. thpack1-8 are single-container problems (the
+  run continues past a box that fits nowhere); thpack9 is multi-container (fewest containers).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from service.engine import DIMENSIONS, Box, ContainerSpec
+
+DATA_DIR = Path(os.environ.get("PACKING_THPACK_DIR", Path(__file__).resolve().parents[1].parent / "shared/data/orlib-thpack"))
+"""Where the OR-Library files live (../shared/data/orlib-thpack next to the checkout by default)."""
+
+
+@dataclass(frozen=True)
+class Episode:
+    name: str
+    container: ContainerSpec
+    max_containers: int
+    boxes: tuple[Box, ...]
+    optimum: int | None = None
+    """Known optimal number of containers (cut: N), else None."""
+    stop_at_first_unplaced: bool = False
+    """End the episode at the first box that fits nowhere (the PCT protocol) instead of skipping it."""
+
+    @property
+    def box_volume(self) -> int:
+        return sum(b.volume for b in self.boxes)
+
+
+def cut_boxes(
+    rng: np.random.Generator, container: ContainerSpec, n_containers: int, min_side: int = 5, max_side: int = 25
+) -> list[Box]:
+    """Guillotine-cut `n_containers` containers into boxes (see the module docstring)."""
+    if min_side < 1 or max_side < 2 * min_side - 1:
+        raise ValueError("need 1 <= min_side and max_side >= 2 * min_side - 1 so that every long piece can be cut")
+    boxes: list[Box] = []
+    for _ in range(n_containers):
+        stack = [(container.length, container.width, container.height)]
+        while stack:
+            piece = stack.pop()
+            long_axes = [a for a in range(3) if piece[a] > max_side]
+            if not long_axes:
+                boxes.append(Box(*piece))
+                continue
+            weights = np.array([piece[a] for a in long_axes], dtype=np.float64)
+            axis = long_axes[int(rng.choice(len(long_axes), p=weights / weights.sum()))]
+            cut = int(rng.integers(min_side, piece[axis] - min_side + 1))
+            a, b = list(piece), list(piece)
+            a[axis], b[axis] = cut, piece[axis] - cut
+            stack.extend([(a[0], a[1], a[2]), (b[0], b[1], b[2])])
+    order = rng.permutation(len(boxes))
+    return [boxes[i] for i in order]
+
+
+def cut_episodes(
+    episodes: int, seed: int = 0, n_containers: int = 10, container: ContainerSpec | None = None,
+    max_containers: int = 16, min_side: int = 5, max_side: int = 25,
+) -> Iterator[Episode]:
+    container = container or ContainerSpec(80, 45, 45)
+    for e in range(episodes):
+        rng = np.random.default_rng([seed, e])
+        boxes = cut_boxes(rng, container, n_containers, min_side, max_side)
+        yield Episode(f"cut-{seed}-{e}", container, max_containers, tuple(boxes), optimum=n_containers)
+
+
+def rs_episodes(episodes: int, seed: int = 0, n_boxes: int = 200, side: int = 10, max_item: int = 5) -> Iterator[Episode]:
+    """PCT's random-size setting. 200 boxes always outnumber what a 10^3 bin can take."""
+    container = ContainerSpec(side, side, side)
+    for e in range(episodes):
+        rng = np.random.default_rng([seed, e, 1])
+        sizes = rng.integers(1, max_item + 1, size=(n_boxes, 3))
+        boxes = tuple(Box(int(a), int(b), int(c)) for a, b, c in sizes)
+        yield Episode(f"rs-{seed}-{e}", container, 1, boxes, stop_at_first_unplaced=True)
+
+
+@dataclass(frozen=True)
+class ThpackProblem:
+    file: int
+    number: int
+    container: ContainerSpec
+    box_types: tuple[tuple[Box, int], ...]
+    """(box, quantity) per box type."""
+
+
+def parse_thpack(text: str, with_seed: bool) -> list[ThpackProblem]:
+    """Parse one OR-Library thpack file. thpack1-7 carry a seed after each problem number."""
+    tokens = text.split()
+    pos = 0
+
+    def take() -> int:
+        nonlocal pos
+        value = int(tokens[pos])
+        pos += 1
+        return value
+
+    problems: list[ThpackProblem] = []
+    count = take()
+    for _ in range(count):
+        number = take()
+        if with_seed:
+            take()
+        container = ContainerSpec(take(), take(), take())
+        types = []
+        for _ in range(take()):
+            take()  # box type index
+            dims, flags = [], []
+            for _ in range(3):
+                dims.append(take())
+                flags.append(take())
+            quantity = take()
+            vertical = frozenset(d for d, f in zip(DIMENSIONS, flags, strict=True) if f == 1)
+            types.append((Box(dims[0], dims[1], dims[2], vertical), quantity))
+        problems.append(ThpackProblem(0, number, container, tuple(types)))
+    return problems
+
+
+def load_thpack(file: int, data_dir: Path | None = None) -> list[ThpackProblem]:
+    path = (data_dir or DATA_DIR) / f"thpack{file}.txt"
+    problems = parse_thpack(path.read_text(), with_seed=file <= 7)
+    return [ThpackProblem(file, p.number, p.container, p.box_types) for p in problems]
+
+
+def thpack_episodes(
+    file: int, problems: int | None = None, seed: int = 0, data_dir: Path | None = None, max_containers: int | None = None
+) -> Iterator[Episode]:
+    """Episodes of one thpack file (the first `problems` of it), boxes in a seeded random order."""
+    multi = file == 9
+    for p in load_thpack(file, data_dir)[:problems]:
+        boxes = [box for box, q in p.box_types for _ in range(q)]
+        rng = np.random.default_rng([seed, file, p.number])
+        order = rng.permutation(len(boxes))
+        limit = max_containers or (64 if multi else 1)
+        yield Episode(f"thpack{file}-{p.number}", p.container, limit, tuple(boxes[i] for i in order))
+
+
+def episodes(name: str, count: int, seed: int = 0) -> Iterator[Episode]:
+    """Dataset by name: `cut`, `rs`, or `thpackN` / `brN` (BR N = thpack N, N in 1..7)."""
+    if name == "cut":
+        return cut_episodes(count, seed)
+    if name == "rs":
+        return rs_episodes(count, seed)
+    for prefix in ("thpack", "br"):
+        if name.startswith(prefix) and name[len(prefix) :].isdigit():
+            return thpack_episodes(int(name[len(prefix) :]), count, seed)
+    raise ValueError(f"unknown dataset {name!r}: use cut, rs, thpack1..thpack9 or br1..br7")
