@@ -1,0 +1,114 @@
+"""Independent replay checker: the packing rules written again, from the specification, in plain
+Python and a voxel grid, sharing no code with service/engine. Every test that wants to know
+whether a sequence of placements is legal asks this module, never the engine.
+
+Rules checked for each placement, in order:
+- the container index is an opened one or the next one (containers open in order, at most
+  max_containers);
+- the footprint lies inside the container and z + dz <= H;
+- z equals the highest column under the footprint (rests on what is under it, never floats,
+  never below a placed box);
+- support: "corners" -> the four footprint corner columns are at z; "full" -> every column is at z;
+  "none" -> nothing more;
+- no voxel of the box is already occupied (no 3D overlap), which also proves nothing went under a
+  placed box;
+- where the box is given, the extent is one of its allowed orientations (an allowed dimension up).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+SIDES = ("length", "width", "height")
+
+
+@dataclass(frozen=True)
+class Placed:
+    container: int
+    x: int
+    y: int
+    z: int
+    dx: int
+    dy: int
+    dz: int
+
+
+@dataclass(frozen=True)
+class GivenBox:
+    length: int
+    width: int
+    height: int
+    vertical: frozenset[str] = frozenset(SIDES)
+
+
+def allowed_extents(box: GivenBox) -> set[tuple[int, int, int]]:
+    sides = {"length": box.length, "width": box.width, "height": box.height}
+    out = set()
+    for up in box.vertical:
+        a, b = (sides[s] for s in SIDES if s != up)
+        out.add((a, b, sides[up]))
+        out.add((b, a, sides[up]))
+    return out
+
+
+class ReplayError(AssertionError):
+    pass
+
+
+def replay(
+    container: tuple[int, int, int],
+    placements: Iterable[Placed | Sequence[int]],
+    support: str = "corners",
+    max_containers: int | None = None,
+    boxes: Sequence[GivenBox | None] | None = None,
+) -> list[np.ndarray]:
+    """Replay placements; raise ReplayError at the first broken rule. Returns the voxel grids."""
+    length, width, height = container
+    grids: list[np.ndarray] = []
+    for n, raw in enumerate(placements):
+        p = raw if isinstance(raw, Placed) else Placed(*(int(v) for v in raw))
+        where = f"placement #{n} {p}"
+        if p.container == len(grids):
+            if max_containers is not None and len(grids) >= max_containers:
+                raise ReplayError(f"{where}: opens container {p.container} beyond max_containers={max_containers}")
+            grids.append(np.zeros((length, width, height), dtype=bool))
+        elif not 0 <= p.container < len(grids):
+            raise ReplayError(f"{where}: container {p.container} is neither open nor the next one ({len(grids)})")
+        if min(p.dx, p.dy, p.dz) < 1:
+            raise ReplayError(f"{where}: empty extent")
+        if p.x < 0 or p.y < 0 or p.z < 0 or p.x + p.dx > length or p.y + p.dy > width or p.z + p.dz > height:
+            raise ReplayError(f"{where}: outside the container {container}")
+        grid = grids[p.container]
+        # column heights from the voxels: one past the highest occupied voxel
+        cols = grid[p.x : p.x + p.dx, p.y : p.y + p.dy, :]
+        occupied = cols.any(axis=2)
+        top_index = height - np.argmax(cols[:, :, ::-1], axis=2)
+        column = np.where(occupied, top_index, 0)
+        if int(column.max()) != p.z:
+            raise ReplayError(f"{where}: z={p.z} but the highest column under the footprint is {int(column.max())}")
+        if support == "corners":
+            corners = [column[0, 0], column[-1, 0], column[0, -1], column[-1, -1]]
+            if any(int(c) != p.z for c in corners):
+                raise ReplayError(f"{where}: corner columns {corners} not all at z={p.z}")
+        elif support == "full":
+            if int(column.min()) != p.z:
+                raise ReplayError(f"{where}: not fully supported (lowest column {int(column.min())}, z={p.z})")
+        elif support != "none":
+            raise ValueError(f"unknown support rule {support!r}")
+        block = grid[p.x : p.x + p.dx, p.y : p.y + p.dy, p.z : p.z + p.dz]
+        if block.any():
+            raise ReplayError(f"{where}: overlaps an already placed box")
+        if boxes is not None and n < len(boxes) and boxes[n] is not None:
+            box = boxes[n]
+            assert box is not None
+            if (p.dx, p.dy, p.dz) not in allowed_extents(box):
+                raise ReplayError(f"{where}: extent is not an allowed orientation of {box}")
+        block[...] = True
+    return grids
+
+
+def packed_volume(grids: list[np.ndarray]) -> int:
+    return int(sum(int(g.sum()) for g in grids))
