@@ -170,10 +170,20 @@ def rank_points(
     support: int, alphas: np.ndarray, in_order: bool, k: int, out_s: np.ndarray, out_i: np.ndarray,
 ) -> int:
     """WallE over the seed's search space: every point (c, px, py) and orientation, at the anchors
-    (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many."""
+    (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many.
+
+    `points` rows are grouped by ascending container (update_points keeps them so). In "in_order"
+    mode a full top-k from earlier containers cannot be displaced by a later one, so the scan stops
+    at the first container boundary after the top-k is full.
+    """
     n = 0
+    prev_c = -1
     for p in range(n_points):
         c = points[p, 0]
+        if c != prev_c:
+            if in_order and n >= k:
+                break
+            prev_c = c
         px = points[p, 1]
         py = points[p, 2]
         hm = heights[c]
@@ -353,7 +363,7 @@ def update_points(
     the box's own corner (x, y), which stays as the anchor for stacking on its top. Then the
     box's corners (x, y), (x+dx, y), (x, y+dy), (x+dx, y+dy) are added where not present. Points
     on the far walls (x = L or y = W) are kept: the anchors with negative offsets use them.
-    `points` must have room for n_points + 4 rows.
+    Rows stay grouped by ascending container. `points` must have room for n_points + 4 rows.
     """
     m = 0
     for p in range(n_points):
@@ -377,9 +387,17 @@ def update_points(
                 present = True
                 break
         if not present:
-            points[m, 0] = c
-            points[m, 1] = qx
-            points[m, 2] = qy
+            # insert keeping the rows grouped by container (ascending c, stable): rank_points
+            # relies on it to stop early in "in_order" mode
+            t = m
+            while t > 0 and points[t - 1, 0] > c:
+                points[t, 0] = points[t - 1, 0]
+                points[t, 1] = points[t - 1, 1]
+                points[t, 2] = points[t - 1, 2]
+                t -= 1
+            points[t, 0] = c
+            points[t, 1] = qx
+            points[t, 2] = qy
             m += 1
     return m
 

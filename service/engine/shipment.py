@@ -19,7 +19,8 @@ class ShipmentState:
 
     heights: int32 (capacity, L, W); rows 0..n_open-1 are the open containers' top views, and row
         n_open (when below max_containers) is an all-zero container ready to be opened.
-    points: int32 (capacity, 3) rows (c, x, y): the WallE search space, first n_points rows valid.
+    points: int32 (capacity, 3) rows (c, x, y): the WallE search space, first n_points rows valid,
+        grouped by ascending container.
     """
 
     def __init__(self, container: ContainerSpec, max_containers: int = 16, support: Support | str = Support.CORNERS):
