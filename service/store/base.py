@@ -1,0 +1,69 @@
+"""The Store protocol: what the API calls, in worker threads. Every method is synchronous.
+
+Two implementations: SqliteStore (sqlite.py) and PostgresStore (postgres.py); open_store picks one
+from the URL. Semantics shared by both (tests/store/test_store.py runs the same tests on each):
+
+- Tenancy: get_shipment / close_shipment / delete_shipment take the tenant and treat another tenant's
+  shipment exactly like an absent one. placements / find_placement / append_placement take only the
+  shipment id: the API has already resolved the shipment through get_shipment for its tenant.
+- Deleting removes the shipment row and its whole log in one transaction (a hard delete, so the id is
+  simply absent afterwards). An append racing a delete either commits first and is deleted with the
+  rest, or finds the shipment gone and raises ShipmentClosed.
+- Closing is idempotent: closing a closed shipment returns it unchanged.
+- create_shipment with an id that already exists raises ConflictError and changes nothing.
+- Unreachable store: open_store still returns a store (so the service can start and report not-ready);
+  the schema is created on the first call that reaches the database, and until then every call
+  (ping included) raises StoreError.
+- A lost commit acknowledgement (the connection dies during COMMIT) raises StoreError even though the
+  row may be committed; the client's retry with the same box_id then finds it (idempotency).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from .rows import PlacementRow, ShipmentRow
+
+
+class Store(Protocol):
+    def create_shipment(self, row: ShipmentRow) -> None:
+        """Insert a new shipment. ConflictError if the id exists."""
+        ...
+
+    def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
+        """The shipment, or None if absent, deleted, or another tenant's."""
+        ...
+
+    def placements(self, shipment_id: str, after_seq: int = 0) -> list[PlacementRow]:
+        """Log entries with seq > after_seq, in ascending seq order ([] for an unknown shipment)."""
+        ...
+
+    def find_placement(self, shipment_id: str, box_id: str) -> PlacementRow | None:
+        """The log entry of box_id in this shipment, or None."""
+        ...
+
+    def append_placement(self, row: PlacementRow) -> None:
+        """Append row to its shipment's log in one atomic, durable transaction.
+
+        ShipmentClosed if the shipment is closed or absent; BoxIdConflict if row.box_id is already in
+        the log (checked first: it is the more specific answer); SeqConflict if row.seq is already taken;
+        ValueError if row.seq would leave a gap (seq > last + 1, a caller bug). When this returns, the
+        row is committed and survives kill -9 and power loss.
+        """
+        ...
+
+    def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
+        """Mark the shipment closed and return it; None if absent or another tenant's."""
+        ...
+
+    def delete_shipment(self, tenant: str, shipment_id: str) -> bool:
+        """Remove the shipment and its log; False if absent or another tenant's."""
+        ...
+
+    def ping(self) -> None:
+        """Round-trip to the database (creating the schema if still missing); StoreError if unreachable."""
+        ...
+
+    def close(self) -> None:
+        """Release every connection. Later calls raise StoreError. Idempotent."""
+        ...

@@ -1,0 +1,324 @@
+"""PostgreSQL backend: psycopg 3 with a psycopg_pool.ConnectionPool of pool_size connections.
+
+Durability: each write is one transaction committed with the server's synchronous_commit (on by
+default: the WAL is flushed before COMMIT returns), so a returned append survives a crash of the
+server as well as of this process.
+
+Concurrency: append_placement locks the shipment row (SELECT ... FOR UPDATE) before it checks
+anything, and close/delete take the same row lock (UPDATE / SELECT ... FOR UPDATE), so for one
+shipment every write is serialised across connections, processes and replicas. The checks run in
+statements after the lock is granted; under READ COMMITTED each statement takes a fresh snapshot,
+so they see whatever the previous lock holder committed. The unique constraints (shipment_id, seq)
+and (shipment_id, box_id) stay as the last line of defence and map to SeqConflict / BoxIdConflict
+by constraint name.
+
+Connections are autocommit: a read is a single statement and costs one round trip (no BEGIN /
+COMMIT around it); writes open an explicit transaction. Every checkout is checked with an empty
+query (ConnectionPool.check_connection), so connections a server restart left dead are replaced
+before use instead of failing a request. Nothing is retried here: a write whose connection dies
+mid-transaction raises StoreError (a lost COMMIT acknowledgement may hide a committed row; the
+client's retry with the same box_id finds it).
+
+URL: postgresql://user@host:port/db (or postgres://), any libpq parameters in the query string, plus
+two of ours, removed before the URL goes to libpq:
+- `schema=NAME` puts the tables in that schema (created if missing) and qualifies every table name
+  with it; NAME must match [a-z_][a-z0-9_]* (at most 63 characters). Without it the table names are
+  unqualified and follow the connection's search_path, so the libpq form
+  `?options=-csearch_path%3DNAME` works too (that schema must then exist already). Tests use `schema`.
+- `pool_timeout=SECONDS` (default 5): how long a call waits for a free connection, which is also how
+  long a call takes to fail while the server is down.
+Schema creation runs in one transaction under a transaction-level advisory lock, so two processes
+starting at once do not race on CREATE ... IF NOT EXISTS (which is not concurrency-safe by itself).
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any, TypeVar
+from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
+
+import psycopg
+import psycopg.conninfo
+import psycopg.errors
+from psycopg_pool import ConnectionPool, PoolClosed, PoolTimeout
+
+from .columns import (
+    PLACEMENT_COLUMNS,
+    SHIPMENT_COLUMNS,
+    placement_from,
+    placement_values,
+    shipment_from,
+    shipment_values,
+)
+from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
+from .rows import PlacementRow, ShipmentRow, check_next_seq
+
+POOL_TIMEOUT_S = 5.0
+"""Default of `pool_timeout`: how long a call waits for a pooled connection before StoreError. It is
+also how long a call takes to fail while the server is down, so it is kept short."""
+PING_TIMEOUT_S = 2.0
+"""ping() waits at most this (or pool_timeout if shorter): readiness probes should answer quickly."""
+CONNECT_TIMEOUT_S = 5
+"""libpq connect_timeout, unless the URL sets its own."""
+
+_SCHEMA_NAME = re.compile(r"[a-z_][a-z0-9_]{0,62}")
+_SEQ_CONSTRAINT = "placements_seq_key"
+_BOX_CONSTRAINT = "placements_box_key"
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class PostgresTarget:
+    """A store URL taken apart: what goes to libpq, and our own parameters."""
+
+    conninfo: str  # the URL without `schema` and `pool_timeout`
+    schema: str | None
+    pool_timeout_s: float
+
+
+_OUR_PARAMETERS = ("schema", "pool_timeout")
+
+
+def postgres_target(url: str) -> PostgresTarget:
+    """Split a postgresql:// store URL. ValueError if malformed."""
+    parts = urlsplit(url)
+    if parts.scheme not in ("postgresql", "postgres"):
+        raise ValueError(f"PostgreSQL URL must start with postgresql:// or postgres://, got {url!r}")
+    try:
+        parts.port  # noqa: B018 -- urlsplit checks the port only when asked
+    except ValueError as exc:
+        raise ValueError(f"malformed PostgreSQL URL {url!r}: {exc}") from None
+    query = parse_qsl(parts.query, keep_blank_values=True)
+    ours: dict[str, str] = {}
+    for key, value in query:
+        if key in _OUR_PARAMETERS:
+            if key in ours:
+                raise ValueError(f"PostgreSQL URL names `{key}` more than once: {url!r}")
+            ours[key] = value
+    schema = ours.get("schema")
+    if schema is not None and not _SCHEMA_NAME.fullmatch(schema):
+        raise ValueError(f"schema must match [a-z_][a-z0-9_]* (at most 63 characters), got {schema!r}")
+    try:
+        pool_timeout_s = float(ours.get("pool_timeout", POOL_TIMEOUT_S))
+    except ValueError:
+        raise ValueError(f"pool_timeout must be a number of seconds, got {ours['pool_timeout']!r}") from None
+    if not 0 < pool_timeout_s < 3600:
+        raise ValueError(f"pool_timeout must be > 0 and < 3600 seconds, got {pool_timeout_s}")
+    rest = [(k, v) for k, v in query if k not in _OUR_PARAMETERS]
+    conninfo = urlunsplit(parts._replace(query=urlencode(rest)))
+    try:
+        psycopg.conninfo.conninfo_to_dict(conninfo)
+    except psycopg.ProgrammingError as exc:
+        raise ValueError(f"malformed PostgreSQL URL {url!r}: {exc}") from None
+    return PostgresTarget(conninfo, schema, pool_timeout_s)
+
+
+def _schema_ddl(q: str, schema: str | None) -> str:
+    create_schema = f'CREATE SCHEMA IF NOT EXISTS "{schema}";' if schema else ""
+    return f"""
+{create_schema}
+CREATE TABLE IF NOT EXISTS {q}shipments (
+    id text PRIMARY KEY,
+    tenant text NOT NULL,
+    reference text,
+    container_length integer NOT NULL CHECK (container_length >= 1),
+    container_width integer NOT NULL CHECK (container_width >= 1),
+    container_height integer NOT NULL CHECK (container_height >= 1),
+    max_containers integer NOT NULL CHECK (max_containers >= 1),
+    policy text NOT NULL,
+    model text,
+    support text NOT NULL CHECK (support IN ('corners', 'full', 'none')),
+    closed boolean NOT NULL,
+    created_at timestamptz NOT NULL
+);
+CREATE TABLE IF NOT EXISTS {q}placements (
+    shipment_id text NOT NULL REFERENCES {q}shipments (id) ON DELETE CASCADE,
+    seq integer NOT NULL CHECK (seq >= 1),
+    box_id text NOT NULL,
+    box_length integer NOT NULL,
+    box_width integer NOT NULL,
+    box_height integer NOT NULL,
+    vertical text NOT NULL,
+    container integer NOT NULL,
+    x integer NOT NULL,
+    y integer NOT NULL,
+    z integer NOT NULL,
+    dx integer NOT NULL,
+    dy integer NOT NULL,
+    dz integer NOT NULL,
+    orientation text NOT NULL,
+    score double precision,
+    created_at timestamptz NOT NULL,
+    CONSTRAINT {_SEQ_CONSTRAINT} PRIMARY KEY (shipment_id, seq),
+    CONSTRAINT {_BOX_CONSTRAINT} UNIQUE (shipment_id, box_id)
+);
+"""
+
+
+def _unique_violation(exc: psycopg.errors.UniqueViolation) -> ConflictError:
+    constraint = exc.diag.constraint_name
+    if constraint == _BOX_CONSTRAINT:
+        return BoxIdConflict(str(exc))
+    if constraint == _SEQ_CONSTRAINT:
+        return SeqConflict(str(exc))
+    return ConflictError(str(exc))
+
+
+@contextmanager
+def _translated() -> Iterator[None]:
+    """psycopg and pool errors -> the store's exceptions."""
+    try:
+        yield
+    except psycopg.errors.UniqueViolation as exc:
+        raise _unique_violation(exc) from exc
+    except psycopg.errors.ForeignKeyViolation as exc:
+        raise ShipmentClosed(str(exc)) from exc
+    except PoolTimeout as exc:
+        raise StoreError(f"no PostgreSQL connection available: {exc}") from exc
+    except PoolClosed as exc:
+        raise StoreError("store is closed") from exc
+    except psycopg.Error as exc:
+        raise StoreError(f"PostgreSQL error: {exc}") from exc
+
+
+class PostgresStore:
+    """The Store protocol on PostgreSQL. See the module docstring for the locking design."""
+
+    def __init__(
+        self, conninfo: str, schema: str | None = None, pool_size: int = 8, pool_timeout_s: float = POOL_TIMEOUT_S
+    ):
+        if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 1:
+            raise ValueError(f"pool_size must be an integer >= 1, got {pool_size!r}")
+        self.schema = schema
+        self._timeout = pool_timeout_s
+        q = f'"{schema}".' if schema else ""
+        self._ddl = _schema_ddl(q, schema)
+        self._ddl_lock_key = f"packing-store-schema:{schema or ''}"
+        self._sql_shipment_select = f"SELECT {', '.join(SHIPMENT_COLUMNS)} FROM {q}shipments"
+        self._sql_placement_select = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM {q}placements"
+        self._sql_shipment_insert = (
+            f"INSERT INTO {q}shipments ({', '.join(SHIPMENT_COLUMNS)}) "
+            f"VALUES ({', '.join(['%s'] * len(SHIPMENT_COLUMNS))})"
+        )
+        self._sql_placement_insert = (
+            f"INSERT INTO {q}placements ({', '.join(PLACEMENT_COLUMNS)}) "
+            f"VALUES ({', '.join(['%s'] * len(PLACEMENT_COLUMNS))})"
+        )
+        self._sql_lock = f"SELECT closed FROM {q}shipments WHERE id = %s FOR UPDATE"
+        self._sql_lock_tenant = f"SELECT 1 FROM {q}shipments WHERE id = %s AND tenant = %s FOR UPDATE"
+        self._sql_append_state = (
+            f"SELECT (SELECT seq FROM {q}placements WHERE shipment_id = %s AND box_id = %s), "
+            f"(SELECT coalesce(max(seq), 0) FROM {q}placements WHERE shipment_id = %s)"
+        )
+        self._sql_close = (
+            f"UPDATE {q}shipments SET closed = true WHERE id = %s AND tenant = %s "
+            f"RETURNING {', '.join(SHIPMENT_COLUMNS)}"
+        )
+        self._sql_delete_log = f"DELETE FROM {q}placements WHERE shipment_id = %s"
+        self._sql_delete_shipment = f"DELETE FROM {q}shipments WHERE id = %s"
+
+        params = psycopg.conninfo.conninfo_to_dict(conninfo)
+        kwargs: dict[str, Any] = {"autocommit": True}
+        if "connect_timeout" not in params:
+            kwargs["connect_timeout"] = CONNECT_TIMEOUT_S
+        if "application_name" not in params:
+            kwargs["application_name"] = "packing-service"
+        self._pool = ConnectionPool(
+            conninfo,
+            kwargs=kwargs,
+            min_size=pool_size,
+            max_size=pool_size,
+            timeout=pool_timeout_s,
+            name="packing-store",
+            # one empty query per checkout (~0.03 ms on loopback) finds connections a server restart
+            # or an idle timeout killed, and the pool replaces them before the call uses one
+            check=ConnectionPool.check_connection,
+            open=False,
+        )
+        self._pool.open(wait=False)
+        self._schema_lock = threading.Lock()
+        self._schema_ready = False
+
+    # -- connections -------------------------------------------------------------------------------
+
+    @contextmanager
+    def _connection(self, timeout: float | None = None) -> Iterator[psycopg.Connection[Any]]:
+        with _translated(), self._pool.connection(timeout=timeout or self._timeout) as conn:
+            self._ensure_schema(conn)
+            yield conn
+
+    def _ensure_schema(self, conn: psycopg.Connection[Any]) -> None:
+        if self._schema_ready:
+            return
+        with self._schema_lock:
+            if self._schema_ready:
+                return
+            with conn.transaction():
+                conn.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (self._ddl_lock_key,))
+                conn.execute(self._ddl.encode())  # several statements, no parameters: simple protocol
+            self._schema_ready = True
+
+    def _read(self, run: Callable[[psycopg.Connection[Any]], T], timeout: float | None = None) -> T:
+        with self._connection(timeout) as conn:
+            return run(conn)
+
+    # -- the Store protocol ------------------------------------------------------------------------
+
+    def create_shipment(self, row: ShipmentRow) -> None:
+        with self._connection() as conn:
+            conn.execute(self._sql_shipment_insert, shipment_values(row))
+
+    def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
+        sql = f"{self._sql_shipment_select} WHERE id = %s AND tenant = %s"
+        found = self._read(lambda conn: conn.execute(sql, (shipment_id, tenant)).fetchone())
+        return shipment_from(found) if found else None
+
+    def placements(self, shipment_id: str, after_seq: int = 0) -> list[PlacementRow]:
+        sql = f"{self._sql_placement_select} WHERE shipment_id = %s AND seq > %s ORDER BY seq"
+        rows = self._read(lambda conn: conn.execute(sql, (shipment_id, int(after_seq))).fetchall())
+        return [placement_from(r) for r in rows]
+
+    def find_placement(self, shipment_id: str, box_id: str) -> PlacementRow | None:
+        sql = f"{self._sql_placement_select} WHERE shipment_id = %s AND box_id = %s"
+        found = self._read(lambda conn: conn.execute(sql, (shipment_id, box_id)).fetchone())
+        return placement_from(found) if found else None
+
+    def append_placement(self, row: PlacementRow) -> None:
+        values = placement_values(row)
+        with self._connection() as conn, conn.transaction():
+            shipment = conn.execute(self._sql_lock, (row.shipment_id,)).fetchone()
+            if shipment is None:
+                raise ShipmentClosed(f"shipment {row.shipment_id} does not exist")
+            if shipment[0]:
+                raise ShipmentClosed(f"shipment {row.shipment_id} is closed")
+            state = conn.execute(self._sql_append_state, (row.shipment_id, row.box_id, row.shipment_id)).fetchone()
+            assert state is not None  # a SELECT without FROM returns exactly one row
+            taken, last = state
+            if taken is not None:
+                raise BoxIdConflict(f"box {row.box_id!r} is already placement {taken} of shipment {row.shipment_id}")
+            check_next_seq(row, last)
+            conn.execute(self._sql_placement_insert, values)
+
+    def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
+        with self._connection() as conn:
+            found = conn.execute(self._sql_close, (shipment_id, tenant)).fetchone()
+        return shipment_from(found) if found else None
+
+    def delete_shipment(self, tenant: str, shipment_id: str) -> bool:
+        with self._connection() as conn, conn.transaction():
+            if conn.execute(self._sql_lock_tenant, (shipment_id, tenant)).fetchone() is None:
+                return False
+            conn.execute(self._sql_delete_log, (shipment_id,))
+            conn.execute(self._sql_delete_shipment, (shipment_id,))
+        return True
+
+    def ping(self) -> None:
+        self._read(lambda conn: conn.execute("SELECT 1").fetchone(), timeout=min(PING_TIMEOUT_S, self._timeout))
+
+    def close(self) -> None:
+        self._pool.close()

@@ -1,0 +1,329 @@
+"""SQLite backend: one database file, safe for many threads and several processes.
+
+Durability: journal_mode=WAL, synchronous=FULL (the WAL is fsynced at every commit, so a returned
+append survives power loss, not only kill -9), foreign_keys=ON. The file must be on a local disk
+(WAL needs shared memory; network filesystems are not supported). Needs SQLite >= 3.37 (STRICT tables).
+
+Threads: a small pool of connections (at most pool_size), each used by one thread at a time and
+opened with check_same_thread=False so that close() may close them all. Readers run in parallel
+(WAL lets them read while a writer commits).
+Writers: every write is one `BEGIN IMMEDIATE ... COMMIT` transaction, which takes SQLite's write lock
+up front, so writers in different *processes* serialise on the file lock (waiting up to busy_timeout,
+5 s) and the checks inside the transaction (closed? box_id taken? last seq?) cannot go stale. Inside
+one process, writers first take a threading.Lock: SQLite's busy handler waits by sleeping in steps of
+up to 100 ms, so letting threads of one process contend through it would turn short waits into long
+latency spikes; the lock hands over at once.
+Appends use group commit (group_commit.py): concurrent appends of one process, to any shipments,
+share one transaction and so one fsync, each still checked on its own and acknowledged only after
+that transaction committed. Without it a file manages about one append per fsync (~4 ms here).
+
+URL: sqlite:///relative/path.db (relative to the working directory) or sqlite:////absolute/path.db.
+The parent directory must exist. ":memory:" is refused: each pooled connection would see its own
+empty database, and nothing would be durable.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from datetime import datetime
+from typing import Any
+
+from .columns import (
+    PLACEMENT_COLUMNS,
+    SHIPMENT_COLUMNS,
+    placement_from,
+    placement_values,
+    shipment_from,
+    shipment_values,
+)
+from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
+from .group_commit import GroupCommit, Outcome
+from .rows import PlacementRow, ShipmentRow, check_next_seq
+
+BUSY_TIMEOUT_S = 5.0
+"""How long a writer waits for another process's write lock (and a thread for a pooled connection)."""
+
+URL_PREFIX = "sqlite:///"
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS shipments (
+    id TEXT PRIMARY KEY,
+    tenant TEXT NOT NULL,
+    reference TEXT,
+    container_length INTEGER NOT NULL CHECK (container_length >= 1),
+    container_width INTEGER NOT NULL CHECK (container_width >= 1),
+    container_height INTEGER NOT NULL CHECK (container_height >= 1),
+    max_containers INTEGER NOT NULL CHECK (max_containers >= 1),
+    policy TEXT NOT NULL,
+    model TEXT,
+    support TEXT NOT NULL CHECK (support IN ('corners', 'full', 'none')),
+    closed INTEGER NOT NULL CHECK (closed IN (0, 1)),
+    created_at TEXT NOT NULL
+) STRICT;
+CREATE TABLE IF NOT EXISTS placements (
+    shipment_id TEXT NOT NULL REFERENCES shipments (id) ON DELETE CASCADE,
+    seq INTEGER NOT NULL CHECK (seq >= 1),
+    box_id TEXT NOT NULL,
+    box_length INTEGER NOT NULL,
+    box_width INTEGER NOT NULL,
+    box_height INTEGER NOT NULL,
+    vertical TEXT NOT NULL,
+    container INTEGER NOT NULL,
+    x INTEGER NOT NULL,
+    y INTEGER NOT NULL,
+    z INTEGER NOT NULL,
+    dx INTEGER NOT NULL,
+    dy INTEGER NOT NULL,
+    dz INTEGER NOT NULL,
+    orientation TEXT NOT NULL,
+    score REAL,
+    created_at TEXT NOT NULL,
+    PRIMARY KEY (shipment_id, seq),
+    UNIQUE (shipment_id, box_id)
+) STRICT, WITHOUT ROWID;
+"""
+
+_SHIPMENT_SELECT = f"SELECT {', '.join(SHIPMENT_COLUMNS)} FROM shipments"
+_PLACEMENT_SELECT = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM placements"
+_SHIPMENT_INSERT = (
+    f"INSERT INTO shipments ({', '.join(SHIPMENT_COLUMNS)}) VALUES ({', '.join('?' * len(SHIPMENT_COLUMNS))})"
+)
+_PLACEMENT_INSERT = (
+    f"INSERT INTO placements ({', '.join(PLACEMENT_COLUMNS)}) VALUES ({', '.join('?' * len(PLACEMENT_COLUMNS))})"
+)
+
+
+def sqlite_path(url: str) -> str:
+    """The file path in a sqlite:/// URL. ValueError for anything else."""
+    if not url.startswith(URL_PREFIX):
+        raise ValueError(f"SQLite URL must look like sqlite:///relative.db or sqlite:////abs/path.db, got {url!r}")
+    path = url[len(URL_PREFIX) :]
+    if not path or path.endswith("/"):
+        raise ValueError(f"SQLite URL has no file name: {url!r}")
+    if path == ":memory:" or path.startswith("file:"):
+        raise ValueError(f"SQLite URL must name a file on disk (in-memory databases are not durable): {url!r}")
+    return path
+
+
+# created_at is the last column of both tables (see columns.py): stored as ISO-8601 text in UTC,
+# always with microseconds, so that text order is time order.
+def _to_db(values: tuple[Any, ...]) -> tuple[Any, ...]:
+    created_at: datetime = values[-1]
+    return (*values[:-1], created_at.isoformat(timespec="microseconds"))
+
+
+def _from_db(values: Sequence[Any]) -> tuple[Any, ...]:
+    return (*values[:-1], datetime.fromisoformat(values[-1]))
+
+
+def _integrity_error(exc: sqlite3.IntegrityError) -> ConflictError:
+    message = str(exc)
+    if "placements.box_id" in message:
+        return BoxIdConflict(message)
+    if "placements.seq" in message:
+        return SeqConflict(message)
+    if "FOREIGN KEY" in message:
+        return ShipmentClosed(message)
+    return ConflictError(message)
+
+
+@contextmanager
+def _translated() -> Iterator[None]:
+    """sqlite3 errors -> the store's exceptions."""
+    try:
+        yield
+    except sqlite3.IntegrityError as exc:
+        raise _integrity_error(exc) from exc
+    except sqlite3.Error as exc:
+        raise StoreError(f"SQLite error: {exc}") from exc
+
+
+class SqliteStore:
+    """The Store protocol on one SQLite file. See the module docstring for the concurrency design."""
+
+    def __init__(self, path: str, pool_size: int = 8):
+        if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 1:
+            raise ValueError(f"pool_size must be an integer >= 1, got {pool_size!r}")
+        self.path = path
+        self._slots = threading.BoundedSemaphore(pool_size)
+        self._idle: list[sqlite3.Connection] = []
+        self._idle_lock = threading.Lock()
+        self._write_lock = threading.Lock()
+        self._schema_lock = threading.Lock()
+        self._schema_ready = False
+        self._closed = False
+        self._appends: GroupCommit[tuple[PlacementRow, tuple[Any, ...]]] = GroupCommit(self._commit_appends)
+
+    # -- connections -------------------------------------------------------------------------------
+
+    def _connect(self) -> sqlite3.Connection:
+        # isolation_level=None: no implicit BEGIN; every transaction below is explicit
+        conn = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None, check_same_thread=False)
+        try:
+            conn.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
+            mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                raise StoreError(f"SQLite file {self.path!r} refused WAL mode (journal_mode={mode})")
+            conn.execute("PRAGMA synchronous = FULL")
+            conn.execute("PRAGMA foreign_keys = ON")
+        except BaseException:
+            conn.close()
+            raise
+        return conn
+
+    @contextmanager
+    def _connection(self) -> Iterator[sqlite3.Connection]:
+        """A pooled connection with the schema in place; sqlite3 errors inside become store errors."""
+        if self._closed:
+            raise StoreError("store is closed")
+        if not self._slots.acquire(timeout=BUSY_TIMEOUT_S):
+            raise StoreError(f"no SQLite connection free within {BUSY_TIMEOUT_S} s")
+        conn: sqlite3.Connection | None = None
+        try:
+            with _translated():
+                with self._idle_lock:
+                    conn = self._idle.pop() if self._idle else None
+                if conn is None:
+                    conn = self._connect()
+                self._ensure_schema(conn)
+                yield conn
+        finally:
+            if conn is not None:
+                self._give_back(conn)
+            self._slots.release()
+
+    def _give_back(self, conn: sqlite3.Connection) -> None:
+        if conn.in_transaction:  # an exception escaped mid-transaction
+            try:
+                conn.rollback()
+            except sqlite3.Error:
+                conn.close()
+                return
+        with self._idle_lock:
+            if self._closed:
+                conn.close()
+            else:
+                self._idle.append(conn)
+
+    def _ensure_schema(self, conn: sqlite3.Connection) -> None:
+        if self._schema_ready:
+            return
+        with self._schema_lock:
+            if not self._schema_ready:
+                # BEGIN IMMEDIATE: two processes creating the schema at once take turns
+                conn.executescript(f"BEGIN IMMEDIATE;\n{SCHEMA}\nCOMMIT;")
+                self._schema_ready = True
+
+    @contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One BEGIN IMMEDIATE transaction, committed on success, rolled back on any exception."""
+        with self._connection() as conn:
+            if not self._write_lock.acquire(timeout=BUSY_TIMEOUT_S):
+                raise StoreError(f"SQLite writer lock not free within {BUSY_TIMEOUT_S} s")
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+                try:
+                    yield conn
+                    conn.execute("COMMIT")
+                except BaseException:
+                    if conn.in_transaction:
+                        conn.rollback()
+                    raise
+            finally:
+                self._write_lock.release()
+
+    def _query(self, sql: str, params: Sequence[Any]) -> list[Any]:
+        with self._connection() as conn:
+            return conn.execute(sql, params).fetchall()
+
+    # -- the Store protocol ------------------------------------------------------------------------
+
+    def create_shipment(self, row: ShipmentRow) -> None:
+        values = _to_db(shipment_values(row))
+        with self._write() as conn:
+            conn.execute(_SHIPMENT_INSERT, values)
+
+    def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
+        rows = self._query(f"{_SHIPMENT_SELECT} WHERE id = ? AND tenant = ?", (shipment_id, tenant))
+        return shipment_from(_from_db(rows[0])) if rows else None
+
+    def placements(self, shipment_id: str, after_seq: int = 0) -> list[PlacementRow]:
+        sql = f"{_PLACEMENT_SELECT} WHERE shipment_id = ? AND seq > ? ORDER BY seq"
+        return [placement_from(_from_db(r)) for r in self._query(sql, (shipment_id, int(after_seq)))]
+
+    def find_placement(self, shipment_id: str, box_id: str) -> PlacementRow | None:
+        rows = self._query(f"{_PLACEMENT_SELECT} WHERE shipment_id = ? AND box_id = ?", (shipment_id, box_id))
+        return placement_from(_from_db(rows[0])) if rows else None
+
+    def append_placement(self, row: PlacementRow) -> None:
+        # concurrent appends (to any shipments) share one transaction and one fsync: group_commit.py
+        self._appends.submit((row, _to_db(placement_values(row))))
+
+    def _commit_appends(self, batch: Sequence[tuple[PlacementRow, tuple[Any, ...]]]) -> list[Outcome]:
+        """One BEGIN IMMEDIATE transaction for the whole batch; each append is checked on its own."""
+        outcomes: list[Outcome] = []
+        try:
+            with self._write() as conn:
+                for row, values in batch:
+                    try:
+                        _append_one(conn, row, values)
+                        outcomes.append(None)
+                    except (ConflictError, ValueError) as exc:  # checked before inserting: nothing written
+                        outcomes.append(exc)
+                    except sqlite3.IntegrityError as exc:  # the statement alone was rolled back
+                        outcomes.append(_integrity_error(exc))
+        except StoreError as exc:  # BEGIN, an insert or COMMIT failed: the whole batch rolled back
+            return [exc, *(_batch_failed(exc) for _ in batch[1:])]
+        return outcomes
+
+    def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
+        with self._write() as conn:
+            conn.execute("UPDATE shipments SET closed = 1 WHERE id = ? AND tenant = ?", (shipment_id, tenant))
+            found = conn.execute(f"{_SHIPMENT_SELECT} WHERE id = ? AND tenant = ?", (shipment_id, tenant)).fetchone()
+        return shipment_from(_from_db(found)) if found else None
+
+    def delete_shipment(self, tenant: str, shipment_id: str) -> bool:
+        with self._write() as conn:
+            found = conn.execute("SELECT 1 FROM shipments WHERE id = ? AND tenant = ?", (shipment_id, tenant))
+            if found.fetchone() is None:
+                return False
+            # explicit, rather than relying on ON DELETE CASCADE alone: the log must go even if a
+            # connection were ever opened without foreign_keys=ON
+            conn.execute("DELETE FROM placements WHERE shipment_id = ?", (shipment_id,))
+            conn.execute("DELETE FROM shipments WHERE id = ?", (shipment_id,))
+        return True
+
+    def ping(self) -> None:
+        self._query("SELECT 1", ())
+
+    def close(self) -> None:
+        with self._idle_lock:
+            self._closed = True
+            idle, self._idle = self._idle, []
+        for conn in idle:
+            conn.close()
+
+
+def _append_one(conn: sqlite3.Connection, row: PlacementRow, values: tuple[Any, ...]) -> None:
+    """Inside an open write transaction: check row against its shipment and log, then insert it."""
+    sid = row.shipment_id
+    shipment = conn.execute("SELECT closed FROM shipments WHERE id = ?", (sid,)).fetchone()
+    if shipment is None:
+        raise ShipmentClosed(f"shipment {sid} does not exist")
+    if shipment[0]:
+        raise ShipmentClosed(f"shipment {sid} is closed")
+    taken = conn.execute("SELECT seq FROM placements WHERE shipment_id = ? AND box_id = ?", (sid, row.box_id))
+    if (found := taken.fetchone()) is not None:
+        raise BoxIdConflict(f"box {row.box_id!r} is already placement {found[0]} of shipment {sid}")
+    last = conn.execute("SELECT coalesce(max(seq), 0) FROM placements WHERE shipment_id = ?", (sid,))
+    check_next_seq(row, last.fetchone()[0])
+    conn.execute(_PLACEMENT_INSERT, values)
+
+
+def _batch_failed(exc: StoreError) -> StoreError:
+    error = StoreError(str(exc))
+    error.__cause__ = exc.__cause__
+    return error
