@@ -29,7 +29,9 @@ import numpy as np
 
 from service.engine import DIMENSIONS, Box, ContainerSpec
 
-DATA_DIR = Path(os.environ.get("PACKING_THPACK_DIR", Path(__file__).resolve().parents[1].parent / "shared/data/orlib-thpack"))
+DATA_DIR = Path(
+    os.environ.get("PACKING_THPACK_DIR", Path(__file__).resolve().parents[1].parent / "shared/data/orlib-thpack")
+)
 """Where the OR-Library files live (../shared/data/orlib-thpack next to the checkout by default)."""
 
 
@@ -75,8 +77,13 @@ def cut_boxes(
 
 
 def cut_episodes(
-    episodes: int, seed: int = 0, n_containers: int = 10, container: ContainerSpec | None = None,
-    max_containers: int = 16, min_side: int = 5, max_side: int = 25,
+    episodes: int,
+    seed: int = 0,
+    n_containers: int = 10,
+    container: ContainerSpec | None = None,
+    max_containers: int = 16,
+    min_side: int = 5,
+    max_side: int = 25,
 ) -> Iterator[Episode]:
     container = container or ContainerSpec(80, 45, 45)
     for e in range(episodes):
@@ -85,7 +92,9 @@ def cut_episodes(
         yield Episode(f"cut-{seed}-{e}", container, max_containers, tuple(boxes), optimum=n_containers)
 
 
-def rs_episodes(episodes: int, seed: int = 0, n_boxes: int = 200, side: int = 10, max_item: int = 5) -> Iterator[Episode]:
+def rs_episodes(
+    episodes: int, seed: int = 0, n_boxes: int = 200, side: int = 10, max_item: int = 5
+) -> Iterator[Episode]:
     """PCT's random-size setting. 200 boxes always outnumber what a 10^3 bin can take."""
     container = ContainerSpec(side, side, side)
     for e in range(episodes):
@@ -143,7 +152,11 @@ def load_thpack(file: int, data_dir: Path | None = None) -> list[ThpackProblem]:
 
 
 def thpack_episodes(
-    file: int, problems: int | None = None, seed: int = 0, data_dir: Path | None = None, max_containers: int | None = None
+    file: int,
+    problems: int | None = None,
+    seed: int = 0,
+    data_dir: Path | None = None,
+    max_containers: int | None = None,
 ) -> Iterator[Episode]:
     """Episodes of one thpack file (the first `problems` of it), boxes in a seeded random order."""
     multi = file == 9

@@ -114,15 +114,22 @@ def stability_score(
     """
     g_var, g_high, g_flush = score_terms(hm, x, y, dx, dy, z + dz)
     ij = c * hm.shape[0] + x + y
-    return (
-        -alphas[0] * g_var + alphas[1] * g_high + alphas[2] * g_flush - alphas[3] * ij - alphas[4] * z
-    )
+    return -alphas[0] * g_var + alphas[1] * g_high + alphas[2] * g_flush - alphas[3] * ij - alphas[4] * z
 
 
 @njit(cache=True, nogil=True)
 def _push_topk(
-    k: int, n: int, s: float, c: int, x: int, y: int, z: int, o: int,
-    out_s: np.ndarray, out_i: np.ndarray, in_order: bool,
+    k: int,
+    n: int,
+    s: float,
+    c: int,
+    x: int,
+    y: int,
+    z: int,
+    o: int,
+    out_s: np.ndarray,
+    out_i: np.ndarray,
+    in_order: bool,
 ) -> int:
     """Insert a candidate into the best-first top-k arrays, skipping exact duplicates; returns new n.
 
@@ -166,8 +173,17 @@ def _push_topk(
 
 @njit(cache=True, nogil=True)
 def rank_points(
-    heights: np.ndarray, height: int, points: np.ndarray, n_points: int, ext: np.ndarray,
-    support: int, alphas: np.ndarray, in_order: bool, k: int, out_s: np.ndarray, out_i: np.ndarray,
+    heights: np.ndarray,
+    height: int,
+    points: np.ndarray,
+    n_points: int,
+    ext: np.ndarray,
+    support: int,
+    alphas: np.ndarray,
+    in_order: bool,
+    k: int,
+    out_s: np.ndarray,
+    out_i: np.ndarray,
 ) -> int:
     """WallE over the seed's search space: every point (c, px, py) and orientation, at the anchors
     (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many.
@@ -266,17 +282,27 @@ def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: i
             z = wmax[x, y]
             if z + dz > height:
                 continue
-            if support == CORNERS:
-                if hm[x, y] != z or hm[x + dx - 1, y] != z or hm[x, y + dy - 1] != z or hm[x + dx - 1, y + dy - 1] != z:
-                    continue
+            x1 = x + dx - 1
+            y1 = y + dy - 1
+            if support == CORNERS and (hm[x, y] != z or hm[x1, y] != z or hm[x, y1] != z or hm[x1, y1] != z):
+                continue
             out[x, y] = z
     return out
 
 
 @njit(cache=True, nogil=True)
 def rank_cells(
-    heights: np.ndarray, c_lo: int, c_hi: int, height: int, ext: np.ndarray, support: int,
-    alphas: np.ndarray, in_order: bool, k: int, out_s: np.ndarray, out_i: np.ndarray,
+    heights: np.ndarray,
+    c_lo: int,
+    c_hi: int,
+    height: int,
+    ext: np.ndarray,
+    support: int,
+    alphas: np.ndarray,
+    in_order: bool,
+    k: int,
+    out_s: np.ndarray,
+    out_i: np.ndarray,
 ) -> int:
     """WallE over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
     n = 0
@@ -299,7 +325,13 @@ def rank_cells(
 
 @njit(cache=True, nogil=True)
 def scan(
-    heights: np.ndarray, c_lo: int, c_hi: int, height: int, ext: np.ndarray, support: int, mode: int,
+    heights: np.ndarray,
+    c_lo: int,
+    c_hi: int,
+    height: int,
+    ext: np.ndarray,
+    support: int,
+    mode: int,
     out: np.ndarray,
 ) -> bool:
     """The baselines' scan over every anchor. out <- (c, x, y, z, o) of the chosen one.
@@ -330,14 +362,9 @@ def scan(
                     if mode == MODE_FIRST:
                         out[0], out[1], out[2], out[3], out[4] = c, x, y, z, o
                         return True
-                    better = False
-                    if not found:
-                        better = True
-                    elif (mode == MODE_LOWEST and z < best_z) or (mode == MODE_HIGHEST and z > best_z):
-                        better = True
-                    elif z == best_z and (c, y, x, o) < (best_c, best_y, best_x, best_o):
-                        better = True
-                    if better:
+                    strictly = (mode == MODE_LOWEST and z < best_z) or (mode == MODE_HIGHEST and z > best_z)
+                    tie_won = z == best_z and (c, y, x, o) < (best_c, best_y, best_x, best_o)
+                    if not found or strictly or tie_won:
                         found = True
                         best_z, best_c, best_x, best_y, best_o = z, c, x, y, o
     if found:

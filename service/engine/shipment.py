@@ -88,6 +88,11 @@ class ShipmentState:
     def check(self, p: Placement) -> str | None:
         """Why `p` is infeasible in the current state, or None when it is feasible."""
         spec = self.container
+        for name in ("container", "x", "y", "z", "dx", "dy", "dz"):
+            value = getattr(p, name)
+            # bool is an int subclass, and a float would be truncated silently by the kernels
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                return f"{name} must be an integer number of grid cells, got {value!r}"
         if not 0 <= p.container < self.max_containers:
             return f"container {p.container} is outside 0..{self.max_containers - 1}"
         if p.container > self.n_open:
@@ -127,8 +132,15 @@ class ShipmentState:
         self._grow_points(self.n_points + 4)
         kernels.apply_box(self.heights[p.container], p.x, p.y, p.dx, p.dy, p.z + p.dz)
         self.n_points = kernels.update_points(
-            self.points, self.n_points, p.container, p.x, p.y, p.dx, p.dy,
-            self.container.length, self.container.width,
+            self.points,
+            self.n_points,
+            p.container,
+            p.x,
+            p.y,
+            p.dx,
+            p.dy,
+            self.container.length,
+            self.container.width,
         )
         self.packed_volume[p.container] += p.volume
         self.placements.append(p)

@@ -36,8 +36,11 @@ class Support(enum.IntEnum):
     def parse(cls, value: str | Support) -> Support:
         if isinstance(value, Support):
             return value
+        if not isinstance(value, str):
+            # str(None) is "None", which would silently select Support.NONE
+            raise InvalidInput(f"support must be one of none, corners, full; got {value!r}")
         try:
-            return cls[str(value).upper()]
+            return cls[value.upper()]
         except KeyError:
             raise InvalidInput(f"support must be one of none, corners, full; got {value!r}") from None
 
@@ -110,7 +113,10 @@ class Box:
         vertical = self.vertical
         if isinstance(vertical, str):
             raise InvalidInput("vertical must be a list of dimension names, not a string")
-        vertical = frozenset(vertical)
+        try:
+            vertical = frozenset(vertical)
+        except TypeError:
+            raise InvalidInput(f"vertical must be a list of dimension names, got {vertical!r}") from None
         if not vertical:
             raise InvalidInput("vertical must name at least one of length, width, height")
         unknown = sorted(str(v) for v in vertical - set(DIMENSIONS))

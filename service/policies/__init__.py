@@ -29,4 +29,13 @@ def make_policy(name: str, **options: Any) -> Policy:
     return policy
 
 
-__all__ = ["DEFAULT_ALPHAS", "HEURISTICS", "ColumnBuilding", "FirstFit", "FloorBuilding", "Policy", "WallE", "make_policy"]
+__all__ = [
+    "DEFAULT_ALPHAS",
+    "HEURISTICS",
+    "ColumnBuilding",
+    "FirstFit",
+    "FloorBuilding",
+    "Policy",
+    "WallE",
+    "make_policy",
+]

@@ -36,8 +36,6 @@ def scan_choose(state: ShipmentState, box: Box, mode: int) -> Placement | None:
     height, support = state.container.height, int(state.support)
     if state.n_open and kernels.scan(state.heights, 0, state.n_open, height, ext, support, mode, out):
         return placement_from(box, orient_idx, out)
-    if state.can_open and kernels.scan(
-        state.heights, state.n_open, state.n_open + 1, height, ext, support, mode, out
-    ):
+    if state.can_open and kernels.scan(state.heights, state.n_open, state.n_open + 1, height, ext, support, mode, out):
         return placement_from(box, orient_idx, out)
     return None

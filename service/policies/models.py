@@ -63,7 +63,9 @@ def sha256_of(path: Path) -> str:
 
 
 class ModelRegistry:
-    def __init__(self, models_dir: Path, default: str | None, statuses: dict[str, ModelStatus], sessions: dict[str, Any]):
+    def __init__(
+        self, models_dir: Path, default: str | None, statuses: dict[str, ModelStatus], sessions: dict[str, Any]
+    ):
         self.models_dir = models_dir
         self.default = default
         self._statuses = statuses

@@ -74,7 +74,17 @@ class WallE:
         if state.n_open:
             if self.search == "points":
                 n = kernels.rank_points(
-                    state.heights, height, state.points, state.n_points, ext, support, self._alphas, self._in_order, k, out_s, out_i
+                    state.heights,
+                    height,
+                    state.points,
+                    state.n_points,
+                    ext,
+                    support,
+                    self._alphas,
+                    self._in_order,
+                    k,
+                    out_s,
+                    out_i,
                 )
             if n == 0:
                 n = kernels.rank_cells(
@@ -84,7 +94,11 @@ class WallE:
             c = state.n_open
             if self.search == "points":
                 start = np.array([[c, 0, 0]], dtype=np.int32)
-                n = kernels.rank_points(state.heights, height, start, 1, ext, support, self._alphas, self._in_order, k, out_s, out_i)
+                n = kernels.rank_points(
+                    state.heights, height, start, 1, ext, support, self._alphas, self._in_order, k, out_s, out_i
+                )
             else:
-                n = kernels.rank_cells(state.heights, c, c + 1, height, ext, support, self._alphas, self._in_order, k, out_s, out_i)
+                n = kernels.rank_cells(
+                    state.heights, c, c + 1, height, ext, support, self._alphas, self._in_order, k, out_s, out_i
+                )
         return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(n)]
