@@ -258,6 +258,29 @@ def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: i
     out = np.full((max(nx, 0), max(ny, 0)), -1, dtype=np.int32)
     if nx <= 0 or ny <= 0 or dz > height:
         return out
+    if support == CORNERS:
+        # Cheap per-anchor tests first (four corners level, z + dz <= H). When few anchors pass,
+        # as in the nearly full containers that the every-cell fallback meets, checking their
+        # footprints directly beats the two sliding-window passes.
+        passed = 0
+        for x in range(nx):
+            x1 = x + dx - 1
+            for y in range(ny):
+                z = hm[x, y]
+                y1 = y + dy - 1
+                if z + dz <= height and hm[x1, y] == z and hm[x, y1] == z and hm[x1, y1] == z:
+                    out[x, y] = z
+                    passed += 1
+        if passed == 0:
+            return out
+        if passed * dx * dy <= 4 * length * width:
+            for x in range(nx):
+                for y in range(ny):
+                    z = out[x, y]
+                    if z >= 0 and rest_level(hm, x, y, dx, dy, dz, height, CORNERS) < 0:
+                        out[x, y] = -1
+            return out
+        out[:, :] = -1
     line = max(length, width)
     g = np.empty(line, dtype=np.int32)
     h = np.empty(line, dtype=np.int32)
@@ -307,6 +330,8 @@ def rank_cells(
     """WallE over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
     n = 0
     for c in range(c_lo, c_hi):
+        if in_order and n >= k:
+            break  # later containers cannot displace a full top-k (kernels docstring)
         hm = heights[c]
         for o in range(ext.shape[0]):
             dx = ext[o, 0]

@@ -106,6 +106,10 @@ class Box:
     width: int
     height: int
     vertical: frozenset[str] = field(default=frozenset(DIMENSIONS))
+    _fits: dict[ContainerSpec, tuple[np.ndarray, np.ndarray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False, hash=False
+    )
+    """fitting_extents per container type: a policy asks for them once per decision."""
 
     def __post_init__(self) -> None:
         for name in DIMENSIONS:
@@ -157,6 +161,9 @@ class Box:
 
         Raises InvalidInput when no orientation fits: the box is larger than the container.
         """
+        cached = self._fits.get(container)
+        if cached is not None:
+            return cached
         ext = self.extents
         ok = (ext[:, 0] <= container.length) & (ext[:, 1] <= container.width) & (ext[:, 2] <= container.height)
         if not ok.any():
@@ -165,7 +172,11 @@ class Box:
                 f"container {container.length}x{container.width}x{container.height} in any allowed orientation"
             )
         idx = np.flatnonzero(ok)
-        return np.ascontiguousarray(ext[idx]), idx
+        fitting = (np.ascontiguousarray(ext[idx]), idx)
+        # shared by every caller for this box: treat as read-only (not flagged so, because numba
+        # compiles separate, uncached-at-warm-up specialisations for read-only arrays)
+        self._fits[container] = fitting
+        return fitting
 
 
 @dataclass(frozen=True)
