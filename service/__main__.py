@@ -1,0 +1,58 @@
+"""`python -m service` / `packing-service`: serve with uvicorn, settings from PACKING_* variables.
+
+PACKING_WORKERS=1 (default) runs the app in this process; more starts uvicorn's supervisor with
+that many worker processes, each building its app through `service.app:app_from_env`.
+Bad settings (e.g. a malformed PACKING_API_KEYS) print the reason and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+from pydantic import ValidationError
+
+
+def configure_logging(level: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper(), logging.INFO),
+        format="%(asctime)s %(levelname)s %(name)s [%(process)d] %(message)s",
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if args and args[0] in ("-h", "--help"):
+        print(__doc__)
+        print("Settings (environment): PACKING_HOST, PACKING_PORT, PACKING_WORKERS, PACKING_DATABASE_URL,")
+        print("PACKING_API_KEYS, PACKING_MODELS_DIR, PACKING_MAX_BODY_BYTES, PACKING_MAX_SIDE, PACKING_MAX_CELLS,")
+        print("PACKING_MAX_CONTAINERS, PACKING_STATE_CACHE_MB, PACKING_DB_POOL_SIZE, PACKING_LOG_LEVEL, ...")
+        return 0
+    import uvicorn
+
+    from service.settings import Settings
+
+    try:
+        settings = Settings()
+    except ValidationError as exc:
+        print(f"packing-service: bad settings:\n{exc}", file=sys.stderr)
+        return 2
+    configure_logging(settings.log_level)
+    common = {
+        "host": settings.host,
+        "port": settings.port,
+        "log_level": settings.log_level.lower(),
+        "access_log": settings.access_log,
+        "timeout_graceful_shutdown": 10,
+    }
+    if settings.workers > 1:
+        uvicorn.run("service.app:app_from_env", factory=True, workers=settings.workers, **common)  # type: ignore[arg-type]
+    else:
+        from service.app import create_app
+
+        uvicorn.run(create_app(settings), **common)  # type: ignore[arg-type]
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""The outermost ASGI middleware: latency metrics, body size, authentication, content type.
+
+It runs before routing and body parsing, so the answers come in this order, whatever the body:
+413 (Content-Length over the limit) -> 401 (routes under /v1 without a valid key) -> 415 (a body
+that is not JSON) -> then the app: 400 malformed JSON, 422 invalid values, 404, 409, ...
+
+Decisions where the issue is silent:
+- The size limit is enforced twice: a declared Content-Length above it is refused before reading,
+  and the bytes actually streamed are counted (chunked bodies, lying Content-Length), refused with
+  413 as soon as they pass the limit.
+- Authentication covers every route under /v1 (policies included); /livez, /readyz, /metrics,
+  /docs and /openapi.json are open (probes and scrapers carry no tenant key). The key is compared
+  with hmac.compare_digest against each configured key.
+- A request under /v1 that carries a body must say `application/json` (or `application/*+json`);
+  a body-less request (POST .../close, DELETE) needs no content type.
+"""
+
+from __future__ import annotations
+
+import hmac
+import time
+from typing import Any
+
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from service.problems import ProblemType, problem_response
+from service.settings import OPEN_TENANT, Settings
+
+from .metrics import Metrics
+
+TENANT_KEY = "packing.tenant"
+"""Scope key holding the authenticated tenant."""
+
+
+class BodyTooLarge(StarletteHTTPException):
+    """Raised from `receive` once the streamed body passes the limit. An HTTPException, so that
+    FastAPI's body reader re-raises it (it turns other errors into 400) and the problem handler
+    renders it as 413."""
+
+    def __init__(self, limit: int):
+        super().__init__(413, f"request body is larger than {limit} bytes")
+
+
+class Guard:
+    def __init__(self, app: ASGIApp, settings: Settings, metrics: Metrics):
+        self.app = app
+        self.limit = settings.max_body_bytes
+        self.keys = list(settings.tenants_by_key.items())
+        self.metrics = metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = time.perf_counter()
+        status = [500, False]  # status code, response started
+
+        async def send_tracking(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                status[0] = message["status"]
+                status[1] = True
+            await send(message)
+
+        try:
+            refusal = self._refusal(scope)
+            if refusal is not None:
+                await refusal(scope, receive, send_tracking)
+            else:
+                await self.app(scope, self._limited(receive), send_tracking)
+        except BodyTooLarge:
+            if status[1]:
+                raise
+            await self._too_large()(scope, receive, send_tracking)
+        finally:
+            route = scope.get("route")
+            template = getattr(route, "path", None) or "unmatched"
+            self.metrics.latency.labels(scope["method"], template, str(status[0])).observe(
+                time.perf_counter() - started
+            )
+
+    def _refusal(self, scope: Scope) -> Any:
+        headers = _headers(scope)
+        declared = headers.get("content-length")
+        if declared is not None:
+            if not declared.isdigit():
+                return problem_response(ProblemType.BAD_REQUEST, "Content-Length must be a non-negative integer")
+            if int(declared) > self.limit:
+                return self._too_large()
+        path: str = scope["path"]
+        if path == "/v1" or path.startswith("/v1/"):
+            tenant = self._tenant(headers.get("authorization"))
+            if tenant is None:
+                why = "the API key is not valid" if "authorization" in headers else "send Authorization: Bearer <key>"
+                return problem_response(
+                    ProblemType.UNAUTHORIZED,
+                    why,
+                    headers={"WWW-Authenticate": 'Bearer realm="packing"'},
+                )
+            scope[TENANT_KEY] = tenant
+            has_body = (declared is not None and declared != "0") or "transfer-encoding" in headers
+            if has_body and not _is_json(headers.get("content-type")):
+                return problem_response(
+                    ProblemType.UNSUPPORTED_MEDIA_TYPE,
+                    f"request body must be application/json, not {headers.get('content-type') or 'untyped'}",
+                )
+        return None
+
+    def _tenant(self, authorization: str | None) -> str | None:
+        if not self.keys:
+            return OPEN_TENANT
+        if authorization is None:
+            return None
+        scheme, _, token = authorization.partition(" ")
+        if scheme.lower() != "bearer" or not token.strip():
+            return None
+        offered = token.strip().encode()
+        found = None
+        for key, tenant in self.keys:  # no early exit: the time taken does not depend on which key matched
+            if hmac.compare_digest(offered, key.encode()):
+                found = tenant
+        return found
+
+    def _limited(self, receive: Receive) -> Receive:
+        seen = 0
+        limit = self.limit
+
+        async def receive_limited() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > limit:
+                    raise BodyTooLarge(limit)
+            return message
+
+        return receive_limited
+
+    def _too_large(self) -> Any:
+        return problem_response(ProblemType.PAYLOAD_TOO_LARGE, f"request body is larger than {self.limit} bytes")
+
+
+def _headers(scope: Scope) -> dict[str, str]:
+    # latin-1 is how HTTP header bytes map to str; it never fails
+    return {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", ())}
+
+
+def _is_json(content_type: str | None) -> bool:
+    if not content_type:
+        return False
+    media = content_type.split(";", 1)[0].strip().lower()
+    main, _, sub = media.partition("/")
+    return main == "application" and (sub == "json" or sub.endswith("+json"))

@@ -1,0 +1,54 @@
+"""Prometheus metrics, one registry per app (so several apps in one test process do not clash).
+
+- packing_http_request_duration_seconds{method, route, status}: histogram of request latency as
+  seen by the ASGI app (route = the matched path template, "unmatched" for unknown paths, so ids
+  never become label values).
+- packing_placements_total{policy}: placements acknowledged (201).
+- packing_rejections_total{policy, reason}: boxes refused after validation, by reason
+  ("no-feasible-position", "box-too-large").
+- packing_live_shipments / packing_live_state_bytes: the heightmap cache (gauges, read at scrape).
+
+With PACKING_WORKERS > 1 each worker process has its own registry and a scrape reaches one of
+them; multi-process aggregation (prometheus_client's multiprocess mode) is not set up.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+
+LATENCY_BUCKETS = (0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 10.0)
+"""Seconds; dense around the 2 ms p50 / 10 ms p99 targets."""
+
+
+class Metrics:
+    def __init__(self) -> None:
+        self.registry = CollectorRegistry()
+        self.latency = Histogram(
+            "packing_http_request_duration_seconds",
+            "HTTP request latency inside the app, seconds",
+            ("method", "route", "status"),
+            buckets=LATENCY_BUCKETS,
+            registry=self.registry,
+        )
+        self.placements = Counter(
+            "packing_placements", "Placements acknowledged, by policy", ("policy",), registry=self.registry
+        )
+        self.rejections = Counter(
+            "packing_rejections", "Boxes refused after validation, by policy and reason", ("policy", "reason"),
+            registry=self.registry,
+        )
+        self.live_shipments = Gauge(
+            "packing_live_shipments", "Shipments whose state is cached in this process", registry=self.registry
+        )
+        self.live_bytes = Gauge(
+            "packing_live_state_bytes", "Bytes of cached heightmaps in this process", registry=self.registry
+        )
+
+    def bind_cache(self, info: Callable[[], tuple[int, int]]) -> None:
+        self.live_shipments.set_function(lambda: float(info()[0]))
+        self.live_bytes.set_function(lambda: float(info()[1]))
+
+    def render(self) -> bytes:
+        return generate_latest(self.registry)

@@ -1,0 +1,23 @@
+"""/v1/policies: the policies a shipment may name, and the PackMan model versions loaded."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from starlette.concurrency import run_in_threadpool
+
+from .deps import PackerDep, Tenant, problems
+from .health import model_infos
+from .schemas import PoliciesOut, PolicyInfo
+
+router = APIRouter(prefix="/v1", tags=["policies"])
+
+
+@router.get("/policies", response_model=PoliciesOut, responses=problems(401))
+async def list_policies(tenant: Tenant, packer: PackerDep) -> PoliciesOut:
+    """Every policy name with whether it can serve now; model versions with their load status."""
+    statuses = await run_in_threadpool(packer.policy_statuses)
+    return PoliciesOut(
+        policies=[PolicyInfo(name=name, available=ok, detail=why) for name, ok, why in statuses],
+        default_model=packer.registry.default,
+        models=model_infos(packer),
+    )

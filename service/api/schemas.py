@@ -1,0 +1,153 @@
+"""Request and response bodies of the v1 contract (issue 3). Sizes in integer grid units.
+
+Decisions where the contract is silent:
+- Integers are strict: "5", 5.0 and true are refused (422), so a client's unit bug is not guessed at.
+- Unknown fields are refused (422): a typo such as "vertcal" must not silently mean "all three".
+- `box_id` and `reference` are Unicode strings of printable characters (str.isprintable: no
+  control, format, surrogate or unassigned code points); box_id 1-128 characters, reference up to 256.
+- `vertical` lists 1-3 dimension names; repeats collapse; the stored order is canonical
+  (length, width, height), so ["height", "length"] and ["length", "height"] are the same box.
+- `model` is only for policy "packman"; with it null the registry's default model is used, and
+  the shipment records the resolved model id (the model version is pinned per shipment).
+- The configurable upper limits (side, cells, max_containers) are checked by the API layer
+  (service.api.limits) and patched into the OpenAPI schema, not fixed here.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from service.engine import DIMENSIONS
+
+StrictPositive = Annotated[int, Field(strict=True, ge=1)]
+PolicyName = Literal["walle", "first_fit", "floor_building", "column_building", "packman"]
+SupportName = Literal["corners", "full", "none"]
+Dimension = Literal["length", "width", "height"]
+
+
+def _printable(value: str | None, what: str) -> str | None:
+    if value is not None and not value.isprintable():
+        raise ValueError(f"{what} must consist of printable characters")
+    return value
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Size(_Strict):
+    """A cuboid's sides, grid cells: length along x, width along y, height along z."""
+
+    length: StrictPositive
+    width: StrictPositive
+    height: StrictPositive
+
+
+class ShipmentCreate(_Strict):
+    container: Size
+    max_containers: StrictPositive = 16
+    policy: PolicyName = "walle"
+    support: SupportName = "corners"
+    model: Annotated[str, Field(min_length=1, max_length=128)] | None = None
+    reference: Annotated[str, Field(max_length=256)] | None = None
+
+    @field_validator("model")
+    @classmethod
+    def _model_printable(cls, v: str | None) -> str | None:
+        return _printable(v, "model")
+
+    @field_validator("reference")
+    @classmethod
+    def _reference_printable(cls, v: str | None) -> str | None:
+        return _printable(v, "reference")
+
+
+class PlacementCreate(_Strict):
+    box_id: Annotated[str, Field(min_length=1, max_length=128)]
+    size: Size
+    vertical: Annotated[list[Dimension], Field(min_length=1, max_length=3)] = ["length", "width", "height"]
+
+    @field_validator("box_id")
+    @classmethod
+    def _box_id_printable(cls, v: str) -> str:
+        checked = _printable(v, "box_id")
+        assert checked is not None
+        return checked
+
+    def canonical_vertical(self) -> tuple[str, ...]:
+        chosen = set(self.vertical)
+        return tuple(d for d in DIMENSIONS if d in chosen)
+
+
+class Point(BaseModel):
+    x: int
+    y: int
+    z: int
+
+
+class PlacementOut(BaseModel):
+    box_id: str
+    seq: int
+    """1, 2, 3, ... in the order the shipment's boxes were placed."""
+    container: int
+    """0-based index of the container, opened in order."""
+    position: Point
+    """Minimum corner of the box, grid cells."""
+    extent: Point
+    """Box extent along x, y, z after rotation, grid cells."""
+    orientation: str
+    """Which box dimension lies along x, y, z: "wlh" = width along x, length along y, height up."""
+    score: float | None
+    """The policy's score for this choice (WallE's stability score); null for the baselines."""
+
+
+class ShipmentOut(BaseModel):
+    id: str
+    reference: str | None
+    container: Size
+    max_containers: int
+    policy: str
+    model: str | None
+    support: str
+    containers_used: int
+    boxes_placed: int
+    fill: float
+    """Packed box volume / (containers used x container volume); 0 before the first box."""
+    closed: bool
+    created_at: datetime
+
+
+class ShipmentDetail(ShipmentOut):
+    placements: list[PlacementOut]
+
+
+class ModelInfo(BaseModel):
+    id: str
+    ok: bool
+    error: str | None
+    sha256: str | None
+    version: str | None
+    created: str | None
+
+
+class PolicyInfo(BaseModel):
+    name: str
+    available: bool
+    detail: str | None = None
+
+
+class PoliciesOut(BaseModel):
+    policies: list[PolicyInfo]
+    default_model: str | None
+    models: list[ModelInfo]
+
+
+class Health(BaseModel):
+    status: Literal["ok", "unavailable"]
+    checks: dict[str, bool]
+    reasons: dict[str, str]
+    """Why each failed check failed (empty when ready)."""
+    models: list[ModelInfo]

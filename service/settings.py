@@ -1,0 +1,93 @@
+"""Service settings: one pydantic `Settings`, read from environment variables prefixed PACKING_.
+
+Decisions where the issue is silent:
+- PACKING_DATABASE_URL defaults to `sqlite:///packing.db`, a file in the working directory the
+  service is started from (the store resolves relative sqlite paths against it).
+- PACKING_API_KEYS is "key:tenant" pairs separated by commas; whitespace around keys and tenants is
+  dropped. A malformed value (no colon, empty key or tenant, one key given twice) stops the service
+  at start with a clear error rather than silently opening it up. Unset or empty: open single-tenant
+  mode, every request belongs to tenant `OPEN_TENANT`, and a warning is logged at start.
+- The limits are settings too (PACKING_MAX_BODY_BYTES, PACKING_MAX_SIDE, PACKING_MAX_CELLS,
+  PACKING_MAX_CONTAINERS); box sides share the container side limit (a longer box fits no container).
+- PACKING_STATE_CACHE_MB bounds the in-process cache of live heightmaps (a 2000 x 2000 container
+  is 16 MB of int32); least recently used shipments are dropped and rebuilt from the log on demand.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+OPEN_TENANT = "default"
+"""The tenant every request belongs to when no API keys are configured."""
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="PACKING_", extra="ignore", frozen=True)
+
+    host: str = "127.0.0.1"
+    """Address uvicorn binds."""
+    port: int = Field(default=8000, ge=0, le=65535)
+    """TCP port (0: any free port, useful in tests)."""
+    workers: int = Field(default=1, ge=1, le=64)
+    """uvicorn worker processes; each keeps its own cache and coordinates through the database."""
+    database_url: str = "sqlite:///packing.db"
+    """`sqlite:///path.db` or `postgresql://user@host:port/db` (see service/store)."""
+    db_pool_size: int = Field(default=8, ge=1, le=256)
+    """PostgreSQL connection pool size per process."""
+    api_keys: str | None = None
+    """"key1:tenant-a,key2:tenant-b"; unset or empty: open single-tenant mode."""
+    models_dir: Path | None = None
+    """Folder holding models/registry.json; default: the repository's models/."""
+    model_threads: int = Field(default=1, ge=1, le=64)
+    """ONNX Runtime intra-op threads per model session."""
+    max_body_bytes: int = Field(default=64 * 1024, ge=256)
+    """Largest request body accepted (413 above it), bytes."""
+    max_side: int = Field(default=2000, ge=1)
+    """Largest container (and box) side, grid cells."""
+    max_cells: int = Field(default=4_000_000, ge=1)
+    """Largest container footprint length x width, cells."""
+    max_containers: int = Field(default=64, ge=1)
+    """Largest max_containers a shipment may ask for."""
+    state_cache_mb: int = Field(default=512, ge=1)
+    """Budget of the live-state cache, MiB of heightmaps."""
+    access_log: bool = False
+    """uvicorn access log (off by default: one line per placement is a lot of I/O)."""
+    log_level: str = "info"
+    """Python logging level for the service and uvicorn."""
+
+    @field_validator("api_keys")
+    @classmethod
+    def _keys_parse(cls, value: str | None) -> str | None:
+        parse_api_keys(value)  # raises ValueError with a clear message
+        return value
+
+    @cached_property
+    def tenants_by_key(self) -> dict[str, str]:
+        """API key -> tenant; empty in open single-tenant mode."""
+        return parse_api_keys(self.api_keys)
+
+    @property
+    def open_mode(self) -> bool:
+        return not self.tenants_by_key
+
+
+def parse_api_keys(value: str | None) -> dict[str, str]:
+    """Parse "key1:tenant-a,key2:tenant-b" into {key: tenant}; raise ValueError on a malformed value."""
+    result: dict[str, str] = {}
+    if value is None or not value.strip():
+        return result
+    for n, item in enumerate(value.split(","), start=1):
+        if not item.strip():
+            continue
+        key, sep, tenant = item.partition(":")
+        key, tenant = key.strip(), tenant.strip()
+        if not sep or not key or not tenant:
+            raise ValueError(f"PACKING_API_KEYS entry {n} must look like key:tenant")
+        if key in result:
+            raise ValueError(f"PACKING_API_KEYS entry {n} repeats a key")
+        result[key] = tenant
+    return result
