@@ -1,0 +1,486 @@
+"""Evaluation harness: run policies over dataset episodes, measure packing quality and decision time.
+
+    python -m training.evaluate --dataset cut --episodes 20 \\
+        --policies first_fit,floor_building,column_building,walle
+
+The core is `evaluate(policy_factories, episodes, support) -> EvalResults`, importable by the
+PackMan training code for its learning curve and manifest; the CLI around it prints a markdown
+table, writes `results.json` and `chart.png` into --out.
+
+Protocol, per policy and episode: a fresh ShipmentState(ep.container, ep.max_containers, support)
+and a fresh policy from its factory; for each box in arrival order, `policy.choose(state, box)` is
+timed with time.perf_counter (the decision time: nothing else is inside the timed span) and its
+answer applied with `state.place`, which is the only feasibility check made here (the engine
+refuses an infeasible placement; an evaluation that meets one stops with PolicyError instead of
+counting it). Correctness proofs belong to tests/checker.py, in the tests.
+
+Decisions made where the task is silent:
+- A box the policy answers None for is "unplaced". With `ep.stop_at_first_unplaced` (rs, the PCT
+  protocol) the episode ends there; the boxes after it are "not offered" and are not counted as
+  unplaced, so on rs `unplaced` is 0 or 1 per episode. Elsewhere (cut, thpack) the run goes on with
+  the next box and every box that fits nowhere counts.
+- A box that fits no orientation of even an empty container (the engine raises InvalidInput from
+  `choose`) is counted as unplaced like a None answer; its (short) decision time is recorded too.
+- The placement's extent must be one of the box's own orientations (Box.orientations, the
+  engine's list); place() cannot know the box, so this is checked here, as a data check.
+- fill = placed box volume / (containers used x container volume), 0 when no container was
+  opened; competitive ratio = containers used / optimum, only for episodes whose optimum is known
+  (the cut set); the summary's ratio is the mean over those episodes, None (printed "-") if none.
+- Summary means are over episodes; decision-time percentiles are over all decisions of all
+  episodes of that policy (numpy's linear interpolation), in milliseconds.
+- The engine's kernels are warmed (service.engine.warm_up) and each policy makes one untimed
+  decision on a throwaway state (the first episode's first box) before its timed run, so
+  compile / cache-load / lazy set-up time never lands in a decision.
+- Policy names: the HEURISTICS of service.policies, plus "walle:cells" (WallE(search="cells")),
+  "walle:lined_up" (WallE(containers="lined_up")) and "packman" (service.policies.packman.PackMan
+  over ModelRegistry.load(), model --model or the registry default; imported only when asked for,
+  so the harness runs without it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import importlib
+import json
+import sys
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from service.engine import Box, InvalidInput, Placement, ShipmentState, Support, warm_up
+from service.policies import HEURISTICS, Policy, WallE, make_policy
+
+from .datasets import Episode, episodes
+
+PolicyFactory = Callable[[], Policy]
+"""Builds a fresh policy; called once per episode."""
+
+
+class PolicyError(RuntimeError):
+    """A policy proposed a placement the engine refuses, or one that is not an orientation of the box."""
+
+
+# -- results -----------------------------------------------------------------------------------------
+
+
+_PLACEMENT_FIELDS = ("placements", "placed_indices")
+"""EpisodeResult fields written to JSON only when kept."""
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One policy on one episode. Volumes in cm^3 (grid cells), times in milliseconds."""
+
+    episode: str
+    boxes_total: int
+    """Boxes in the episode."""
+    boxes_offered: int
+    """Boxes handed to the policy (fewer than boxes_total when the episode stopped early)."""
+    boxes_placed: int
+    boxes_unplaced: int
+    """Offered boxes that fit nowhere."""
+    containers_used: int
+    max_containers: int
+    optimum: int | None
+    """Known optimal number of containers, else None."""
+    placed_volume: int
+    """Sum of the placed boxes' volumes, cm^3."""
+    box_volume: int
+    """Sum of all the episode's boxes' volumes, cm^3."""
+    container_volume: int
+    """Volume of one container, cm^3."""
+    decision_ms_p50: float | None
+    decision_ms_p99: float | None
+    seconds: float
+    """Wall time of the whole episode (decisions and state updates)."""
+    placements: tuple[Placement, ...] = ()
+    """The applied placements in order, kept only when asked for (keep_placements)."""
+    placed_indices: tuple[int, ...] = ()
+    """With placements: the arrival index of each placement's box in episode.boxes."""
+
+    @property
+    def fill(self) -> float:
+        if self.containers_used == 0:
+            return 0.0
+        return self.placed_volume / (self.containers_used * self.container_volume)
+
+    @property
+    def competitive_ratio(self) -> float | None:
+        if self.optimum is None:
+            return None
+        return self.containers_used / self.optimum
+
+    def to_json(self) -> dict[str, Any]:
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in _PLACEMENT_FIELDS}
+        out["fill"] = self.fill
+        out["competitive_ratio"] = self.competitive_ratio
+        if self.placements:
+            out["placements"] = [[p.container, p.x, p.y, p.z, p.dx, p.dy, p.dz] for p in self.placements]
+            out["placed_indices"] = list(self.placed_indices)
+        return out
+
+
+def _percentile(values: np.ndarray, q: float) -> float | None:
+    return float(np.percentile(values, q)) if values.size else None
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+@dataclass
+class PolicyResult:
+    """One policy over all episodes. decision_ms: every decision's time, float64, milliseconds."""
+
+    name: str
+    episodes: list[EpisodeResult] = field(default_factory=list)
+    decision_ms: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.float64))
+
+    def summary(self) -> dict[str, Any]:
+        eps = self.episodes
+        ratios = [r for r in (e.competitive_ratio for e in eps) if r is not None]
+        return {
+            "policy": self.name,
+            "episodes": len(eps),
+            "containers_used_mean": _mean([e.containers_used for e in eps]),
+            "competitive_ratio_mean": _mean(ratios),
+            "fill_mean": _mean([e.fill for e in eps]),
+            "fill_std": float(np.std([e.fill for e in eps])) if eps else None,
+            "boxes_placed_mean": _mean([e.boxes_placed for e in eps]),
+            "boxes_unplaced_mean": _mean([e.boxes_unplaced for e in eps]),
+            "decisions": int(self.decision_ms.size),
+            "decision_ms_p50": _percentile(self.decision_ms, 50),
+            "decision_ms_p99": _percentile(self.decision_ms, 99),
+            "decision_ms_mean": float(self.decision_ms.mean()) if self.decision_ms.size else None,
+            "seconds": float(sum(e.seconds for e in eps)),
+        }
+
+
+@dataclass
+class EvalResults:
+    support: Support
+    policies: dict[str, PolicyResult]
+
+    def summaries(self) -> list[dict[str, Any]]:
+        return [p.summary() for p in self.policies.values()]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "support": self.support.label,
+            "summary": {name: p.summary() for name, p in self.policies.items()},
+            "episodes": {name: [e.to_json() for e in p.episodes] for name, p in self.policies.items()},
+        }
+
+
+# -- the core ----------------------------------------------------------------------------------------
+
+
+def _check_orientation(box: Box, p: Placement) -> None:
+    extent = (p.dx, p.dy, p.dz)
+    if not any((o.dx, o.dy, o.dz) == extent for o in box.orientations):
+        allowed = [(o.dx, o.dy, o.dz) for o in box.orientations]
+        raise PolicyError(f"extent {extent} is not an orientation of box {box}; allowed: {allowed}")
+
+
+def run_episode(
+    policy: Policy, episode: Episode, support: Support | str = Support.CORNERS, keep_placements: bool = False
+) -> tuple[EpisodeResult, np.ndarray]:
+    """Run one episode; returns its result and every decision's time (float64 ms, arrival order)."""
+    state = ShipmentState(episode.container, episode.max_containers, support)
+    times = np.empty(len(episode.boxes), dtype=np.float64)
+    offered = unplaced = 0
+    placed_indices: list[int] = []
+    started = time.perf_counter()
+    for n, box in enumerate(episode.boxes):
+        t0 = time.perf_counter()
+        try:
+            p = policy.choose(state, box)
+        except InvalidInput:
+            p = None  # larger than the container in every allowed orientation
+        times[n] = (time.perf_counter() - t0) * 1e3
+        offered += 1
+        if p is None:
+            unplaced += 1
+            if episode.stop_at_first_unplaced:
+                break
+            continue
+        try:
+            _check_orientation(box, p)
+            state.place(p)
+        except (InvalidInput, PolicyError) as exc:
+            raise PolicyError(f"policy {policy.name!r}, episode {episode.name}, box #{n}: {exc}") from exc
+        placed_indices.append(n)
+    seconds = time.perf_counter() - started
+    times = times[:offered]
+    result = EpisodeResult(
+        episode=episode.name,
+        boxes_total=len(episode.boxes),
+        boxes_offered=offered,
+        boxes_placed=state.boxes_placed,
+        boxes_unplaced=unplaced,
+        containers_used=state.containers_used,
+        max_containers=episode.max_containers,
+        optimum=episode.optimum,
+        placed_volume=int(state.packed_volume.sum()),
+        box_volume=episode.box_volume,
+        container_volume=episode.container.volume,
+        decision_ms_p50=_percentile(times, 50),
+        decision_ms_p99=_percentile(times, 99),
+        seconds=seconds,
+        placements=tuple(state.placements) if keep_placements else (),
+        placed_indices=tuple(placed_indices) if keep_placements else (),
+    )
+    return result, times
+
+
+def _warm(policy: Policy, episode: Episode, support: Support) -> None:
+    """One untimed decision on a throwaway state, so a policy's own lazy set-up (numba kernels
+    outside the engine, model sessions) never lands in a timed decision."""
+    if not episode.boxes:
+        return
+    # an oversize first box leaves nothing to warm with; run_episode counts it as unplaced
+    with contextlib.suppress(InvalidInput):
+        policy.choose(ShipmentState(episode.container, episode.max_containers, support), episode.boxes[0])
+
+
+def evaluate(
+    policy_factories: Mapping[str, PolicyFactory],
+    episodes: Iterable[Episode],
+    support: Support | str = Support.CORNERS,
+    *,
+    keep_placements: bool = False,
+    progress: bool = False,
+) -> EvalResults:
+    """Run every policy over every episode (the same episodes, in the same order, for each policy).
+
+    policy_factories: display name -> factory building a fresh policy (called once per episode).
+    progress: show a tqdm bar on stderr (one step per policy x episode) when stderr is a terminal.
+    """
+    support = Support.parse(support)
+    episode_list = list(episodes)
+    warm_up()
+    results: dict[str, PolicyResult] = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        # disable=None: no bar when stderr is not a terminal (logs, CI), where it would only add noise
+        total = len(policy_factories) * len(episode_list)
+        bar = tqdm(total=total, file=sys.stderr, unit="episode", leave=False, disable=None)
+    try:
+        for name, factory in policy_factories.items():
+            if episode_list:
+                _warm(factory(), episode_list[0], support)
+            per_episode: list[EpisodeResult] = []
+            times: list[np.ndarray] = []
+            for ep in episode_list:
+                if bar is not None:
+                    bar.set_description(f"{name} {ep.name}")
+                result, t = run_episode(factory(), ep, support, keep_placements)
+                per_episode.append(result)
+                times.append(t)
+                if bar is not None:
+                    bar.update(1)
+            all_times = np.concatenate(times) if times else np.empty(0, dtype=np.float64)
+            results[name] = PolicyResult(name, per_episode, all_times)
+    finally:
+        if bar is not None:
+            bar.close()
+    return EvalResults(support, results)
+
+
+# -- policies by name ---------------------------------------------------------------------------------
+
+VARIANTS: dict[str, Callable[[], Policy]] = {
+    "walle:cells": lambda: WallE(search="cells"),
+    "walle:lined_up": lambda: WallE(containers="lined_up"),
+}
+"""Named variants beyond service.policies.HEURISTICS."""
+
+
+def _packman_factory(model: str | None) -> PolicyFactory:
+    # Imported here, not at module level: the PackMan policy and onnxruntime models are optional,
+    # and the heuristics must evaluate without them.
+    try:
+        packman = importlib.import_module("service.policies.packman")
+    except ImportError as exc:
+        raise ValueError(f"policy 'packman' is not available: {exc}") from exc
+    from service.policies.models import ModelRegistry
+
+    registry = ModelRegistry.load()
+    model_id = registry.resolve(model)  # raises ModelUnavailable (an InvalidInput) with the reason
+
+    def factory() -> Policy:
+        policy: Policy = packman.PackMan(registry, model_id)
+        return policy
+
+    return factory
+
+
+def policy_factory(spec: str, model: str | None = None) -> PolicyFactory:
+    """A factory for a policy name: a heuristic, a VARIANTS entry, or "packman" (with --model)."""
+    if spec in HEURISTICS:
+        return lambda: make_policy(spec)
+    if spec in VARIANTS:
+        return VARIANTS[spec]
+    if spec == "packman":
+        return _packman_factory(model)
+    known = [*HEURISTICS, *VARIANTS, "packman"]
+    raise ValueError(f"unknown policy {spec!r}; known: {', '.join(known)}")
+
+
+def policy_factories(specs: Iterable[str], model: str | None = None) -> dict[str, PolicyFactory]:
+    factories: dict[str, PolicyFactory] = {}
+    for spec in specs:
+        if spec in factories:
+            raise ValueError(f"policy {spec!r} is listed twice")
+        factories[spec] = policy_factory(spec, model)
+    if not factories:
+        raise ValueError("no policy given")
+    return factories
+
+
+# -- reporting ------------------------------------------------------------------------------------------
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def format_table(summaries: Sequence[dict[str, Any]]) -> str:
+    """A markdown table, one row per policy."""
+    header = (
+        "| policy | episodes | containers used | competitive ratio | fill % | placed | unplaced "
+        "| decision ms p50 | decision ms p99 |"
+    )
+    lines = [header, "|" + "---|" * 9]
+    for s in summaries:
+        fill = None if s["fill_mean"] is None else 100 * s["fill_mean"]
+        lines.append(
+            f"| {s['policy']} | {s['episodes']} | {_fmt(s['containers_used_mean'], '.2f')} "
+            f"| {_fmt(s['competitive_ratio_mean'], '.3f')} | {_fmt(fill, '.1f')} "
+            f"| {_fmt(s['boxes_placed_mean'], '.1f')} | {_fmt(s['boxes_unplaced_mean'], '.2f')} "
+            f"| {_fmt(s['decision_ms_p50'], '.3f')} | {_fmt(s['decision_ms_p99'], '.3f')} |"
+        )
+    return "\n".join(lines)
+
+
+def write_chart(results: EvalResults, path: Path, title: str) -> None:
+    """Three bar panels per policy: fill (mean +- std), containers used (boxes unplaced when the
+    episodes have a single container), decision ms p50 / p99."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    summaries = results.summaries()
+    names = [s["policy"] for s in summaries]
+    xs = np.arange(len(names))
+    fig, axes = plt.subplots(1, 3, figsize=(4 + 1.6 * len(names) * 1.5, 4.2))
+    fill_ax, count_ax, time_ax = axes
+    fill_ax.bar(xs, [100 * (s["fill_mean"] or 0) for s in summaries],
+                yerr=[100 * (s["fill_std"] or 0) for s in summaries], capsize=3, color="tab:blue")
+    fill_ax.set_ylabel("fill % (mean ± std over episodes)")
+    episodes = [e for p in results.policies.values() for e in p.episodes]
+    if any(e.max_containers > 1 for e in episodes):
+        count_ax.bar(xs, [s["containers_used_mean"] or 0 for s in summaries], color="tab:orange")
+        count_ax.set_ylabel("containers used (mean)")
+        optima = {e.optimum for e in episodes if e.optimum is not None}
+        if len(optima) == 1:
+            count_ax.axhline(optima.pop(), color="black", linestyle="--", linewidth=1, label="optimum")
+            count_ax.legend(loc="lower right")
+    else:  # single container: the count is always 1, what fit is the story
+        count_ax.bar(xs, [s["boxes_unplaced_mean"] or 0 for s in summaries], color="tab:orange")
+        count_ax.set_ylabel("boxes unplaced (mean)")
+    width = 0.4
+    time_ax.bar(xs - width / 2, [s["decision_ms_p50"] or 0 for s in summaries], width, label="p50")
+    time_ax.bar(xs + width / 2, [s["decision_ms_p99"] or 0 for s in summaries], width, label="p99")
+    time_ax.set_yscale("log")
+    time_ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    time_ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))  # 0.2, not 2 x 10^-1
+    time_ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    time_ax.set_ylabel("decision time, ms")
+    time_ax.legend()
+    for ax in axes:
+        ax.set_xticks(xs, names, rotation=30, ha="right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# -- command line ---------------------------------------------------------------------------------------
+
+
+def load_episodes(dataset: str, count: int, seed: int, max_containers: int | None = None) -> list[Episode]:
+    """The dataset's first `count` episodes (thpack: problems), max_containers overridden if given."""
+    if count < 1:
+        raise ValueError("--episodes must be >= 1")
+    eps = list(episodes(dataset, count, seed))
+    if max_containers is not None:
+        if max_containers < 1:
+            raise ValueError("--max-containers must be >= 1")
+        eps = [dataclasses.replace(ep, max_containers=max_containers) for ep in eps]
+    return eps
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="python -m training.evaluate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dataset", default="cut", help="cut, rs, thpack1..thpack9 or br1..br7 (default cut)")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes (thpack: problems), default 20")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--support", default="corners", choices=["corners", "full", "none"])
+    parser.add_argument(
+        "--policies", default="first_fit,floor_building,column_building,walle",
+        help="comma list: " + ", ".join([*HEURISTICS, *VARIANTS, "packman"]),
+    )
+    parser.add_argument("--model", default=None, help="PackMan model id (default: the registry's default)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/eval-<dataset>-<UTC time>)")
+    parser.add_argument("--max-containers", type=int, default=None, help="override the dataset's container limit")
+    parser.add_argument("--save-placements", action="store_true", help="also write every placement into the JSON")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        factories = policy_factories([s.strip() for s in args.policies.split(",") if s.strip()], args.model)
+        eps = load_episodes(args.dataset, args.episodes, args.seed, args.max_containers)
+    except (ValueError, OSError) as exc:  # InvalidInput is a ValueError
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    out: Path = args.out or Path("runs") / f"eval-{args.dataset}-{stamp}"
+    out.mkdir(parents=True, exist_ok=True)
+
+    progress = not args.no_progress
+    results = evaluate(factories, eps, args.support, keep_placements=args.save_placements, progress=progress)
+
+    title = f"{args.dataset}: {len(eps)} episodes, seed {args.seed}, support {args.support}"
+    print(f"## {title}\n")
+    print(format_table(results.summaries()))
+    document = {
+        "config": {
+            "dataset": args.dataset, "episodes": len(eps), "seed": args.seed, "support": args.support,
+            "policies": list(factories), "model": args.model, "max_containers": args.max_containers,
+            "created": stamp,
+        },
+        **results.to_json(),
+    }
+    (out / "results.json").write_text(json.dumps(document, indent=1))
+    write_chart(results, out / "chart.png", title)
+    print(f"\nwrote {out / 'results.json'} and {out / 'chart.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
