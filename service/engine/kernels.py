@@ -220,8 +220,9 @@ def rank_points(
 
 
 @njit(cache=True, nogil=True)
-def _slide_max_x(src: np.ndarray, w: int, dst: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
-    """dst[i, j] = max(src[i:i+w, j]) (van Herk / Gil-Werman, O(n) per line)."""
+def _slide_max(src: np.ndarray, w: int, dst: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
+    """dst[i, j] = max(src[i:i+w, j]) (van Herk / Gil-Werman, O(n) per line); pass transposed
+    views for the window along the second axis. g, h: scratch of length >= src.shape[0]."""
     n = src.shape[0]
     for j in range(src.shape[1]):
         for i in range(n):
@@ -232,21 +233,6 @@ def _slide_max_x(src: np.ndarray, w: int, dst: np.ndarray, g: np.ndarray, h: np.
             h[i] = v if (i == n - 1 or (i + 1) % w == 0) else max(h[i + 1], v)
         for i in range(n - w + 1):
             dst[i, j] = max(h[i], g[i + w - 1])
-
-
-@njit(cache=True, nogil=True)
-def _slide_max_y(src: np.ndarray, w: int, dst: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
-    """dst[i, j] = max(src[i, j:j+w])."""
-    n = src.shape[1]
-    for i in range(src.shape[0]):
-        for j in range(n):
-            v = src[i, j]
-            g[j] = v if j % w == 0 else max(g[j - 1], v)
-        for j in range(n - 1, -1, -1):
-            v = src[i, j]
-            h[j] = v if (j == n - 1 or (j + 1) % w == 0) else max(h[j + 1], v)
-        for j in range(n - w + 1):
-            dst[i, j] = max(h[j], g[j + w - 1])
 
 
 @njit(cache=True, nogil=True)
@@ -286,14 +272,14 @@ def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: i
     h = np.empty(line, dtype=np.int32)
     tmp = np.empty((nx, width), dtype=np.int32)
     wmax = np.empty((nx, ny), dtype=np.int32)
-    _slide_max_x(hm, dx, tmp, g, h)
-    _slide_max_y(tmp, dy, wmax, g, h)
+    _slide_max(hm, dx, tmp, g, h)
+    _slide_max(tmp.T, dy, wmax.T, g, h)
     if support == FULL:
         # window min via max of the negated map
         neg = -hm
-        _slide_max_x(neg, dx, tmp, g, h)
+        _slide_max(neg, dx, tmp, g, h)
         wneg = np.empty((nx, ny), dtype=np.int32)
-        _slide_max_y(tmp, dy, wneg, g, h)
+        _slide_max(tmp.T, dy, wneg.T, g, h)
         for x in range(nx):
             for y in range(ny):
                 z = wmax[x, y]
