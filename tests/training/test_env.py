@@ -1,0 +1,105 @@
+"""The PackMan environment (training/env.py): Gymnasium's checker, the episode protocol, the seed split."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from service.engine import Box, ContainerSpec, ShipmentState
+from service.policies import WallE
+from service.policies import packman as pm
+from tests.checker import replay
+from tests.engine.helpers import as_row, given
+from training.datasets import Episode, cut_episodes
+from training.env import EVAL_SEED, TRAIN_SEED_MIN, PackingEnv, SeedOverlap, training_episode
+
+SMALL = ContainerSpec(20, 15, 15)
+
+
+def small_episode(seed: int = 1) -> Episode:
+    return next(cut_episodes(1, seed=seed, n_containers=2, container=SMALL, max_containers=4, min_side=3, max_side=8))
+
+
+@pytest.mark.filterwarnings("ignore:.*infinity")  # the rows hold unbounded ratios (e.g. the stability score)
+def test_gymnasium_checker() -> None:
+    env = PackingEnv(k=4)
+    check_env(env, skip_render_check=True)
+
+
+def test_episode_runs_to_the_end_and_is_legal() -> None:
+    env = PackingEnv(k=10, reduction="aggregate")
+    ep = small_episode()
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    assert obs["candidates"].shape == (10, pm.N_FEATURES) and obs["mask"].sum() >= 1
+    assert info == {
+        "fill": 0.0,
+        "containers_used": 0,
+        "unplaced": 0,
+        "placed": 0,
+        "box": 0,
+        "candidates": info["candidates"],
+    }
+    rng = np.random.default_rng(0)
+    done, steps, total = False, 0, 0.0
+    while not done:
+        n = int(obs["mask"].sum())
+        assert np.all(obs["candidates"][n:] == 0)
+        np.testing.assert_array_equal(obs["candidates"][:n], env.features)
+        obs, reward, done, truncated, info = env.step(int(rng.integers(0, n)))
+        assert not truncated and not info["fallback"]
+        steps += 1
+        total += reward
+    assert steps == info["placed"] == len(ep.boxes) - info["unplaced"]
+    assert info["fill"] == pytest.approx(env.state.fill)  # type: ignore[union-attr]
+    assert info["terminal_reward"] == pytest.approx(info["fill"] - env.tau)
+    assert np.isfinite(total)
+    state = env.state
+    assert state is not None
+    replay((20, 15, 15), [as_row(p) for p in state.placements], "corners", 4, [given(b) for b in ep.boxes])
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+
+
+def test_masked_action_falls_back_to_walle() -> None:
+    env = PackingEnv(k=10)
+    ep = Episode("one", SMALL, 1, (Box(20, 15, 15), Box(1, 1, 1)))
+    obs, _ = env.reset(options={"episode": ep})
+    assert obs["mask"].sum() == 1  # the full-size box fits one way only
+    _, _, done, _, info = env.step(7)
+    assert info["fallback"] and done
+    assert info["unplaced"] == 1  # the small box fits nowhere once the single container is full
+    assert env.state is not None and env.state.placements[0] == WallE().choose(ShipmentState(SMALL, 1), Box(20, 15, 15))
+
+
+def test_degenerate_episode_terminates_at_first_step() -> None:
+    env = PackingEnv(k=3)
+    obs, info = env.reset(options={"episode": Episode("big", SMALL, 1, (Box(30, 30, 30),))})
+    assert obs["mask"].sum() == 0 and info["unplaced"] == 1
+    _, reward, done, _, info = env.step(0)
+    assert done and reward == 0.0 and info["terminal_reward"] == -env.tau
+
+
+def test_training_seeds_never_reach_evaluation_seeds() -> None:
+    assert TRAIN_SEED_MIN > EVAL_SEED + 50
+    with pytest.raises(SeedOverlap):
+        training_episode("cut", -1)
+    with pytest.raises(SeedOverlap):
+        training_episode("cut", 0, base_seed=EVAL_SEED)
+    with pytest.raises(SeedOverlap):
+        PackingEnv(base_seed=0)
+    evaluation = {tuple(b for b in e.boxes) for e in cut_episodes(3, seed=EVAL_SEED)}
+    train = {training_episode("cut", i).boxes for i in range(3)}
+    assert not evaluation & train
+    assert training_episode("cut", 5).name == f"cut-{TRAIN_SEED_MIN + 5}-0"
+
+
+def test_reset_is_deterministic_by_seed_and_index() -> None:
+    env = PackingEnv(k=5)
+    a, _ = env.reset(seed=3)
+    first = env.episode
+    b, _ = env.reset(seed=3)
+    assert env.episode == first
+    np.testing.assert_array_equal(a["candidates"], b["candidates"])
+    env.reset(options={"index": 2})
+    assert env.episode == training_episode("cut", 2)

@@ -1,0 +1,93 @@
+"""ONNX export of the Q-network: checker, dynamic K, torch/ORT parity on random and real states,
+manifest and registry, and the registry's refusal of a model whose bytes no longer match."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from service.policies import packman as pm
+from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, ModelUnavailable, sha256_of
+from training.export import OPSET, PARITY_TOL, export, export_onnx, ort_session, parity, real_rows
+from training.qnet import QNet
+
+
+@pytest.fixture(scope="module")
+def net() -> QNet:
+    torch.manual_seed(1)
+    return QNet().eval()
+
+
+def test_onnx_is_valid_with_dynamic_k_and_named_io(tmp_path: Path, net: QNet) -> None:
+    path = tmp_path / "q.onnx"
+    export_onnx(net, path)
+    model = onnx.load(str(path))
+    onnx.checker.check_model(model, full_check=True)
+    assert model.opset_import[0].version >= OPSET >= 17
+    session = ort_session(path)
+    pm.check_session_inputs(session)
+    assert [o.name for o in session.get_outputs()] == [pm.OUTPUT_NAME]
+    for k in (1, 3, 10, 17):
+        rows = np.random.default_rng(k).random((k, pm.N_FEATURES), dtype=np.float32)
+        assert session.run([pm.OUTPUT_NAME], {pm.INPUT_NAME: rows})[0].shape == (k,)
+
+
+@pytest.mark.parametrize("reduction", pm.REDUCTIONS)
+def test_torch_and_onnxruntime_agree_on_random_and_real_states(tmp_path: Path, net: QNet, reduction: str) -> None:
+    path = tmp_path / "q.onnx"
+    export_onnx(net, path)
+    rng = np.random.default_rng(0)
+    random_rows = rng.uniform(-1, 1, size=(200, pm.N_FEATURES)).astype(np.float32)
+    real = real_rows(reduction, 10)
+    assert real.shape[0] > 100 and np.ptp(real[:, : pm.VIEW_SIZE]) > 0
+    assert parity(net, path, random_rows) <= PARITY_TOL
+    assert parity(net, path, real) <= PARITY_TOL
+
+
+def test_export_writes_manifest_and_registry(tmp_path: Path, net: QNet) -> None:
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    args = {"hidden": [256, 64], "reduction": "aggregate", "k": 10, "dataset": "cut", "base_seed": 1000, "episodes": 3}
+    torch.save(
+        {"net": net.state_dict(), "args": args, "n_features": pm.N_FEATURES, "episode": 2},
+        run / "checkpoints" / "best.pt",
+    )
+    models = tmp_path / "models"
+    folder = export(run / "checkpoints" / "best.pt", "packman-test", "v9", models, make_default=True)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["sha256"] == sha256_of(folder / "model.onnx")
+    assert manifest["reduction"] == "aggregate" and manifest["k"] == 10 and manifest["opset"] >= 17
+    assert manifest["training"]["args"] == args and manifest["code_revision"]
+    assert json.loads((models / "registry.json").read_text()) == {
+        "default": "packman-test-v9",
+        "models": ["packman-test-v9"],
+    }
+    registry = ModelRegistry.load(models)
+    assert registry.ready and registry.resolve(None) == "packman-test-v9"
+    assert pm.PackMan(registry, "packman-test-v9").reduction == "aggregate"
+
+
+def test_corrupted_committed_model_is_refused(tmp_path: Path) -> None:
+    registry_file = json.loads((DEFAULT_MODELS_DIR / "registry.json").read_text())
+    model_id = registry_file["default"]
+    models = tmp_path / "models"
+    shutil.copytree(DEFAULT_MODELS_DIR / model_id, models / model_id)
+    (models / "registry.json").write_text(json.dumps({"default": model_id, "models": [model_id]}))
+    assert ModelRegistry.load(models).ready  # the copy itself is fine
+    path = models / model_id / "model.onnx"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    registry = ModelRegistry.load(models)
+    assert not registry.ready
+    (status,) = registry.statuses()
+    assert not status.ok and "sha256 mismatch" in (status.error or "")
+    assert status.public()["error"] == status.error
+    with pytest.raises(ModelUnavailable, match="refused"):
+        registry.resolve(model_id)

@@ -1,0 +1,100 @@
+"""A few-step PackMan training run (seconds, on the short rs episodes): it writes its log, curve and
+checkpoints, learns from the replay and the demonstrations, and refuses seeds that would overlap
+evaluation."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from training.env import TRAIN_SEED_MIN
+from training.qnet import QNet
+from training.train_packman import Args, Replay, parse_args, teacher_action, train, validate
+
+
+def tiny_args(out: Path, **changes: object) -> Args:
+    base = dict(
+        dataset="rs",
+        episodes=2,
+        warmup_steps=5,
+        batch=8,
+        buffer_steps=2_000,
+        train_every=2,
+        target_sync=10,
+        eval_every=1,
+        val_episodes=1,
+        demo_episodes=1,
+        pretrain_updates=5,
+        demo_batch=4,
+        hidden=(16,),
+        out=str(out),
+        progress=False,
+    )
+    base.update(changes)
+    return Args(**base)  # type: ignore[arg-type]
+
+
+def test_smoke_run_writes_everything_and_learns(tmp_path: Path) -> None:
+    out = train(tiny_args(tmp_path / "run"))
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    assert [int(r["episode"]) for r in rows] == [0, 1]
+    assert all(0 < float(r["fill"]) <= 1 and 0 < float(r["walle_fill"]) <= 1 for r in rows)
+    assert float(rows[1]["tau"]) == pytest.approx(float(rows[0]["fill"]))  # tau: mean of past episodes
+    assert float(rows[0]["tau"]) == pytest.approx(0.7)  # tau_init before the first one
+    assert rows[1]["loss"] != "" and np.isfinite(float(rows[1]["loss"]))
+    assert (out / "learning_curve.png").stat().st_size > 1000
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["updates"] > 5 and summary["demo_steps"] > 0
+    ckpt = torch.load(out / "checkpoints" / "best.pt", weights_only=False)
+    net = QNet(ckpt["n_features"], tuple(ckpt["args"]["hidden"]))
+    net.load_state_dict(ckpt["net"])
+    torch.manual_seed(0)  # the run's seed: this is the network it started from
+    initial = QNet(ckpt["n_features"], (16,))
+    assert any(
+        not torch.equal(a, b) for a, b in zip(net.state_dict().values(), initial.state_dict().values(), strict=True)
+    )
+    assert len(list(csv.DictReader((out / "validation.csv").open()))) == 2
+
+
+def test_same_seed_same_run(tmp_path: Path) -> None:
+    a = train(tiny_args(tmp_path / "a", episodes=1, teacher="none"))
+    b = train(tiny_args(tmp_path / "b", episodes=1, teacher="none"))
+    ra = next(csv.DictReader((a / "log.csv").open()))
+    rb = next(csv.DictReader((b / "log.csv").open()))
+    assert (ra["fill"], ra["return"], ra["steps"]) == (rb["fill"], rb["return"], rb["steps"])
+
+
+def test_args_refuse_evaluation_seeds_and_unknown_options() -> None:
+    with pytest.raises(ValueError, match="base_seed"):
+        validate(Args(base_seed=TRAIN_SEED_MIN - 1))
+    with pytest.raises(ValueError, match="reduction"):
+        validate(Args(reduction="mean"))
+    with pytest.raises(ValueError, match="teacher"):
+        validate(Args(teacher="oracle"))
+    args = parse_args(["--reduction", "aggregate", "--episodes", "7", "--hidden", "32", "16", "--no-progress"])
+    assert (args.reduction, args.episodes, args.hidden, args.progress) == ("aggregate", 7, (32, 16), False)
+
+
+def test_replay_next_state_is_the_following_step() -> None:
+    r = Replay(5, 2, 3)
+    feats = [np.full((2, 3), t, dtype=np.float16) for t in range(4)]
+    r.push_episode(feats, [0, 1, 0, 1], np.arange(4, dtype=np.float64))
+    r.push_episode(feats[:3], [1, 1, 1], np.arange(3, dtype=np.float64))
+    # capacity 5: slots hold steps 2, 3 of the first episode and all 3 of the second, ring-wrapped
+    assert r.size == 5 and r.ptr == 2
+    assert r.done.tolist() == [False, True, False, True, False]
+    assert r.feats[0, 0, 0] == 1 and r.feats[2, 0, 0] == 2 and r.feats[3, 0, 0] == 3
+
+
+def test_tallest_teacher() -> None:
+    class C:
+        def __init__(self, dz: int):
+            self.dz = dz
+
+    assert teacher_action([C(5), C(9), C(9), C(2)]) == 1
+    assert teacher_action([C(5)]) == 0

@@ -1,0 +1,275 @@
+"""Export a trained PackMan Q-network to ONNX, write its manifest, register it, evaluate it.
+
+    python -m training.export --checkpoint runs/pm-max/checkpoints/best.pt --name packman-max --version v1 \\
+        --default --eval-episodes 50 --br-problems 100
+
+Writes models/<name>-<version>/model.onnx and manifest.json, and adds the id to
+models/registry.json (`--default` makes it the default). Layout: service/policies/models.py.
+
+- ONNX: opset 17 (>= 17 asked), one input INPUT_NAME float32 [K, F] with K dynamic, one output
+  OUTPUT_NAME float32 [K]; checked with onnx.checker (full_check). The legacy TorchScript
+  exporter is used (dynamo=False): the torch.export-based one needs onnxscript, which this
+  project does not install, and an MLP has nothing the legacy exporter gets wrong.
+- Parity: `parity(net, path, rows)` is the largest |torch - ORT| over the rows; export refuses
+  (raises) when it exceeds 1e-5 on random rows and on real states (the validation episode's
+  first decisions).
+- Manifest: name, version, created (UTC ISO), file, sha256, reduction, k, n_features, grid,
+  extras, input/output names, opset, the training args (with seeds), the dataset, the code
+  revision (`git rev-parse HEAD`, with "+dirty" when the work tree has changes), the training
+  summary and validation, and, with --eval-episodes, the evaluation against WallE run through
+  training.evaluate on the evaluation seeds (cut seed 0, episodes 0..n-1, never trained on) and,
+  with --br-problems, on BR1 (thpack1, 587 x 233 x 220, one container) without retraining.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import subprocess
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+
+from service.policies import packman as pm
+from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, sha256_of
+
+from .datasets import episodes
+from .env import EVAL_SEED
+from .qnet import QNet
+
+OPSET = 17
+PARITY_TOL = 1e-5
+
+
+def load_checkpoint(path: Path) -> tuple[QNet, dict[str, Any]]:
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    args = ckpt["args"]
+    net = QNet(int(ckpt["n_features"]), tuple(args["hidden"]))
+    net.load_state_dict(ckpt["net"])
+    net.eval()
+    return net, ckpt
+
+
+def export_onnx(net: QNet, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    net = net.eval()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(
+            net,
+            (torch.zeros(pm.DEFAULT_K, net.n_features),),
+            str(path),
+            input_names=[pm.INPUT_NAME],
+            output_names=[pm.OUTPUT_NAME],
+            dynamic_axes={pm.INPUT_NAME: {0: "K"}, pm.OUTPUT_NAME: {0: "K"}},
+            opset_version=OPSET,
+            dynamo=False,
+        )
+    onnx.checker.check_model(onnx.load(str(path)), full_check=True)
+
+
+def ort_session(path: Path, threads: int = 1) -> ort.InferenceSession:
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+
+
+def parity(net: QNet, path: Path, rows: np.ndarray) -> float:
+    """max |Q_torch - Q_ort| over the float32 (n, F) rows."""
+    with torch.no_grad():
+        expected = net(torch.from_numpy(rows)).numpy()
+    got = ort_session(path).run([pm.OUTPUT_NAME], {pm.INPUT_NAME: rows})[0]
+    return float(np.max(np.abs(expected - got)))
+
+
+def real_rows(reduction: str, k: int, decisions: int = 60) -> np.ndarray:
+    """Feature rows of real states: WallE-played decisions of a validation-seed cut episode."""
+    from service.engine import ShipmentState
+    from service.policies import WallE
+
+    from .env import training_episode
+    from .train_packman import VAL_SEED
+
+    ep = training_episode("cut", VAL_SEED - 1000)
+    state = ShipmentState(ep.container, ep.max_containers)
+    walle = WallE()
+    out = []
+    for box in ep.boxes[:decisions]:
+        cands = walle.rank(state, box, k)
+        if not cands:
+            continue
+        out.append(pm.candidate_features(state, box, cands, pm.check_reduction(reduction), k))
+        state.place(cands[0])
+    return np.concatenate(out)
+
+
+def dataset_seeds(args: dict[str, Any]) -> dict[str, Any]:
+    """The dataset seed ranges (inclusive) the run touched, and the evaluation's."""
+    from .train_packman import DEMO_SEED, VAL_SEED
+
+    first = int(args["base_seed"])
+    return {
+        "training": [first, first + int(args["episodes"]) - 1],
+        "demonstrations": [DEMO_SEED, DEMO_SEED + int(args.get("demo_episodes", 0)) - 1]
+        if args.get("teacher", "none") != "none"
+        else None,
+        "validation": [VAL_SEED, VAL_SEED + int(args.get("val_episodes", 0)) - 1],
+        "evaluation": f"cut seed {EVAL_SEED} episodes 0..n-1; thpack1 box order seed {EVAL_SEED}",
+    }
+
+
+def code_revision() -> str:
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty.strip() else "")
+
+
+def register(models_dir: Path, model_id: str, make_default: bool) -> None:
+    path = models_dir / "registry.json"
+    registry: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {"default": None, "models": []}
+    if model_id not in registry["models"]:
+        registry["models"].append(model_id)
+    if make_default or not registry.get("default"):
+        registry["default"] = model_id
+    path.write_text(json.dumps(registry, indent=1) + "\n")
+
+
+def evaluation(models_dir: Path, model_id: str, eval_episodes: int, br_problems: int) -> dict[str, Any]:
+    """WallE vs this model through training.evaluate on the evaluation seeds (and BR1 when asked)."""
+    from service.policies import WallE
+    from service.policies.packman import PackMan
+
+    from .evaluate import evaluate
+
+    registry = ModelRegistry.load(models_dir)
+    model_id = registry.resolve(model_id)
+    factories = {"walle": lambda: WallE(), "packman": lambda: PackMan(registry, model_id)}
+    out: dict[str, Any] = {}
+    if eval_episodes:
+        res = evaluate(factories, episodes("cut", eval_episodes, EVAL_SEED))  # type: ignore[arg-type]
+        out["cut"] = {
+            "seed": EVAL_SEED,
+            "episodes": eval_episodes,
+            "summary": {s["policy"]: s for s in res.summaries()},
+        }
+    if br_problems:
+        res = evaluate(factories, episodes("thpack1", br_problems, EVAL_SEED))  # type: ignore[arg-type]
+        out["br1"] = {
+            "seed": EVAL_SEED,
+            "problems": br_problems,
+            "container": [587, 233, 220],
+            "summary": {s["policy"]: s for s in res.summaries()},
+        }
+    return out
+
+
+def export(
+    checkpoint: Path,
+    name: str,
+    version: str,
+    models_dir: Path = DEFAULT_MODELS_DIR,
+    make_default: bool = False,
+    eval_episodes: int = 0,
+    br_problems: int = 0,
+    run_dir: Path | None = None,
+) -> Path:
+    net, ckpt = load_checkpoint(checkpoint)
+    args = ckpt["args"]
+    model_id = f"{name}-{version}"
+    folder = models_dir / model_id
+    model_path = folder / "model.onnx"
+    export_onnx(net, model_path)
+    rng = np.random.default_rng(0)
+    random_rows = rng.uniform(-1, 1, size=(64, net.n_features)).astype(np.float32)
+    errors = {
+        "random": parity(net, model_path, random_rows),
+        "real": parity(net, model_path, real_rows(args["reduction"], args["k"])),
+    }
+    if max(errors.values()) > PARITY_TOL:
+        raise RuntimeError(f"torch vs ONNX Runtime differ by {errors} (> {PARITY_TOL})")
+    run_dir = run_dir or checkpoint.parent.parent
+    summary_path = run_dir / "summary.json"
+    manifest: dict[str, Any] = {
+        "name": name,
+        "version": version,
+        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "file": "model.onnx",
+        "sha256": sha256_of(model_path),
+        "reduction": args["reduction"],
+        "k": args["k"],
+        "n_features": net.n_features,
+        "grid": list(pm.GRID),
+        "extras": list(pm.EXTRAS),
+        "inputs": {pm.INPUT_NAME: ["K", net.n_features]},
+        "outputs": {pm.OUTPUT_NAME: ["K"]},
+        "opset": OPSET,
+        "hidden": list(net.hidden),
+        "parity_max_abs": errors,
+        "training": {
+            "args": args,
+            "dataset": args["dataset"],
+            "seeds": dataset_seeds(args),
+            "checkpoint_episode": ckpt.get("episode"),
+            "validation": ckpt.get("validation"),
+            "summary": json.loads(summary_path.read_text()) if summary_path.exists() else None,
+        },
+        "code_revision": code_revision(),
+    }
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    register(models_dir, model_id, make_default)
+    if eval_episodes or br_problems:
+        manifest["evaluation"] = evaluation(models_dir, model_id, eval_episodes, br_problems)
+        (folder / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    return folder
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.export", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--name", default="packman")
+    parser.add_argument("--version", required=True)
+    parser.add_argument("--models-dir", type=Path, default=DEFAULT_MODELS_DIR)
+    parser.add_argument("--default", action="store_true", help="make it the registry's default model")
+    parser.add_argument(
+        "--eval-episodes", type=int, default=0, help="cut evaluation episodes (seed 0) for the manifest"
+    )
+    parser.add_argument("--br-problems", type=int, default=0, help="BR1 (thpack1) problems for the manifest")
+    ns = parser.parse_args(argv)
+    folder = export(ns.checkpoint, ns.name, ns.version, ns.models_dir, ns.default, ns.eval_episodes, ns.br_problems)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    print(json.dumps({k: manifest[k] for k in ("name", "version", "sha256", "parity_max_abs")}, indent=1))
+    for key, ev in manifest.get("evaluation", {}).items():
+        for policy, s in ev["summary"].items():
+            print(
+                key,
+                policy,
+                "containers",
+                s["containers_used_mean"],
+                "ratio",
+                s["competitive_ratio_mean"],
+                "fill",
+                s["fill_mean"],
+                "p50 ms",
+                s["decision_ms_p50"],
+            )
+    print(f"wrote {folder}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

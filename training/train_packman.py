@@ -1,0 +1,584 @@
+"""Train PackMan's Q-network (the seed's Algorithm 0) on the cut set.
+
+    python -m training.train_packman --reduction max --out runs/packman-max   # defaults: 200 episodes
+
+Writes into --out: log.csv (one row per episode), validation.csv, learning_curve.png,
+checkpoints/last.pt and checkpoints/best.pt (the best validation score), args.json.
+
+Algorithm 0, with the choices the seed leaves open:
+
+- Per step: WallE's top-K candidates, their feature rows (service.policies.packman), eps-greedy over
+  the valid candidates (a uniformly random one with probability eps, else argmax Q).
+- Rewards: eq. 2 per step, eq. 3 at the end propagated back with rho (training.rewards); because
+  the terminal reward is known only at the end, an episode's transitions enter the replay buffer
+  when it ends. tau is the running mean fill of the past training episodes.
+- Replay buffer: a ring of `buffer_steps` steps, each storing all K candidate rows (float16, the
+  views are heights / H so 3 significant digits are plenty), the action, the reward and whether it
+  ended the episode; a step's next state is the following slot, so no state is stored twice.
+- Update every `train_every` env steps once `warmup_steps` are stored: a minibatch of `batch`
+  transitions, y = r + gamma * max_a' Q_target(s', a') over the valid next candidates (y = r at
+  the terminal step), loss = mean (y - Q(s, a))^2, Adam; the target network is copied every
+  `target_sync` updates.
+- Warm start (the seed's behavioural cloning, as "Deep Q-learning from Demonstrations"): with a
+  teacher, `demo_episodes` teacher-played episodes (dataset seeds DEMO_SEED + i, disjoint from the
+  training and validation seeds; their terminal reward uses tau_init) fill a demonstration buffer;
+  `pretrain_updates` updates use it alone, with the TD loss plus the large-margin loss
+  max_a [Q(s,a) + margin * (a != a_teacher)] - Q(s, a_teacher); afterwards every update adds
+  `demo_weight` times that loss on a demonstration minibatch to the agent's TD loss, so the
+  agent starts from the teacher's ranking and TD learning may move away where returns say so.
+  The "tallest" teacher takes WallE's candidate with the largest dz: on 10 cut episodes of seed
+  3000 it used 13.2 containers (fill 75.8 %) against WallE's 13.9 (72.0 %), while a look-ahead
+  teacher (each candidate followed by WallE on the next 8 true boxes) matched WallE at 14.0 and
+  cost 25 s per episode (4 episodes). On the 50 evaluation episodes (seed 0) the teacher alone
+  uses 13.32 containers (75.2 %) against WallE's 13.96 (71.7 %).
+- eps decays linearly from eps_start to eps_end over the first `eps_decay` fraction of episodes.
+- Validation (model selection, never the evaluation set): every `eval_every` episodes the greedy
+  policy runs `val_episodes` episodes of dataset seeds VAL_SEED + i. Seed ranges: training
+  base_seed + index < DEMO_SEED <= demonstrations < VAL_SEED <= validation, all >= TRAIN_SEED_MIN
+  (evaluation: seed 0), enforced by `validate`;
+  best.pt is the checkpoint with the lowest mean containers used, ties broken by higher fill.
+- The learning curve plots each episode's fill (and a rolling mean), tau, and WallE's fill on the
+  same episode (WallE is run on every training episode for that, cheaply: ~0.2 s).
+- Seeding: one block (python, numpy, torch, the env) from `seed`; the dataset seeds are separate
+  (`base_seed`). Device "auto" (default): CUDA when present, else the CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import random
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from service.engine import ShipmentState, warm_up
+from service.policies import WallE
+from service.policies import packman as pm
+
+from .datasets import Episode
+from .env import TRAIN_SEED_MIN, PackingEnv, training_episode
+from .qnet import QNet
+from .rewards import RewardWeights, RunningMean, propagate_terminal
+
+VAL_SEED = 900_000
+"""First dataset seed of the validation episodes."""
+DEMO_SEED = 800_000
+"""First dataset seed of the teacher's demonstration episodes (training seeds must stay below it)."""
+TEACHERS = ("none", "tallest")
+
+
+@dataclass
+class Args:
+    episodes: int = 200
+    """Training episodes (each one cut episode of ~470 boxes)."""
+    reduction: str = "max"
+    """State reduction: "max" (max-pooling) or "aggregate" ((mean-min)/(max-min))."""
+    k: int = pm.DEFAULT_K
+    """Candidates per decision (WallE's top-K)."""
+    dataset: str = "cut"
+    """Training dataset (training.env.TRAIN_DATASETS)."""
+    base_seed: int = TRAIN_SEED_MIN
+    """Training episode i uses dataset seed base_seed + i (>= 1000: never an evaluation seed)."""
+    seed: int = 0
+    """Seed of python, numpy, torch and the env (network init, exploration, minibatches)."""
+    hidden: tuple[int, ...] = (256, 64)
+    """Hidden layer widths of the Q-network MLP."""
+    gamma: float = 0.99
+    """TD discount."""
+    lr: float = 3e-4
+    """Adam learning rate."""
+    batch: int = 64
+    """Minibatch size (transitions)."""
+    buffer_steps: int = 20_000
+    """Replay buffer capacity in steps (~42 cut episodes; ~32 KB each at K=10)."""
+    warmup_steps: int = 2_000
+    """Stored steps before the first update."""
+    train_every: int = 4
+    """Env steps between updates."""
+    target_sync: int = 250
+    """Updates between target-network copies."""
+    eps_start: float = 0.2
+    """Initial exploration probability."""
+    eps_end: float = 0.02
+    """Final exploration probability."""
+    eps_decay: float = 0.6
+    """Fraction of the episodes over which eps decays linearly."""
+    tau_init: float = 0.7
+    """tau before the first episode ends (about WallE's fill on cut)."""
+    beta1: float = 1.0
+    """Step reward weight of v_box / (T*L*B*H)."""
+    beta2: float = 0.002
+    """Step reward weight of (h_max - h_min) / H."""
+    beta3: float = 0.01
+    """Step reward weight of f_new_edges."""
+    beta4: float = 0.01
+    """Step reward weight of the normalised stability score."""
+    rho: float = 0.99
+    """Back-propagation discount of the terminal reward."""
+    teacher: str = "tallest"
+    """Demonstrations for the warm start: "tallest" (WallE's candidate with the largest dz, ties by rank) or "none"."""
+    demo_episodes: int = 30
+    """Teacher episodes stored as demonstrations (dataset seeds DEMO_SEED + i)."""
+    pretrain_updates: int = 2_000
+    """Updates on the demonstrations alone before the first agent episode."""
+    demo_batch: int = 32
+    """Demonstration transitions per update (pretraining and, while training, beside each agent minibatch)."""
+    margin: float = 0.02
+    """Large-margin loss: Q of a non-teacher candidate must stay `margin` below the teacher's."""
+    demo_weight: float = 1.0
+    """Weight of the demonstration loss (TD + margin) beside the agent's TD loss after pretraining."""
+    eval_every: int = 25
+    """Episodes between validation runs (and checkpoints)."""
+    val_episodes: int = 10
+    """Validation episodes per run."""
+    device: str = "auto"
+    """"auto" (CUDA when present, else CPU), "cpu" or "cuda"."""
+    threads: int = 1
+    """torch intra-op threads (the machine is shared)."""
+    out: str = ""
+    """Output folder (default runs/packman-<reduction>-<UTC time>)."""
+    progress: bool = True
+    """Show a tqdm progress bar."""
+
+    def weights(self) -> RewardWeights:
+        return RewardWeights(self.beta1, self.beta2, self.beta3, self.beta4, self.rho)
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(prog="python -m training.train_packman", description=__doc__.split("\n\n")[0])
+    for f in dataclasses.fields(Args):
+        default = f.default
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default)
+        elif isinstance(default, tuple):
+            parser.add_argument(flag, type=int, nargs="+", default=list(default))
+        else:
+            parser.add_argument(flag, type=type(default), default=default)
+    ns = parser.parse_args(argv)
+    values = vars(ns)
+    values["hidden"] = tuple(values["hidden"])
+    args = Args(**values)
+    validate(args)
+    return args
+
+
+def validate(args: Args) -> None:
+    pm.check_reduction(args.reduction)
+    if args.episodes < 1 or args.k < 1 or args.batch < 1 or args.buffer_steps < args.batch:
+        raise ValueError("episodes, k, batch must be >= 1 and buffer_steps >= batch")
+    if args.base_seed < TRAIN_SEED_MIN:
+        raise ValueError(f"base_seed must be >= {TRAIN_SEED_MIN}: lower seeds are evaluation seeds")
+    if args.base_seed + args.episodes > DEMO_SEED:
+        raise ValueError(f"training seeds base_seed + index must stay below the demonstration seeds ({DEMO_SEED})")
+    if args.teacher not in TEACHERS:
+        raise ValueError(f"teacher must be one of {TEACHERS}, got {args.teacher!r}")
+    if args.demo_episodes > VAL_SEED - DEMO_SEED:
+        raise ValueError("too many demonstration episodes: they would reach the validation seeds")
+
+
+# -- replay buffer ------------------------------------------------------------------------------------
+
+
+class Replay:
+    """Ring of steps; slot i's next state is slot i + 1 unless slot i ended its episode."""
+
+    def __init__(self, capacity: int, k: int, n_features: int):
+        self.capacity = capacity
+        self.feats = np.zeros((capacity, k, n_features), dtype=np.float16)
+        self.n_valid = np.zeros(capacity, dtype=np.int16)
+        self.action = np.zeros(capacity, dtype=np.int64)
+        self.reward = np.zeros(capacity, dtype=np.float32)
+        self.done = np.zeros(capacity, dtype=bool)
+        self.ptr = 0
+        self.size = 0
+
+    def push_episode(self, feats: list[np.ndarray], actions: list[int], rewards: np.ndarray) -> None:
+        """One whole episode (whose last step is terminal), in order."""
+        n = len(actions)
+        for t in range(n):
+            i = self.ptr
+            rows = feats[t]
+            self.feats[i] = 0
+            self.feats[i, : rows.shape[0]] = rows
+            self.n_valid[i] = rows.shape[0]
+            self.action[i] = actions[t]
+            self.reward[i] = rewards[t]
+            self.done[i] = t == n - 1
+            self.ptr = (i + 1) % self.capacity
+            self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, rng: np.random.Generator, batch: int) -> np.ndarray:
+        # the newest slot is always terminal, so every non-terminal slot's successor is valid
+        return rng.integers(0, self.size, size=batch)
+
+
+# -- the trainer --------------------------------------------------------------------------------------
+
+
+@dataclass
+class Trainer:
+    args: Args
+    device: torch.device
+    net: QNet = field(init=False)
+    target: QNet = field(init=False)
+
+    def __post_init__(self) -> None:
+        a = self.args
+        self.net = QNet(pm.N_FEATURES, a.hidden).to(self.device)
+        self.target = QNet(pm.N_FEATURES, a.hidden).to(self.device)
+        self.target.load_state_dict(self.net.state_dict())
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=a.lr)
+        self.replay = Replay(a.buffer_steps, a.k, pm.N_FEATURES)
+        self.rng = np.random.default_rng(a.seed)
+        self.updates = 0
+        self.losses: list[float] = []
+
+    @torch.no_grad()
+    def q(self, rows: np.ndarray) -> np.ndarray:
+        out: np.ndarray = self.net(torch.from_numpy(rows).to(self.device)).cpu().numpy()
+        return out
+
+    def act(self, rows: np.ndarray, eps: float) -> int:
+        n = rows.shape[0]
+        if n == 1:
+            return 0
+        if self.rng.random() < eps:
+            return int(self.rng.integers(0, n))
+        return int(np.argmax(self.q(rows)))
+
+    def _loss(self, r: Replay, batch: int, with_margin: bool) -> torch.Tensor:
+        """Mean squared TD error on a minibatch of r; with_margin adds the large-margin loss (demonstrations)."""
+        a = self.args
+        dev = self.device
+        idx = r.sample(self.rng, batch)
+        nxt = (idx + 1) % r.capacity
+        actions = torch.from_numpy(r.action[idx]).to(dev)
+        k_index = torch.arange(a.k, device=dev)[None, :]
+        if with_margin:
+            q_all = self.net(torch.from_numpy(r.feats[idx].astype(np.float32)).to(dev))  # (B, K)
+            q = q_all.gather(1, actions[:, None]).squeeze(1)
+        else:
+            q = self.net(torch.from_numpy(r.feats[idx, r.action[idx]].astype(np.float32)).to(dev))
+        with torch.no_grad():
+            q_next = self.target(torch.from_numpy(r.feats[nxt].astype(np.float32)).to(dev))  # (B, K)
+            valid_next = k_index < torch.from_numpy(r.n_valid[nxt].astype(np.int64)).to(dev)[:, None]
+            q_next = torch.where(valid_next, q_next, torch.full_like(q_next, -1e9)).max(dim=1).values
+            not_done = torch.from_numpy(~r.done[idx]).to(dev).float()
+            y = torch.from_numpy(r.reward[idx]).to(dev) + a.gamma * not_done * q_next
+        loss = torch.mean((y - q) ** 2)
+        if with_margin:
+            valid = k_index < torch.from_numpy(r.n_valid[idx].astype(np.int64)).to(dev)[:, None]
+            bonus = torch.where(k_index == actions[:, None], 0.0, a.margin)
+            upper = torch.where(valid, q_all + bonus, torch.full_like(q_all, -1e9)).max(dim=1).values
+            loss = loss + torch.mean(upper - q)
+        return loss
+
+    def update(self, demo: Replay | None, agent: bool = True) -> float:
+        """One gradient step: TD on the agent's buffer (when `agent`), plus TD + margin on the demonstrations."""
+        a = self.args
+        loss = torch.zeros((), device=self.device)
+        if agent:
+            loss = loss + self._loss(self.replay, a.batch, with_margin=False)
+        if demo is not None and demo.size:
+            loss = loss + (a.demo_weight if agent else 1.0) * self._loss(demo, a.demo_batch, with_margin=True)
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.step()
+        self.updates += 1
+        if self.updates % a.target_sync == 0:
+            self.target.load_state_dict(self.net.state_dict())
+        return float(loss.item())
+
+    def checkpoint(self, path: Path, episode: int, extra: dict[str, Any]) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(
+            {
+                "net": self.net.state_dict(),
+                "optimizer": self.optimizer.state_dict(),
+                "episode": episode,
+                "args": dataclasses.asdict(self.args),
+                "n_features": pm.N_FEATURES,
+                **extra,
+            },
+            path,
+        )
+
+
+def greedy_episode(trainer: Trainer, env: PackingEnv, episode: Episode) -> ShipmentState:
+    obs, _ = env.reset(options={"episode": episode})
+    done = False
+    while not done:
+        n = int(obs["mask"].sum())
+        action = int(np.argmax(trainer.q(env.features))) if n > 1 else 0
+        obs, _, done, _, _ = env.step(action)
+    assert env.state is not None
+    return env.state
+
+
+def teacher_action(candidates: list[Any]) -> int:
+    """The "tallest" teacher: the candidate with the largest dz, ties to WallE's better rank."""
+    return max(range(len(candidates)), key=lambda i: (candidates[i].dz, -i))
+
+
+def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str, float]]:
+    """Teacher episodes on dataset seeds DEMO_SEED + i, stored like agent episodes (tau = tau_init)."""
+    if args.teacher == "none" or args.demo_episodes == 0:
+        return None, {}
+    episodes_ = [
+        training_episode(args.dataset, DEMO_SEED - args.base_seed + i, args.base_seed)
+        for i in range(args.demo_episodes)
+    ]
+    runs: list[tuple[list[np.ndarray], list[int], np.ndarray]] = []
+    fills, used = [], []
+    env.tau = args.tau_init
+    for ep in episodes_:
+        _, info = env.reset(options={"episode": ep})
+        feats: list[np.ndarray] = []
+        actions: list[int] = []
+        rewards: list[float] = []
+        done = False
+        while not done:
+            if env.features.shape[0] == 0:
+                _, _, done, _, info = env.step(0)
+                break
+            action = teacher_action(env.candidates)
+            feats.append(env.features.astype(np.float16))
+            actions.append(action)
+            _, reward, done, _, info = env.step(action)
+            rewards.append(reward)
+        if actions:
+            runs.append(
+                (feats, actions, propagate_terminal(np.array(rewards), float(info["terminal_reward"]), args.rho))
+            )
+        fills.append(float(info["fill"]))
+        used.append(float(info["containers_used"]))
+    demo = Replay(sum(len(r[1]) for r in runs), args.k, pm.N_FEATURES)
+    for run in runs:
+        demo.push_episode(*run)
+    return demo, {
+        "teacher_fill": float(np.mean(fills)),
+        "teacher_containers_used": float(np.mean(used)),
+        "demo_steps": float(demo.size),
+    }
+
+
+def walle_episode(episode: Episode) -> ShipmentState:
+    state = ShipmentState(episode.container, episode.max_containers)
+    walle = WallE()
+    for box in episode.boxes:
+        p = walle.choose(state, box)
+        if p is not None:
+            state.place(p)
+    return state
+
+
+def plot_curve(rows: list[dict[str, Any]], val_rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = np.array([r["episode"] for r in rows])
+    fill = np.array([r["fill"] for r in rows])
+    walle = np.array([r["walle_fill"] for r in rows])
+    tau = np.array([r["tau"] for r in rows])
+    window = max(1, min(25, len(rows) // 5))
+    kernel = np.ones(window) / window
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.plot(ep, 100 * fill, ".", color="tab:blue", alpha=0.25, markersize=3, label="PackMan episode fill")
+    if len(rows) >= window:
+        xs = ep[window - 1 :]
+        ax.plot(xs, 100 * np.convolve(fill, kernel, "valid"), color="tab:blue", label=f"PackMan (rolling {window})")
+        ax.plot(
+            xs,
+            100 * np.convolve(walle, kernel, "valid"),
+            color="tab:orange",
+            label=f"WallE same episodes (rolling {window})",
+        )
+    ax.plot(ep, 100 * tau, color="black", linestyle="--", linewidth=1, label="tau (running mean fill)")
+    if val_rows:
+        ax.plot(
+            [v["episode"] for v in val_rows],
+            [100 * v["fill"] for v in val_rows],
+            "o-",
+            color="tab:green",
+            label="greedy validation fill",
+        )
+        ax.plot(
+            [v["episode"] for v in val_rows],
+            [100 * v["walle_fill"] for v in val_rows],
+            "s:",
+            color="tab:red",
+            label="WallE validation fill",
+        )
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("fill %")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def train(args: Args) -> Path:
+    """Run training; returns the output folder."""
+    validate(args)
+    # -- the one seeding block --
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    if args.device == "auto":
+        device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    else:
+        device = torch.device(args.device)
+
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    out = Path(args.out or f"runs/packman-{args.reduction}-{stamp}")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=1))
+    warm_up()
+    pm.warm_up()
+
+    trainer = Trainer(args, device)
+    env = PackingEnv(args.dataset, args.base_seed, args.k, pm.check_reduction(args.reduction), args.weights())
+    env.reset(seed=args.seed)
+    started = time.perf_counter()
+    demo, demo_info = demonstrations(args, env)
+    for _ in range(args.pretrain_updates if demo is not None else 0):
+        trainer.update(demo, agent=False)
+    tau = RunningMean(args.tau_init)
+    val_eps = [
+        training_episode(args.dataset, VAL_SEED - args.base_seed + i, args.base_seed) for i in range(args.val_episodes)
+    ]
+    val_walle = [walle_episode(e) for e in val_eps]
+    val_walle_fill = float(np.mean([s.fill for s in val_walle]))
+    val_walle_used = float(np.mean([s.containers_used for s in val_walle]))
+    best: tuple[float, float] | None = None
+    rows: list[dict[str, Any]] = []
+    val_rows: list[dict[str, Any]] = []
+    steps_total = 0
+    log_file = (out / "log.csv").open("w", newline="")
+    log: csv.DictWriter[str] | None = None
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.episodes, unit="episode")
+    try:
+        for index in range(args.episodes):
+            t0 = time.perf_counter()
+            eps = args.eps_end + (args.eps_start - args.eps_end) * max(
+                0.0, 1 - index / max(1, args.eps_decay * args.episodes)
+            )
+            env.tau = tau.value
+            _, info = env.reset(options={"index": index})
+            feats: list[np.ndarray] = []
+            actions: list[int] = []
+            rewards: list[float] = []
+            losses: list[float] = []
+            done = False
+            while not done:
+                rows_now = env.features
+                if rows_now.shape[0] == 0:  # degenerate episode: nothing placeable
+                    _, _, done, _, info = env.step(0)
+                    break
+                action = trainer.act(rows_now, eps)
+                feats.append(rows_now.astype(np.float16))
+                actions.append(action)
+                _, reward, done, _, info = env.step(action)
+                rewards.append(reward)
+                steps_total += 1
+                if trainer.replay.size >= args.warmup_steps and steps_total % args.train_every == 0:
+                    losses.append(trainer.update(demo))
+            zeta = float(info["terminal_reward"])
+            if actions:
+                trainer.replay.push_episode(feats, actions, propagate_terminal(np.array(rewards), zeta, args.rho))
+            walle = walle_episode(env.episode) if env.episode is not None else None
+            row = {
+                "episode": index,
+                "steps": len(actions),
+                "fill": info["fill"],
+                "containers_used": info["containers_used"],
+                "unplaced": info["unplaced"],
+                "walle_fill": walle.fill if walle else 0.0,
+                "walle_containers": walle.containers_used if walle else 0,
+                "tau": tau.value,
+                "zeta": zeta,
+                "epsilon": eps,
+                "return": float(np.sum(rewards)),
+                "loss": float(np.mean(losses)) if losses else "",
+                "updates": trainer.updates,
+                "seconds": time.perf_counter() - t0,
+            }
+            tau.add(float(info["fill"]))
+            rows.append(row)
+            if log is None:
+                log = csv.DictWriter(log_file, fieldnames=list(row))
+                log.writeheader()
+            log.writerow(row)
+            log_file.flush()
+            if (index + 1) % args.eval_every == 0 or index + 1 == args.episodes:
+                states = [greedy_episode(trainer, env, e) for e in val_eps]
+                used = float(np.mean([s.containers_used for s in states]))
+                fill = float(np.mean([s.fill for s in states]))
+                val_rows.append(
+                    {
+                        "episode": index,
+                        "containers_used": used,
+                        "fill": fill,
+                        "walle_containers_used": val_walle_used,
+                        "walle_fill": val_walle_fill,
+                    }
+                )
+                extra = {"validation": val_rows[-1], "tau": tau.value}
+                trainer.checkpoint(out / "checkpoints" / "last.pt", index, extra)
+                if best is None or (used, -fill) < best:
+                    best = (used, -fill)
+                    trainer.checkpoint(out / "checkpoints" / "best.pt", index, extra)
+                with (out / "validation.csv").open("w", newline="") as f:
+                    w = csv.DictWriter(f, fieldnames=list(val_rows[0]))
+                    w.writeheader()
+                    w.writerows(val_rows)
+                plot_curve(rows, val_rows, out / "learning_curve.png", f"PackMan ({args.reduction}) on {args.dataset}")
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(
+                    fill=f"{info['fill']:.3f}",
+                    walle=f"{row['walle_fill']:.3f}",
+                    tau=f"{tau.value:.3f}",
+                    eps=f"{eps:.2f}",
+                )
+    finally:
+        log_file.close()
+        if bar is not None:
+            bar.close()
+    summary = {
+        "seconds": time.perf_counter() - started,
+        "steps": steps_total,
+        "updates": trainer.updates,
+        **demo_info,
+        "best_validation": min(val_rows, key=lambda v: (v["containers_used"], -v["fill"])) if val_rows else None,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = train(args)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
