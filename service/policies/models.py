@@ -8,10 +8,11 @@ Layout (written by training/, read here):
                                          "sha256": "<hex of the file>", ...training metadata}
 
 Each listed model gets one ONNX Runtime session (CPU provider, thread counts set explicitly),
-created at start. A model whose file is missing, whose sha256 does not match its manifest, or
-that ONNX Runtime cannot load is refused: a log line says why, `statuses()` reports it (for
-/readyz and /v1/policies), and asking for it raises ModelUnavailable. Nothing here raises at load
-time, so the heuristics keep serving whatever the models folder holds.
+created at start. A model whose file is missing, whose sha256 does not match its manifest, that
+ONNX Runtime cannot load, or whose inputs are not the features PackMan computes is refused:
+a log line says why, `statuses()` reports it (for /readyz and /v1/policies), and asking for it
+raises ModelUnavailable. Nothing here raises at load time, so the heuristics keep serving
+whatever the models folder holds.
 """
 
 from __future__ import annotations
@@ -120,6 +121,13 @@ class ModelRegistry:
             session = ort.InferenceSession(str(model_path), sess_options=options, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types for bad files
             return ModelStatus(model_id, False, f"ONNX Runtime cannot load it: {exc}", actual, manifest), None
+        from .packman import ModelMismatch, check_session_inputs  # packman imports this module
+
+        try:
+            check_session_inputs(session)
+        except ModelMismatch as exc:
+            error = f"inputs do not match the served features: {exc}"
+            return ModelStatus(model_id, False, error, actual, manifest), None
         return ModelStatus(model_id, True, None, actual, manifest), session
 
     # -- reading -----------------------------------------------------------------------------------
