@@ -4,20 +4,41 @@ Durability: each write is one transaction committed with the server's synchronou
 default: the WAL is flushed before COMMIT returns), so a returned append survives a crash of the
 server as well as of this process.
 
-Concurrency: append_placement locks the shipment row (SELECT ... FOR UPDATE) before it checks
-anything, and close/delete take the same row lock (UPDATE / SELECT ... FOR UPDATE), so for one
-shipment every write is serialised across connections, processes and replicas. The checks run in
-statements after the lock is granted; under READ COMMITTED each statement takes a fresh snapshot,
-so they see whatever the previous lock holder committed. The unique constraints (shipment_id, seq)
-and (shipment_id, box_id) stay as the last line of defence and map to SeqConflict / BoxIdConflict
-by constraint name.
+Concurrency: append_placement locks the shipment row (SELECT ... FOR UPDATE) before it inserts,
+and close/delete take the same row lock (UPDATE / SELECT ... FOR UPDATE), so for one shipment every
+write is serialised across connections, processes and replicas.
+
+append_placement is ONE statement, sent in autocommit mode, so it is its own transaction and costs
+one round trip (plus the pool's checkout check) instead of BEGIN, lock, state, insert, COMMIT. It is
+a CTE: `ship` locks the shipment row FOR UPDATE, `log` reads the seq of this box_id if it is already
+placed and the last seq, `ins` inserts only if the shipment is open, the box new and seq == last + 1,
+with ON CONFLICT DO NOTHING, and the statement returns (closed, taken, last, inserted).
+Why the outcome is classified in Python, with a second query on one path: a single statement has a
+single snapshot, taken before the lock wait. The locked shipment row is re-read after the wait (READ
+COMMITTED re-checks locked rows), so `closed` and "deleted" are always current, but `taken` and
+`last` can miss a placement the previous lock holder committed while this statement waited. A missed
+row can only make the insert look allowed when it is not, and the unique indexes catch that: ON
+CONFLICT DO NOTHING turns it into "not inserted" (no exception). Whenever the row was not inserted
+although the snapshot saw the shipment open and the box free, append_placement re-reads (closed,
+taken, last) in a fresh statement and classifies from that exactly as the old lock-then-read
+transaction did: closed or gone -> ShipmentClosed, box already placed -> BoxIdConflict (it wins when
+both clash, even when only the lock holder's row has the box), seq <= last -> SeqConflict,
+seq > last + 1 -> ValueError (a gap, which a stale `last` could also fake). So a successful append,
+an append to a closed shipment and a visibly duplicate box cost one statement; only SeqConflict and
+gap refusals pay a second. If the re-read shows the row as allowed after all (only a write racing
+between the two statements can do that), the answer is SeqConflict: the caller catches up and
+retries. The unique constraints stay the last line of defence everywhere else and map to
+SeqConflict / BoxIdConflict by constraint name. The statement's parameters carry explicit casts
+because INSERT ... SELECT does not infer parameter types from the target columns (a NULL score would
+otherwise be text). psycopg prepares the statement on each connection after a few executions
+(prepare_threshold 5), so parsing and planning drop out of the steady state.
 
 Connections are autocommit: a read is a single statement and costs one round trip (no BEGIN /
-COMMIT around it); writes open an explicit transaction. Every checkout is checked with an empty
-query (ConnectionPool.check_connection), so connections a server restart left dead are replaced
-before use instead of failing a request. Nothing is retried here: a write whose connection dies
-mid-transaction raises StoreError (a lost COMMIT acknowledgement may hide a committed row; the
-client's retry with the same box_id finds it).
+COMMIT around it), and so are create, append and close; delete opens an explicit transaction.
+Every checkout is checked with an empty query (ConnectionPool.check_connection), so connections a
+server restart left dead are replaced before use instead of failing a request. Nothing is retried
+here: a write whose connection dies mid-transaction raises StoreError (a lost COMMIT
+acknowledgement may hide a committed row; the client's retry with the same box_id finds it).
 
 URL: postgresql://user@host:port/db (or postgres://), any libpq parameters in the query string, plus
 two of ours, removed before the URL goes to libpq:
@@ -38,7 +59,7 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
 
 import psycopg
@@ -160,6 +181,54 @@ CREATE TABLE IF NOT EXISTS {q}placements (
 """
 
 
+_PLACEMENT_SQL_TYPES = {
+    "shipment_id": "text",
+    "seq": "integer",
+    "box_id": "text",
+    "box_length": "integer",
+    "box_width": "integer",
+    "box_height": "integer",
+    "vertical": "text",
+    "container": "integer",
+    "x": "integer",
+    "y": "integer",
+    "z": "integer",
+    "dx": "integer",
+    "dy": "integer",
+    "dz": "integer",
+    "orientation": "text",
+    "score": "double precision",
+    "created_at": "timestamptz",
+}
+"""SQL type of each placements column (as in the DDL), for the casts in the append statement."""
+assert tuple(_PLACEMENT_SQL_TYPES) == PLACEMENT_COLUMNS
+
+
+def _append_sql(q: str) -> str:
+    """The one-statement append (see the module docstring). Named parameters: the placement columns.
+    Returns one row (closed, taken, last, inserted): closed is NULL when the shipment does not exist,
+    taken the seq of this box_id if already placed, last the highest seq (0 if none), inserted 0 or 1."""
+    typed = ", ".join(f"%({c})s::{_PLACEMENT_SQL_TYPES[c]}" for c in PLACEMENT_COLUMNS)
+    return f"""
+WITH ship AS (
+    SELECT closed FROM {q}shipments WHERE id = %(shipment_id)s::text FOR UPDATE
+), log AS (
+    SELECT
+        (SELECT seq FROM {q}placements WHERE shipment_id = %(shipment_id)s::text AND box_id = %(box_id)s::text)
+            AS taken,
+        (SELECT coalesce(max(seq), 0) FROM {q}placements WHERE shipment_id = %(shipment_id)s::text) AS last
+), ins AS (
+    INSERT INTO {q}placements ({", ".join(PLACEMENT_COLUMNS)})
+    SELECT {typed}
+    FROM ship, log
+    WHERE NOT ship.closed AND log.taken IS NULL AND log.last + 1 = %(seq)s::integer
+    ON CONFLICT DO NOTHING
+    RETURNING 1
+)
+SELECT (SELECT closed FROM ship), log.taken, log.last, (SELECT count(*) FROM ins) FROM log
+"""
+
+
 def _unique_violation(exc: psycopg.errors.UniqueViolation) -> ConflictError:
     constraint = exc.diag.constraint_name
     if constraint == _BOX_CONSTRAINT:
@@ -167,6 +236,21 @@ def _unique_violation(exc: psycopg.errors.UniqueViolation) -> ConflictError:
     if constraint == _SEQ_CONSTRAINT:
         return SeqConflict(str(exc))
     return ConflictError(str(exc))
+
+
+def _refuse(row: PlacementRow, closed: bool | None, taken: int | None, last: int) -> NoReturn:
+    """Raise why `row` was not appended, given its shipment's state: closed (None if the shipment
+    does not exist), taken (seq of a placement with row.box_id, or None), last (highest seq, 0 if none)."""
+    if closed is None:
+        raise ShipmentClosed(f"shipment {row.shipment_id} does not exist")
+    if closed:
+        raise ShipmentClosed(f"shipment {row.shipment_id} is closed")
+    if taken is not None:
+        raise BoxIdConflict(f"box {row.box_id!r} is already placement {taken} of shipment {row.shipment_id}")
+    check_next_seq(row, last)
+    # the state allows the row after all: a concurrent write changed it between the append and the
+    # re-read (or a caller guessed a seq it never read); the caller's catch-up and retry sort it out
+    raise SeqConflict(f"seq {row.seq} of shipment {row.shipment_id} lost a race with a concurrent write; retry")
 
 
 @contextmanager
@@ -205,16 +289,13 @@ class PostgresStore:
             f"INSERT INTO {q}shipments ({', '.join(SHIPMENT_COLUMNS)}) "
             f"VALUES ({', '.join(['%s'] * len(SHIPMENT_COLUMNS))})"
         )
-        self._sql_placement_insert = (
-            f"INSERT INTO {q}placements ({', '.join(PLACEMENT_COLUMNS)}) "
-            f"VALUES ({', '.join(['%s'] * len(PLACEMENT_COLUMNS))})"
+        self._sql_append = _append_sql(q)
+        self._sql_append_recheck = (
+            f"SELECT (SELECT closed FROM {q}shipments WHERE id = %(shipment_id)s), "
+            f"(SELECT seq FROM {q}placements WHERE shipment_id = %(shipment_id)s AND box_id = %(box_id)s), "
+            f"(SELECT coalesce(max(seq), 0) FROM {q}placements WHERE shipment_id = %(shipment_id)s)"
         )
-        self._sql_lock = f"SELECT closed FROM {q}shipments WHERE id = %s FOR UPDATE"
         self._sql_lock_tenant = f"SELECT 1 FROM {q}shipments WHERE id = %s AND tenant = %s FOR UPDATE"
-        self._sql_append_state = (
-            f"SELECT (SELECT seq FROM {q}placements WHERE shipment_id = %s AND box_id = %s), "
-            f"(SELECT coalesce(max(seq), 0) FROM {q}placements WHERE shipment_id = %s)"
-        )
         self._sql_close = (
             f"UPDATE {q}shipments SET closed = true WHERE id = %s AND tenant = %s "
             f"RETURNING {', '.join(SHIPMENT_COLUMNS)}"
@@ -289,20 +370,21 @@ class PostgresStore:
         return placement_from(found) if found else None
 
     def append_placement(self, row: PlacementRow) -> None:
-        values = placement_values(row)
-        with self._connection() as conn, conn.transaction():
-            shipment = conn.execute(self._sql_lock, (row.shipment_id,)).fetchone()
-            if shipment is None:
-                raise ShipmentClosed(f"shipment {row.shipment_id} does not exist")
-            if shipment[0]:
-                raise ShipmentClosed(f"shipment {row.shipment_id} is closed")
-            state = conn.execute(self._sql_append_state, (row.shipment_id, row.box_id, row.shipment_id)).fetchone()
-            assert state is not None  # a SELECT without FROM returns exactly one row
-            taken, last = state
-            if taken is not None:
-                raise BoxIdConflict(f"box {row.box_id!r} is already placement {taken} of shipment {row.shipment_id}")
-            check_next_seq(row, last)
-            conn.execute(self._sql_placement_insert, values)
+        params = dict(zip(PLACEMENT_COLUMNS, placement_values(row), strict=True))
+        with self._connection() as conn:
+            result = conn.execute(self._sql_append, params).fetchone()
+            assert result is not None  # the final SELECT reads the one-row `log`
+            closed, taken, last, inserted = result
+            if inserted:
+                return
+            if closed is False and taken is None:
+                # open and the box free by this statement's snapshot, which may predate a placement
+                # the previous lock holder committed with this box_id (BoxIdConflict must win over
+                # SeqConflict, and a stale `last` may fake a gap or a free seq): re-read, fresh
+                recheck = conn.execute(self._sql_append_recheck, params).fetchone()
+                assert recheck is not None  # a SELECT without FROM returns exactly one row
+                closed, taken, last = recheck
+        _refuse(row, closed, taken, last)
 
     def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         with self._connection() as conn:
