@@ -15,10 +15,18 @@ models/registry.json (`--default` makes it the default). Layout: service/policie
   first decisions).
 - Manifest: name, version, created (UTC ISO), file, sha256, reduction, k, n_features, grid,
   extras, input/output names, opset, the training args (with seeds), the dataset, the code
-  revision (`git rev-parse HEAD`, with "+dirty" when the work tree has changes), the training
-  summary and validation, and, with --eval-episodes, the evaluation against WallE run through
-  training.evaluate on the evaluation seeds (cut seed 0, episodes 0..n-1, never trained on) and,
-  with --br-problems, on BR1 (thpack1, 587 x 233 x 220, one container) without retraining.
+  revision (below), the training summary and validation, and, with --eval-episodes, the
+  evaluation against WallE run through training.evaluate on the evaluation seeds (cut seed 0,
+  episodes 0..n-1, never trained on) and, with --br-problems, on BR1 (thpack1, 587 x 233 x 220,
+  one container) without retraining.
+- Code revision: `git rev-parse HEAD`, with "+dirty" only when MODEL_CODE_PATHS (the code that
+  shapes a model: the engine, the policies with the shared state reduction, and training/) have
+  uncommitted changes; other helpers' work elsewhere in the tree (service/api, service/store,
+  tests, docs) does not make a model's revision dirty. "code_revision" is the revision the
+  training ran from, which train_packman records in the run's summary.json at start; a run that
+  predates that record falls back to the export-time revision. "export_code_revision" is the
+  export-time revision (the exporter and the evaluation code), and "code_dirty_paths" /
+  "export_dirty_paths" list the uncommitted model-code paths when a revision is dirty.
 """
 
 from __future__ import annotations
@@ -125,18 +133,51 @@ def dataset_seeds(args: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def code_revision() -> str:
-    root = Path(__file__).resolve().parents[1]
+MODEL_CODE_PATHS = ("service/engine", "service/policies", "training")
+"""Repository paths whose code shapes a trained model (training imports nothing else of ours)."""
+
+
+def dirty_model_paths(root: Path | None = None) -> list[str]:
+    """`git status --porcelain` lines (changed or untracked files) under MODEL_CODE_PATHS."""
+    root = root or Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        ["git", "status", "--porcelain", "--", *MODEL_CODE_PATHS], cwd=root, capture_output=True, text=True, check=True
+    ).stdout
+    # pycache and other ignored files never show; the line is "XY path"
+    return [line[3:] for line in out.splitlines() if line.strip()]
+
+
+def code_revision(root: Path | None = None) -> str:
+    """HEAD's commit, + "+dirty" when MODEL_CODE_PATHS hold uncommitted changes; "unknown" without git."""
+    root = root or Path(__file__).resolve().parents[1]
     try:
         head = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
         ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, check=True
-        ).stdout
+        dirty = dirty_model_paths(root)
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-    return head + ("+dirty" if dirty.strip() else "")
+    return head + ("+dirty" if dirty else "")
+
+
+def revisions(summary: dict[str, Any]) -> dict[str, Any]:
+    """The manifest's code fields: the training run's revision (recorded in its summary) or, for a run
+    that predates that record, the export-time one; the export-time revision; uncommitted paths of each."""
+    export_revision = code_revision()
+    export_dirty = dirty_model_paths() if export_revision.endswith("+dirty") else []
+    out: dict[str, Any] = {}
+    if summary.get("code_revision"):
+        out["code_revision"] = summary["code_revision"]
+        if summary.get("code_dirty_paths"):
+            out["code_dirty_paths"] = summary["code_dirty_paths"]
+    else:
+        out["code_revision"] = export_revision
+        if export_dirty:
+            out["code_dirty_paths"] = export_dirty
+    out["export_code_revision"] = export_revision
+    if export_dirty:
+        out["export_dirty_paths"] = export_dirty
+    return out
 
 
 def register(models_dir: Path, model_id: str, make_default: bool) -> None:
@@ -228,8 +269,8 @@ def export(
             "validation": ckpt.get("validation"),
             "summary": json.loads(summary_path.read_text()) if summary_path.exists() else None,
         },
-        "code_revision": code_revision(),
     }
+    manifest.update(revisions(manifest["training"]["summary"] or {}))
     (folder / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     register(models_dir, model_id, make_default)
     if eval_episodes or br_problems:

@@ -30,7 +30,10 @@ Algorithm 0, with the choices the seed leaves open:
   3000 it used 13.2 containers (fill 75.8 %) against WallE's 13.9 (72.0 %), while a look-ahead
   teacher (each candidate followed by WallE on the next 8 true boxes) matched WallE at 14.0 and
   cost 25 s per episode (4 episodes). On the 50 evaluation episodes (seed 0) the teacher alone
-  uses 13.32 containers (75.2 %) against WallE's 13.96 (71.7 %).
+  uses 13.32 containers (75.2 %) against WallE's 13.96 (71.7 %), at K = 10 and at K = 20 alike
+  (on the 10 validation episodes: 13.1 at K = 10, 13.2 at K = 20; WallE 13.8), so a larger K
+  does not make the teacher better on cut; on BR1 (100 problems) it fills 57.8 % at K = 10 and
+  59.2 % at K = 20 (WallE 58.3 %).
 - eps decays linearly from eps_start to eps_end over the first `eps_decay` fraction of episodes.
 - Validation (model selection, never the evaluation set): every `eval_every` episodes the greedy
   policy runs `val_episodes` episodes of dataset seeds VAL_SEED + i. Seed ranges: training
@@ -39,6 +42,9 @@ Algorithm 0, with the choices the seed leaves open:
   best.pt is the checkpoint with the lowest mean containers used, ties broken by higher fill.
 - The learning curve plots each episode's fill (and a rolling mean), tau, and WallE's fill on the
   same episode (WallE is run on every training episode for that, cheaply: ~0.2 s).
+- summary.json records the code revision the run started from (training.export.code_revision:
+  HEAD, "+dirty" when the model code has uncommitted changes, with those paths), so the exported
+  manifest names the code that trained the model, not the code that exported it.
 - Seeding: one block (python, numpy, torch, the env) from `seed`; the dataset seeds are separate
   (`base_seed`). Device "auto" (default): CUDA when present, else the CPU.
 """
@@ -442,6 +448,10 @@ def train(args: Args) -> Path:
     else:
         device = torch.device(args.device)
 
+    from .export import code_revision, dirty_model_paths  # lazy: export imports onnx
+
+    revision = code_revision()  # at start: the code this run trains with
+    dirty = dirty_model_paths() if revision.endswith("+dirty") else []
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     out = Path(args.out or f"runs/packman-{args.reduction}-{stamp}")
     out.mkdir(parents=True, exist_ok=True)
@@ -566,6 +576,8 @@ def train(args: Args) -> Path:
         "seconds": time.perf_counter() - started,
         "steps": steps_total,
         "updates": trainer.updates,
+        "code_revision": revision,
+        "code_dirty_paths": dirty,
         **demo_info,
         "best_validation": min(val_rows, key=lambda v: (v["containers_used"], -v["fill"])) if val_rows else None,
     }

@@ -139,8 +139,15 @@ def registry() -> ModelRegistry:
     return reg
 
 
-def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry) -> None:
-    policy = pm.PackMan(registry, registry.resolve(None))
+COMMITTED = json.loads((DEFAULT_MODELS_DIR / "registry.json").read_text())["models"]
+"""Every committed model id (the default and the others, e.g. packman-max-v2 with K = 20)."""
+
+
+@pytest.mark.parametrize("model_id", COMMITTED)
+def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry, model_id: str) -> None:
+    policy = pm.PackMan(registry, registry.resolve(model_id))
+    manifest = json.loads((Path(registry.models_dir) / model_id / "manifest.json").read_text())
+    assert policy.k == manifest["k"] and policy.reduction == manifest["reduction"]
     walle = WallE()
     ep = next(cut_episodes(1, seed=0))
     state = ShipmentState(ep.container, ep.max_containers)
@@ -160,9 +167,10 @@ def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry) -
     )
 
 
-def test_committed_model_serves_another_container_size(registry: ModelRegistry) -> None:
+@pytest.mark.parametrize("model_id", COMMITTED)
+def test_committed_model_serves_another_container_size(registry: ModelRegistry, model_id: str) -> None:
     # BR1's 587 x 233 x 220 single container, never seen in training: the pooling adapts
-    policy = pm.PackMan(registry, registry.resolve(None))
+    policy = pm.PackMan(registry, registry.resolve(model_id))
     ep = next(thpack_episodes(1, problems=1))
     state = ShipmentState(ep.container, ep.max_containers)
     placed_boxes = []

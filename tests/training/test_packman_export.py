@@ -91,3 +91,46 @@ def test_corrupted_committed_model_is_refused(tmp_path: Path) -> None:
     assert status.public()["error"] == status.error
     with pytest.raises(ModelUnavailable, match="refused"):
         registry.resolve(model_id)
+
+
+def _git(root: Path, *args: str) -> None:
+    import subprocess
+
+    subprocess.run(
+        ["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=root, check=True, capture_output=True
+    )
+
+
+def test_code_revision_is_dirty_only_for_model_code(tmp_path: Path) -> None:
+    from training.export import MODEL_CODE_PATHS, code_revision, dirty_model_paths
+
+    assert "training" in MODEL_CODE_PATHS and "service/engine" in MODEL_CODE_PATHS
+    (tmp_path / "training").mkdir()
+    (tmp_path / "service" / "store").mkdir(parents=True)
+    (tmp_path / "training" / "env.py").write_text("a = 1\n")
+    (tmp_path / "service" / "store" / "db.py").write_text("b = 1\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", ".")
+    _git(tmp_path, "commit", "-q", "-m", "one")
+    clean = code_revision(tmp_path)
+    assert len(clean) == 40 and not clean.endswith("+dirty")
+    # another helper's uncommitted store change and a new README do not touch the model code
+    (tmp_path / "service" / "store" / "db.py").write_text("b = 2\n")
+    (tmp_path / "README.md").write_text("hi\n")
+    assert code_revision(tmp_path) == clean and dirty_model_paths(tmp_path) == []
+    (tmp_path / "training" / "env.py").write_text("a = 2\n")
+    (tmp_path / "training" / "new.py").write_text("c = 1\n")
+    assert code_revision(tmp_path) == clean + "+dirty"
+    assert sorted(dirty_model_paths(tmp_path)) == ["training/env.py", "training/new.py"]
+
+
+def test_manifest_names_the_training_revision_from_the_run_summary() -> None:
+    from training.export import code_revision, revisions
+
+    recorded = {"code_revision": "0" * 40 + "+dirty", "code_dirty_paths": ["training/env.py"]}
+    got = revisions(recorded)
+    assert got["code_revision"] == recorded["code_revision"]
+    assert got["code_dirty_paths"] == ["training/env.py"]
+    assert got["export_code_revision"] == code_revision()
+    # a run from before summaries recorded it: the export-time revision stands in
+    assert revisions({})["code_revision"] == code_revision()
