@@ -36,6 +36,10 @@ class ShipmentState:
         self.n_points = 0
         self.placements: list[Placement] = []
         self.packed_volume = np.zeros(max_containers, dtype=np.int64)
+        # Orientation-extent sets (as bytes) known to fit no open container. A cache, not state:
+        # valid until the next placement, which clears it. Repeated misfits of one box type (BR's
+        # skip-and-continue protocol, repeated 422s) then skip the full every-cell search.
+        self._unfit_open: set[bytes] = set()
 
     # -- reading -----------------------------------------------------------------------------------
 
@@ -82,6 +86,14 @@ class ShipmentState:
     def fitting_extents(self, box: Box) -> tuple[np.ndarray, np.ndarray]:
         """Orientations of `box` that fit this container type (InvalidInput if none)."""
         return box.fitting_extents(self.container)
+
+    def known_unfit(self, ext: np.ndarray) -> bool:
+        """Whether a full search already found no open container that takes any of these extents."""
+        return ext.tobytes() in self._unfit_open
+
+    def note_unfit(self, ext: np.ndarray) -> None:
+        """Record that a full search of every open container found no feasible anchor for `ext`."""
+        self._unfit_open.add(ext.tobytes())
 
     # -- the rule ----------------------------------------------------------------------------------
 
@@ -144,6 +156,7 @@ class ShipmentState:
         )
         self.packed_volume[p.container] += p.volume
         self.placements.append(p)
+        self._unfit_open.clear()
 
     def _open(self) -> None:
         c = self.n_open
@@ -176,6 +189,7 @@ class ShipmentState:
         other.n_points = self.n_points
         other.placements = list(self.placements)
         other.packed_volume = self.packed_volume.copy()
+        other._unfit_open = set(self._unfit_open)
         return other
 
     @classmethod

@@ -34,8 +34,10 @@ def scan_choose(state: ShipmentState, box: Box, mode: int) -> Placement | None:
     ext, orient_idx = state.fitting_extents(box)
     out = np.empty(5, dtype=np.int64)
     height, support = state.container.height, int(state.support)
-    if state.n_open and kernels.scan(state.heights, 0, state.n_open, height, ext, support, mode, out):
-        return placement_from(box, orient_idx, out)
+    if state.n_open and not state.known_unfit(ext):
+        if kernels.scan(state.heights, 0, state.n_open, height, ext, support, mode, out):
+            return placement_from(box, orient_idx, out)
+        state.note_unfit(ext)
     if state.can_open and kernels.scan(state.heights, state.n_open, state.n_open + 1, height, ext, support, mode, out):
         return placement_from(box, orient_idx, out)
     return None

@@ -71,7 +71,7 @@ class WallE:
         out_i = np.empty((k, 5), dtype=np.int64)
         height, support = state.container.height, int(state.support)
         n = 0
-        if state.n_open:
+        if state.n_open and not state.known_unfit(ext):
             if self.search == "points":
                 n = kernels.rank_points(
                     state.heights,
@@ -90,6 +90,8 @@ class WallE:
                 n = kernels.rank_cells(
                     state.heights, 0, state.n_open, height, ext, support, self._alphas, self._in_order, k, out_s, out_i
                 )
+            if n == 0:
+                state.note_unfit(ext)
         if n == 0 and state.can_open:
             c = state.n_open
             if self.search == "points":
