@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 import uuid
+from collections.abc import Callable
 from datetime import UTC, datetime
 
 from service.engine import ContainerSpec, Placement
@@ -42,3 +44,24 @@ def placement_row(shipment_id: str, seq: int, box_id: str | None = None, **field
     }
     values.update(fields)
     return PlacementRow(**values)  # type: ignore[arg-type]
+
+
+def run_writers(writer: Callable[[int], None], threads: int, timeout: float = 120.0) -> list[BaseException]:
+    """Run writer(0..threads-1) in threads released together by a barrier; return what they raised
+    (a thread's exception is otherwise lost)."""
+    errors: list[BaseException] = []
+    start = threading.Barrier(threads)
+
+    def guarded(t: int) -> None:
+        try:
+            start.wait()
+            writer(t)
+        except BaseException as exc:
+            errors.append(exc)
+
+    workers = [threading.Thread(target=guarded, args=(t,)) for t in range(threads)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join(timeout=timeout)
+    return errors

@@ -11,7 +11,7 @@ import pytest
 
 from service.store import BoxIdConflict, StoreError, open_store
 from service.store.group_commit import GroupCommit, Outcome
-from tests.store.factories import placement_row, shipment_row
+from tests.store.factories import placement_row, run_writers, shipment_row
 
 
 class Recorder:
@@ -104,28 +104,15 @@ def test_sqlite_appends_to_many_shipments_at_once(tmp_path: Path) -> None:
     ships = [shipment_row() for _ in range(threads)]
     for ship in ships:
         store.create_shipment(ship)
-    errors: list[BaseException] = []
-    start = threading.Barrier(threads)
 
     def writer(t: int) -> None:
-        try:
-            start.wait()
-            for seq in range(1, per_thread + 1):
-                store.append_placement(placement_row(ships[t].id, seq))
-                if seq == 5:  # a refused append rides in some batch: its neighbours must still commit
-                    try:
-                        store.append_placement(placement_row(ships[t].id, 6, "SKU-5"))
-                        errors.append(AssertionError("duplicate box_id accepted"))
-                    except BoxIdConflict:
-                        pass
-        except BaseException as exc:
-            errors.append(exc)
+        for seq in range(1, per_thread + 1):
+            store.append_placement(placement_row(ships[t].id, seq))
+            if seq == 5:  # a refused append rides in some batch: its neighbours must still commit
+                with pytest.raises(BoxIdConflict):
+                    store.append_placement(placement_row(ships[t].id, 6, "SKU-5"))
 
-    workers = [threading.Thread(target=writer, args=(t,)) for t in range(threads)]
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join(timeout=120)
+    errors = run_writers(writer, threads)
     try:
         assert not errors, errors
         for ship in ships:

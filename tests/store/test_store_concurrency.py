@@ -21,7 +21,7 @@ import psycopg
 import pytest
 
 from service.store import SeqConflict, ShipmentClosed, Store, open_store
-from tests.store.factories import placement_row, shipment_row
+from tests.store.factories import placement_row, run_writers, shipment_row
 
 REPO = Path(__file__).resolve().parents[2]
 APPENDER = Path(__file__).with_name("appender.py")
@@ -168,31 +168,21 @@ def test_threads_sharing_one_store_never_duplicate_a_seq(store_url: str) -> None
     store.create_shipment(ship)
     threads, per_thread = 8, 10
     won: list[list[int]] = [[] for _ in range(threads)]
-    errors: list[BaseException] = []
-    start = threading.Barrier(threads)
 
     def writer(t: int) -> None:
-        try:
-            start.wait()
-            last = 0
-            for i in range(per_thread):
-                while True:
-                    try:
-                        store.append_placement(placement_row(ship.id, last + 1, f"t{t}-{i}"))
-                        last += 1
-                        won[t].append(last)
-                        break
-                    except SeqConflict:
-                        newer = store.placements(ship.id, after_seq=last)
-                        last = newer[-1].seq
-        except BaseException as exc:  # reported below; a thread's exception is otherwise lost
-            errors.append(exc)
+        last = 0
+        for i in range(per_thread):
+            while True:
+                try:
+                    store.append_placement(placement_row(ship.id, last + 1, f"t{t}-{i}"))
+                    last += 1
+                    won[t].append(last)
+                    break
+                except SeqConflict:
+                    newer = store.placements(ship.id, after_seq=last)
+                    last = newer[-1].seq
 
-    workers = [threading.Thread(target=writer, args=(t,)) for t in range(threads)]
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join(timeout=120)
+    errors = run_writers(writer, threads)
     try:
         assert not errors, errors
         all_won = sorted(seq for seqs in won for seq in seqs)
