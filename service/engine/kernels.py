@@ -23,6 +23,31 @@ FULL = 2
 MODE_FIRST = 0
 MODE_LOWEST = 1
 MODE_HIGHEST = 2
+MODE_DBL = 3
+MODE_HM = 4
+
+SCORE_STABILITY = 0
+"""Scorer code: the seed's S in its literal units (cells); weights are the five alphas."""
+SCORE_FEATURES = 1
+"""Scorer code: a weighted sum of the scale-free FEATURES; weights has N_FEATURES entries."""
+
+FEATURES = (
+    "g_var",  # sum over the ring of |h - top| / (ring cells x H): the seed's G_var, scale-free
+    "g_high",  # ring cells above the box's top / ring cells
+    "g_flush",  # ring cells level with the box's top / ring cells
+    "ij",  # (c * L + x + y) / (L + W): the seed's i + j, one container length per container
+    "z",  # resting level / H
+    "top",  # (z + dz) / H
+    "x",  # x / L
+    "y",  # y / W
+    "void",  # volume trapped under the box / (dx * dy * H)
+    "contact",  # side area touching a wall or a neighbour column / (2 (dx + dy) dz)
+    "support",  # footprint cells at level z / (dx * dy): the share of the bottom that rests on something
+    "dz",  # the box's height as placed / H
+)
+"""The scale-free terms a SCORE_FEATURES score weighs, in weight order. Each is a ratio of like
+quantities, so one weight vector means the same on a 10 x 10 bin and a 587 x 233 truck."""
+N_FEATURES = len(FEATURES)
 
 
 @njit(cache=True, nogil=True)
@@ -118,6 +143,100 @@ def stability_score(
 
 
 @njit(cache=True, nogil=True)
+def placement_features(
+    hm: np.ndarray, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int, height: int, out: np.ndarray
+) -> None:
+    """The FEATURES of a feasible placement (resting at z) into out[:N_FEATURES]."""
+    length, width = hm.shape
+    top = z + dz
+    ring = 0
+    g_var = 0
+    g_high = 0
+    g_flush = 0
+    contact = 0
+    for side in range(4):
+        if side == 0:
+            at_wall = x == 0
+            i0, i1, j0, j1 = x - 1, x, y, y + dy
+        elif side == 1:
+            at_wall = x + dx >= length
+            i0, i1, j0, j1 = x + dx, x + dx + 1, y, y + dy
+        elif side == 2:
+            at_wall = y == 0
+            i0, i1, j0, j1 = x, x + dx, y - 1, y
+        else:
+            at_wall = y + dy >= width
+            i0, i1, j0, j1 = x, x + dx, y + dy, y + dy + 1
+        if at_wall:
+            contact += ((i1 - i0) * (j1 - j0)) * dz  # a wall touches the whole side
+            continue
+        for i in range(i0, i1):
+            for j in range(j0, j1):
+                h = hm[i, j]
+                ring += 1
+                if h > top:
+                    g_high += 1
+                    g_var += h - top
+                elif h == top:
+                    g_flush += 1
+                else:
+                    g_var += top - h
+                if h > z:
+                    contact += min(h, top) - z
+    below = 0
+    at_z = 0
+    for i in range(x, x + dx):
+        for j in range(y, y + dy):
+            v = hm[i, j]
+            below += v
+            if v == z:
+                at_z += 1
+    area = dx * dy
+    if ring > 0:
+        out[0] = g_var / (ring * height)
+        out[1] = g_high / ring
+        out[2] = g_flush / ring
+    else:
+        out[0] = 0.0
+        out[1] = 0.0
+        out[2] = 0.0
+    out[3] = (c * length + x + y) / (length + width)
+    out[4] = z / height
+    out[5] = top / height
+    out[6] = x / length
+    out[7] = y / width
+    out[8] = (area * z - below) / (area * height)
+    out[9] = contact / (2 * (dx + dy) * dz)
+    out[10] = at_z / area
+    out[11] = dz / height
+
+
+@njit(cache=True, nogil=True)
+def candidate_score(
+    hm: np.ndarray,
+    c: int,
+    x: int,
+    y: int,
+    z: int,
+    dx: int,
+    dy: int,
+    dz: int,
+    height: int,
+    scorer: int,
+    weights: np.ndarray,
+    scratch: np.ndarray,
+) -> float:
+    """The score a ranking maximises: the seed's S (SCORE_STABILITY) or weights . FEATURES."""
+    if scorer == SCORE_STABILITY:
+        return stability_score(hm, c, x, y, z, dx, dy, dz, weights)
+    placement_features(hm, c, x, y, z, dx, dy, dz, height, scratch)
+    s = 0.0
+    for f in range(N_FEATURES):
+        s += weights[f] * scratch[f]
+    return s
+
+
+@njit(cache=True, nogil=True)
 def _push_topk(
     k: int,
     n: int,
@@ -179,13 +298,14 @@ def rank_points(
     n_points: int,
     ext: np.ndarray,
     support: int,
-    alphas: np.ndarray,
+    scorer: int,
+    weights: np.ndarray,
     in_order: bool,
     k: int,
     out_s: np.ndarray,
     out_i: np.ndarray,
 ) -> int:
-    """WallE over the seed's search space: every point (c, px, py) and orientation, at the anchors
+    """Ranking over the seed's search space: every point (c, px, py) and orientation, at the anchors
     (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many.
 
     `points` rows are grouped by ascending container (update_points keeps them so). In "in_order"
@@ -194,6 +314,7 @@ def rank_points(
     """
     n = 0
     prev_c = -1
+    scratch = np.empty(N_FEATURES, dtype=np.float64)
     for p in range(n_points):
         c = points[p, 0]
         if c != prev_c:
@@ -214,7 +335,7 @@ def rank_points(
                     z = rest_level(hm, x, y, dx, dy, dz, height, support)
                     if z < 0:
                         continue
-                    s = stability_score(hm, c, x, y, z, dx, dy, dz, alphas)
+                    s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
     return n
 
@@ -307,14 +428,16 @@ def rank_cells(
     height: int,
     ext: np.ndarray,
     support: int,
-    alphas: np.ndarray,
+    scorer: int,
+    weights: np.ndarray,
     in_order: bool,
     k: int,
     out_s: np.ndarray,
     out_i: np.ndarray,
 ) -> int:
-    """WallE over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
+    """Ranking over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
     n = 0
+    scratch = np.empty(N_FEATURES, dtype=np.float64)
     for c in range(c_lo, c_hi):
         if in_order and n >= k:
             break  # later containers cannot displace a full top-k (kernels docstring)
@@ -329,9 +452,19 @@ def rank_cells(
                     z = levels[x, y]
                     if z < 0:
                         continue
-                    s = stability_score(hm, c, x, y, z, dx, dy, dz, alphas)
+                    s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
     return n
+
+
+@njit(cache=True, nogil=True)
+def _summed_area(hm: np.ndarray, sat: np.ndarray) -> None:
+    """sat[i, j] = sum(hm[:i, :j]); sat has shape (L + 1, W + 1), row and column 0 stay zero."""
+    for i in range(hm.shape[0]):
+        run = 0
+        for j in range(hm.shape[1]):
+            run += hm[i, j]
+            sat[i + 1, j + 1] = sat[i, j + 1] + run
 
 
 @njit(cache=True, nogil=True)
@@ -352,6 +485,11 @@ def scan(
     MODE_LOWEST / MODE_HIGHEST (floor / column building): the lowest / highest resting level z over
     all containers and orientations; ties go to the earlier container, then row-major scan order
     (y, then x), then the earlier orientation.
+    MODE_DBL (deepest-bottom-left): the least key (c, z, x, y, o): containers in order, then the
+    lowest level, then the lowest x, then y.
+    MODE_HM (heightmap minimisation, Wang & Hauser 2019): the least key (c, d, z, x, y, o), d the
+    increase of the top view's sum, dx * dy * (z + dz) - sum(footprint): the box's volume plus the
+    void it traps under itself.
     """
     found = False
     best_z = 0
@@ -359,12 +497,17 @@ def scan(
     best_x = 0
     best_y = 0
     best_o = 0
+    best_d = 0
+    length, width = heights.shape[1], heights.shape[2]
+    sat = np.zeros((length + 1, width + 1), dtype=np.int64)
     for o in range(ext.shape[0]):
         dx = ext[o, 0]
         dy = ext[o, 1]
         dz = ext[o, 2]
         for c in range(c_lo, c_hi):
             levels = level_map(heights[c], dx, dy, dz, height, support)
+            if mode == MODE_HM:
+                _summed_area(heights[c], sat)
             for y in range(levels.shape[1]):
                 for x in range(levels.shape[0]):
                     z = levels[x, y]
@@ -373,6 +516,18 @@ def scan(
                     if mode == MODE_FIRST:
                         out[0], out[1], out[2], out[3], out[4] = c, x, y, z, o
                         return True
+                    if mode == MODE_DBL:
+                        if not found or (c, z, x, y, o) < (best_c, best_z, best_x, best_y, best_o):
+                            found = True
+                            best_z, best_c, best_x, best_y, best_o = z, c, x, y, o
+                        continue
+                    if mode == MODE_HM:
+                        below = sat[x + dx, y + dy] - sat[x, y + dy] - sat[x + dx, y] + sat[x, y]
+                        d = dx * dy * (z + dz) - below
+                        if not found or (c, d, z, x, y, o) < (best_c, best_d, best_z, best_x, best_y, best_o):
+                            found = True
+                            best_d, best_z, best_c, best_x, best_y, best_o = d, z, c, x, y, o
+                        continue
                     strictly = (mode == MODE_LOWEST and z < best_z) or (mode == MODE_HIGHEST and z > best_z)
                     tie_won = z == best_z and (c, y, x, o) < (best_c, best_y, best_x, best_o)
                     if not found or strictly or tie_won:
@@ -445,6 +600,7 @@ def warm_up() -> None:
     heights = np.zeros((2, 6, 5), dtype=np.int32)
     ext = np.array([[2, 2, 2], [3, 1, 2]], dtype=np.int64)
     alphas = np.array([0.75, 1.0, 1.0, 0.01, 1.0], dtype=np.float64)
+    weights = np.zeros(N_FEATURES, dtype=np.float64)
     points = np.zeros((8, 3), dtype=np.int32)
     out_s = np.empty(4, dtype=np.float64)
     out_i = np.empty((4, 5), dtype=np.int64)
@@ -454,7 +610,8 @@ def warm_up() -> None:
     for support in (NONE, CORNERS, FULL):
         rest_level(heights[0], 0, 0, 2, 2, 2, 9, support)
         for in_order in (False, True):
-            rank_points(heights, 9, points, n, ext, support, alphas, in_order, 4, out_s, out_i)
-            rank_cells(heights, 0, 2, 9, ext, support, alphas, in_order, 4, out_s, out_i)
-        for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST):
+            for scorer, w in ((SCORE_STABILITY, alphas), (SCORE_FEATURES, weights)):
+                rank_points(heights, 9, points, n, ext, support, scorer, w, in_order, 4, out_s, out_i)
+                rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, out_s, out_i)
+        for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST, MODE_DBL, MODE_HM):
             scan(heights, 0, 2, 9, ext, support, mode, out)
