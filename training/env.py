@@ -38,7 +38,7 @@ import numpy as np
 from gymnasium import spaces
 
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support
-from service.policies import WallE
+from service.policies import WallESeed
 from service.policies.packman import DEFAULT_K, N_FEATURES, Reduction, candidate_features, check_reduction
 
 from .datasets import Episode, cut_episodes, rs_episodes
@@ -95,7 +95,7 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         self.tau = tau
         """The terminal reward's baseline; the trainer updates it between episodes."""
         self.support = Support.parse(support)
-        self.walle = WallE()
+        self.walle = WallESeed()
         self.action_space = spaces.Discrete(k)  # type: ignore[assignment]  # gymnasium's generic Space[int]
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {

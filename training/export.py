@@ -100,14 +100,14 @@ def parity(net: QNet, path: Path, rows: np.ndarray) -> float:
 def real_rows(reduction: str, k: int, decisions: int = 60) -> np.ndarray:
     """Feature rows of real states: WallE-played decisions of a validation-seed cut episode."""
     from service.engine import ShipmentState
-    from service.policies import WallE
+    from service.policies import WallESeed
 
     from .env import training_episode
     from .train_packman import VAL_SEED
 
     ep = training_episode("cut", VAL_SEED - 1000)
     state = ShipmentState(ep.container, ep.max_containers)
-    walle = WallE()
+    walle = WallESeed()
     out = []
     for box in ep.boxes[:decisions]:
         cands = walle.rank(state, box, k)
@@ -192,14 +192,14 @@ def register(models_dir: Path, model_id: str, make_default: bool) -> None:
 
 def evaluation(models_dir: Path, model_id: str, eval_episodes: int, br_problems: int) -> dict[str, Any]:
     """WallE vs this model through training.evaluate on the evaluation seeds (and BR1 when asked)."""
-    from service.policies import WallE
+    from service.policies import WallESeed
     from service.policies.packman import PackMan
 
     from .evaluate import evaluate
 
     registry = ModelRegistry.load(models_dir)
     model_id = registry.resolve(model_id)
-    factories = {"walle": lambda: WallE(), "packman": lambda: PackMan(registry, model_id)}
+    factories = {"walle": lambda: WallESeed(), "packman": lambda: PackMan(registry, model_id)}
     out: dict[str, Any] = {}
     if eval_episodes:
         res = evaluate(factories, episodes("cut", eval_episodes, EVAL_SEED))  # type: ignore[arg-type]

@@ -66,7 +66,7 @@ import numpy as np
 import torch
 
 from service.engine import ShipmentState, warm_up
-from service.policies import WallE
+from service.policies import WallESeed
 from service.policies import packman as pm
 
 from .datasets import Episode
@@ -379,7 +379,7 @@ def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str
 
 def walle_episode(episode: Episode) -> ShipmentState:
     state = ShipmentState(episode.container, episode.max_containers)
-    walle = WallE()
+    walle = WallESeed()
     for box in episode.boxes:
         p = walle.choose(state, box)
         if p is not None:

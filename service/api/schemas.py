@@ -21,9 +21,12 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from service.engine import DIMENSIONS
+from service.policies import DEFAULT_POLICY
 
 StrictPositive = Annotated[int, Field(strict=True, ge=1)]
-PolicyName = Literal["walle", "first_fit", "floor_building", "column_building", "packman"]
+PolicyName = Literal[
+    "feature_score", "walle", "walle_seed", "dbl", "hm", "first_fit", "floor_building", "column_building", "packman"
+]
 SupportName = Literal["corners", "full", "none"]
 Dimension = Literal["length", "width", "height"]
 
@@ -49,7 +52,7 @@ class Size(_Strict):
 class ShipmentCreate(_Strict):
     container: Size
     max_containers: StrictPositive = 16
-    policy: PolicyName = "walle"
+    policy: PolicyName = DEFAULT_POLICY
     support: SupportName = "corners"
     model: Annotated[str, Field(min_length=1, max_length=128)] | None = None
     reference: Annotated[str, Field(max_length=256)] | None = None

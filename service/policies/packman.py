@@ -29,8 +29,9 @@ Speed: the current view is reduced once per decision (`reduce_view`); a candidat
 copies it and recomputes only the blocks its footprint touches (`project_views`). For "max" this is
 max(block, top/H), exact because a placement only raises the footprint (z is its maximum).
 
-Serving decisions made here: the K WallE candidates come from `WallE().rank(state, box, K)` (the
-default WallE, in_order containers, points search); with one candidate it is returned without
+Serving decisions made here: the K WallE candidates come from `WallESeed().rank(state, box, K)` (the
+seed's WallE in its literal units, which the committed models were trained on; in_order containers,
+points search); with one candidate it is returned without
 running the model; ties in Q go to the better WallE rank (argmax takes the first). K and the
 reduction come from the model's manifest ("k", "reduction"); the ONNX input must be named
 INPUT_NAME with shape [K, F] (K dynamic) and F matching this module's feature count, checked at
@@ -50,7 +51,7 @@ from numba import njit
 from service.engine import Box, Placement, ShipmentState
 
 from .models import ModelRegistry
-from .walle import WallE
+from .walle import WallESeed
 
 Reduction = Literal["max", "aggregate"]
 REDUCTIONS: tuple[Reduction, ...] = ("max", "aggregate")
@@ -287,7 +288,7 @@ def warm_up() -> None:
 
     state = ShipmentState(ContainerSpec(4, 3, 2), 2)
     box = Box(1, 1, 1)
-    cands = WallE().rank(state, box, 2)
+    cands = WallESeed().rank(state, box, 2)
     for reduction in REDUCTIONS:
         candidate_features(state, box, cands, reduction)
 
@@ -327,7 +328,7 @@ class PackMan:
         if self.k < 1:
             raise ModelMismatch(f"manifest k must be >= 1, got {self.k}")
         check_session_inputs(self._session)
-        self._walle = WallE()
+        self._walle = WallESeed()
 
     def q_values(self, features: np.ndarray) -> np.ndarray:
         """Q per candidate row, float32 (n,)."""

@@ -1,7 +1,15 @@
 """WallE: the seed's stability-score heuristic, and the top-K candidate ranking PackMan uses.
 
-S = -a1*G_var + a2*G_high + a3*G_flush - a4*(i+j) - a5*h, with a = (0.75, 1, 1, 0.01, 1) by default.
-Where the seed is silent, decided here (and tested in tests/engine/test_scores.py):
+S = -a1*G_var + a2*G_high + a3*G_flush - a4*(i+j) - a5*h.
+
+Two unit systems ("units"):
+- "free" (default): each term divided by its natural scale, so one set of weights means the same
+  on a 10 x 10 bin, an 80 x 45 container and a 587 x 233 truck: G_var / (ring cells x H), G_high and
+  G_flush / ring cells, (i + j) / (L + W), h / H (kernels.FEATURES). Weights FREE_ALPHAS, tuned on
+  training seeds only (training/tune_policy.py).
+- "seed": the seed's literal units (cells) and weights a = (0.75, 1, 1, 0.01, 1), the policy
+  "walle_seed". PackMan's committed models were trained on its candidates and keep them.
+Where the seed is silent, decided here (and tested in tests/engine/test_engine_scores.py):
 
 - Neighbour ring: the cells sharing an edge with the footprint (four side strips, no diagonal
   corners), inside the container; walls contribute nothing.
@@ -29,17 +37,34 @@ from typing import Literal
 
 import numpy as np
 
-from service.engine import Box, Placement, ShipmentState, kernels
+from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
 
-from .base import placement_from
+from .base import rank_candidates
 
 DEFAULT_ALPHAS = (0.75, 1.0, 1.0, 0.01, 1.0)
+"""The seed's weights, in its literal units (units="seed")."""
+
+FREE_ALPHAS = (34.0, 1.0, 1.0, 0.02, 0.75)
+"""Weights for the scale-free terms (units="free"); see training/tune_policy.py for how they were chosen."""
+
+_FREE_TERMS = ("g_var", "g_high", "g_flush", "ij", "z")
+_FREE_SIGNS = (-1.0, 1.0, 1.0, -1.0, -1.0)
+
+
+def free_weights(alphas: tuple[float, ...]) -> np.ndarray:
+    """The kernels.FEATURES weight vector of a scale-free S with weights a1..a5."""
+    w = np.zeros(kernels.N_FEATURES, dtype=np.float64)
+    for term, sign, a in zip(_FREE_TERMS, _FREE_SIGNS, alphas, strict=True):
+        w[kernels.FEATURES.index(term)] = sign * a
+    return w
 
 
 @dataclass
 class WallE:
-    alphas: tuple[float, float, float, float, float] = DEFAULT_ALPHAS
-    """(a1, a2, a3, a4, a5) of the stability score."""
+    alphas: tuple[float, float, float, float, float] | None = None
+    """(a1, a2, a3, a4, a5) of the stability score; None: FREE_ALPHAS or DEFAULT_ALPHAS by units."""
+    units: Literal["free", "seed"] = "free"
+    """"free": every term over its natural scale (default); "seed": the seed's literal cells."""
     containers: Literal["in_order", "lined_up"] = "in_order"
     """How candidates in different containers compare: "in_order" (default) fills containers in
     order, any candidate in an earlier container outranking all in later ones; "lined_up" compares
@@ -49,14 +74,33 @@ class WallE:
     name: str = field(default="walle", init=False)
 
     def __post_init__(self) -> None:
+        if self.units not in ("free", "seed"):
+            raise ValueError(f"units must be 'free' or 'seed', got {self.units!r}")
+        if self.alphas is None:
+            self.alphas = FREE_ALPHAS if self.units == "free" else DEFAULT_ALPHAS
         if len(self.alphas) != 5:
             raise ValueError("alphas needs five weights (a1..a5)")
         if self.search not in ("points", "cells"):
             raise ValueError(f"search must be 'points' or 'cells', got {self.search!r}")
         if self.containers not in ("in_order", "lined_up"):
             raise ValueError(f"containers must be 'in_order' or 'lined_up', got {self.containers!r}")
-        self._alphas = np.asarray(self.alphas, dtype=np.float64)
+        if self.units == "seed":
+            self._scorer = kernels.SCORE_STABILITY
+            self._weights = np.asarray(self.alphas, dtype=np.float64)
+            self.name = "walle_seed"
+        else:
+            self._scorer = kernels.SCORE_FEATURES
+            self._weights = free_weights(self.alphas)
         self._in_order = self.containers == "in_order"
+
+    @property
+    def score_weights(self) -> tuple[float, ...]:
+        """The kernel's weights: the five alphas (units "seed") or one per kernels.FEATURES ("free")."""
+        return tuple(float(w) for w in self._weights)
+
+    def search_for(self, container: ContainerSpec, n_orientations: int) -> str:
+        """The search space used for this container: `search`, whatever the size."""
+        return self.search
 
     def choose(self, state: ShipmentState, box: Box) -> Placement | None:
         ranked = self.rank(state, box, 1)
@@ -64,43 +108,13 @@ class WallE:
 
     def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
         """The k best feasible placements by S, best first (fewer when fewer exist)."""
-        if k < 1:
-            raise ValueError("k must be >= 1")
-        ext, orient_idx = state.fitting_extents(box)
-        out_s = np.empty(k, dtype=np.float64)
-        out_i = np.empty((k, 5), dtype=np.int64)
-        height, support = state.container.height, int(state.support)
-        n = 0
-        if state.n_open and not state.known_unfit(ext):
-            if self.search == "points":
-                n = kernels.rank_points(
-                    state.heights,
-                    height,
-                    state.points,
-                    state.n_points,
-                    ext,
-                    support,
-                    self._alphas,
-                    self._in_order,
-                    k,
-                    out_s,
-                    out_i,
-                )
-            if n == 0:
-                n = kernels.rank_cells(
-                    state.heights, 0, state.n_open, height, ext, support, self._alphas, self._in_order, k, out_s, out_i
-                )
-            if n == 0:
-                state.note_unfit(ext)
-        if n == 0 and state.can_open:
-            c = state.n_open
-            if self.search == "points":
-                start = np.array([[c, 0, 0]], dtype=np.int32)
-                n = kernels.rank_points(
-                    state.heights, height, start, 1, ext, support, self._alphas, self._in_order, k, out_s, out_i
-                )
-            else:
-                n = kernels.rank_cells(
-                    state.heights, c, c + 1, height, ext, support, self._alphas, self._in_order, k, out_s, out_i
-                )
-        return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(n)]
+        return rank_candidates(
+            state, box, k, scorer=self._scorer, weights=self._weights, in_order=self._in_order, search=self.search
+        )
+
+
+@dataclass
+class WallESeed(WallE):
+    """The seed's WallE: literal units and weights (the policy "walle_seed")."""
+
+    units: Literal["free", "seed"] = "seed"

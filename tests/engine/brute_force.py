@@ -122,6 +122,62 @@ class Oracle:
         return int(self.levels(c, extent)[x, y])
 
     def scores(self, c: int, extent: Extent, z: np.ndarray, alphas: Sequence[float]) -> np.ndarray:
+        """The policy's score at every anchor: the seed's S for five alphas, else the weighted sum of
+        the scale-free features (feature_values) for one weight per feature."""
+        if len(alphas) == 5:
+            return self.seed_scores(c, extent, z, alphas)
+        out = np.zeros(z.shape, dtype=np.float64)
+        for x in range(z.shape[0]):
+            for y in range(z.shape[1]):
+                if z[x, y] >= 0:
+                    s = 0.0
+                    for w, f in zip(alphas, self.feature_values(c, x, y, int(z[x, y]), extent), strict=True):
+                        s += float(w) * f
+                    out[x, y] = s
+        return out
+
+    def feature_values(self, c: int, x: int, y: int, z: int, extent: Extent) -> list[float]:
+        """The twelve scale-free terms of a placement resting at z, written from their definitions:
+        g_var, g_high, g_flush over the ring of cells sharing an edge with the footprint inside the
+        container (per ring cell; g_var also per H); (c*L + x + y)/(L + W); z/H; top/H; x/L; y/W;
+        trapped void / (dx*dy*H); side area touching a wall or a higher column / side area;
+        footprint cells at z / footprint; dz/H."""
+        dx, dy, dz = extent
+        cols = self.map_of(c)
+        length, width, height = self.length, self.width, self.height
+        top = z + dz
+        ring: list[int] = []
+        side_contact = 0
+        for i, j, on_grid, run in (
+            (x - 1, None, x >= 1, dy), (x + dx, None, x + dx < length, dy),
+            (None, y - 1, y >= 1, dx), (None, y + dy, y + dy < width, dx),
+        ):
+            if not on_grid:
+                side_contact += run * dz  # a wall
+                continue
+            cells = [int(cols[i, jj]) for jj in range(y, y + dy)] if j is None else [
+                int(cols[ii, j]) for ii in range(x, x + dx)]
+            ring += cells
+            side_contact += sum(min(h, top) - z for h in cells if h > z)
+        footprint = cols[x : x + dx, y : y + dy]
+        n = len(ring)
+        g_var = sum(abs(h - top) for h in ring)
+        return [
+            g_var / (n * height) if n else 0.0,
+            sum(h > top for h in ring) / n if n else 0.0,
+            sum(h == top for h in ring) / n if n else 0.0,
+            (c * length + x + y) / (length + width),
+            z / height,
+            top / height,
+            x / length,
+            y / width,
+            (dx * dy * z - int(footprint.sum())) / (dx * dy * height),
+            side_contact / (2 * (dx + dy) * dz),
+            int((footprint == z).sum()) / (dx * dy),
+            dz / height,
+        ]
+
+    def seed_scores(self, c: int, extent: Extent, z: np.ndarray, alphas: Sequence[float]) -> np.ndarray:
         """S at every anchor (same shape as z) for a box resting at z: the ring is the cells sharing
         an edge with the footprint inside the container, compared with the top z + dz."""
         dx, dy, dz = extent
@@ -237,5 +293,21 @@ def walle_key(in_order: bool) -> SortKey:
         if in_order:
             return (k.c, -k.score, k.x, k.y, k.o)
         return (-k.score, k.c, k.x, k.y, k.o)
+
+    return key
+
+
+def dbl_key(k: Candidate) -> tuple[int, ...]:
+    """Deepest-bottom-left: containers in order, then the lowest z, x, y, orientation."""
+    return (k.c, k.z, k.x, k.y, k.o)
+
+
+def hm_key(oracle: Oracle) -> SortKey:
+    """Heightmap minimisation: containers in order, then the least increase of the top view's sum."""
+
+    def key(k: Candidate) -> tuple[int, ...]:
+        dx, dy, dz = k.extent
+        below = int(oracle.map_of(k.c)[k.x : k.x + dx, k.y : k.y + dy].sum())
+        return (k.c, dx * dy * (k.z + dz) - below, k.z, k.x, k.y, k.o)
 
     return key

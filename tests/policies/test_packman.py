@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from service.engine import Box, ContainerSpec, ShipmentState
-from service.policies import WallE
+from service.policies import WallESeed
 from service.policies import packman as pm
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry
 from tests.checker import replay
@@ -48,7 +48,7 @@ def reference_reduce(view: np.ndarray, height: int, reduction: str) -> np.ndarra
 
 def play(state: ShipmentState, boxes: list[Box], k: int = 10, pick: int = 3) -> None:
     """Place boxes taking WallE's candidate number `pick` (or the last one), to get rough surfaces."""
-    walle = WallE()
+    walle = WallESeed()
     for box in boxes:
         cands = walle.rank(state, box, k)
         if cands:
@@ -88,7 +88,7 @@ def test_reduction_matches_reference_and_projection_matches_recompute(
     current = pm.reduce_view(state, reduction)
     np.testing.assert_allclose(current, reference_reduce(lined_up(state), spec.height, reduction), atol=1e-6)
     box = ep.boxes[len(ep.boxes) // 2]
-    cands = WallE().rank(state, box, 10)
+    cands = WallESeed().rank(state, box, 10)
     assert cands
     rows = pm.candidate_features(state, box, cands, reduction)
     assert rows.shape == (len(cands), pm.N_FEATURES) and rows.dtype == np.float32
@@ -110,7 +110,7 @@ def test_extras_are_documented_ratios() -> None:
     spec = ContainerSpec(80, 45, 45)
     state = ShipmentState(spec, 16)
     box = Box(10, 20, 30)
-    cands = WallE().rank(state, box, 10)
+    cands = WallESeed().rank(state, box, 10)
     ex = pm.extras(state, box, cands, 10)
     names = {n: i for i, n in enumerate(pm.EXTRAS)}
     p = cands[0]
@@ -148,7 +148,7 @@ def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry, m
     policy = pm.PackMan(registry, registry.resolve(model_id))
     manifest = json.loads((Path(registry.models_dir) / model_id / "manifest.json").read_text())
     assert policy.k == manifest["k"] and policy.reduction == manifest["reduction"]
-    walle = WallE()
+    walle = WallESeed()
     ep = next(cut_episodes(1, seed=0))
     state = ShipmentState(ep.container, ep.max_containers)
     for box in ep.boxes:
@@ -186,7 +186,7 @@ def test_committed_model_serves_another_container_size(registry: ModelRegistry, 
 def test_no_candidate_gives_none(registry: ModelRegistry) -> None:
     policy = pm.PackMan(registry, registry.resolve(None))
     state = ShipmentState(ContainerSpec(10, 10, 10), 1)
-    state.place(WallE().choose(state, Box(10, 10, 10)))  # type: ignore[arg-type]
+    state.place(WallESeed().choose(state, Box(10, 10, 10)))  # type: ignore[arg-type]
     assert policy.choose(state, Box(1, 1, 1)) is None
 
 

@@ -9,7 +9,8 @@ oracle (tests/engine/brute_force.py, no engine code) checks each decision:
 - a new container is opened only when no open container has ANY feasible placement;
 - None only when nothing fits in any open container and max_containers is reached;
 - the choice is the one the policy's documented rule picks among all feasible placements
-  (first fit / floor / column scan orders, WallE's best S with its tie-breaks and search space);
+  (first fit / floor / column scan orders, dbl's and hm's keys, WallE's best S in both unit systems and
+  feature_score's weighted features, with their tie-breaks and search spaces);
 - WallE.rank: best first, sorted by the documented key, no duplicates, scores equal to S,
   exactly min(k, number of candidates) entries;
 - the engine's heightmaps and search points equal the oracle's, and the checker's voxel columns.
@@ -30,7 +31,19 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from service.engine import DIMENSIONS, Box, ContainerSpec, InvalidInput, Placement, ShipmentState
-from service.policies import DEFAULT_ALPHAS, HEURISTICS, FirstFit, FloorBuilding, Policy, WallE
+from service.policies import (
+    DEFAULT_ALPHAS,
+    HEURISTICS,
+    DeepestBottomLeft,
+    FeatureScore,
+    FirstFit,
+    FloorBuilding,
+    HeightmapMinimisation,
+    Policy,
+    WallE,
+    WallESeed,
+)
+from service.policies.walle import FREE_ALPHAS
 from tests.checker import GivenBox, replay
 from tests.engine import brute_force as bf
 from tests.engine.helpers import as_row, assert_unchanged, snapshot
@@ -40,6 +53,8 @@ POLICIES: dict[str, Callable[[], Policy]] = {
     **{name: cls for name, cls in HEURISTICS.items()},
     "walle_cells": lambda: WallE(search="cells"),
     "walle_lined_up": lambda: WallE(containers="lined_up"),
+    "walle_seed_cells": lambda: WallESeed(search="cells"),
+    "feature_score_points": lambda: FeatureScore(cells_below=0),
 }
 SUPPORTS = ("corners", "full", "none")
 
@@ -74,10 +89,10 @@ def expected_choice(
     """The candidate set the policy's rule ranges over, and its sort key."""
     open_ = range(oracle.n_open)
     new = [oracle.n_open] if oracle.n_open < oracle.max_containers else []
-    if isinstance(policy, WallE):
-        alphas = policy.alphas
-        key = bf.walle_key(policy.containers == "in_order")
-        if policy.search == "points":
+    if isinstance(policy, WallE | FeatureScore):
+        alphas = policy.score_weights
+        key = bf.walle_key(not isinstance(policy, WallE) or policy.containers == "in_order")
+        if policy.search_for(oracle_spec(oracle), len(extents)) == "points":
             found = oracle.point_candidates(extents, oracle.points, alphas)
             if not found:  # documented fallback: every cell of the open containers
                 found = oracle.candidates(extents, open_, alphas)
@@ -89,6 +104,10 @@ def expected_choice(
         found = oracle.candidates(extents, open_, alphas) or oracle.candidates(extents, new, alphas)
         return found, key
     found = oracle.candidates(extents, open_) or oracle.candidates(extents, new)
+    if isinstance(policy, DeepestBottomLeft):
+        return found, bf.dbl_key
+    if isinstance(policy, HeightmapMinimisation):
+        return found, bf.hm_key(oracle)
     if isinstance(policy, FirstFit):
         return found, bf.first_fit_key
     if isinstance(policy, FloorBuilding):
@@ -96,7 +115,11 @@ def expected_choice(
     return found, bf.column_key
 
 
-def check_rank(policy: WallE, state: ShipmentState, box: Box, found: list[bf.Candidate], key: bf.SortKey) -> None:
+def oracle_spec(oracle: bf.Oracle) -> ContainerSpec:
+    return ContainerSpec(oracle.length, oracle.width, oracle.height)
+
+
+def check_rank(policy: WallE | FeatureScore, state: ShipmentState, box: Box, found: list[bf.Candidate], key: bf.SortKey) -> None:
     k = 7
     ranked = policy.rank(state, box, k)
     spec = state.container
@@ -146,7 +169,7 @@ def run_shipment(policy: Policy, inst: Instance, support: str) -> None:
         found, key = expected_choice(policy, oracle, extents)
         best = min(found, key=key)
         assert as_row(choice) == best.where, f"{policy.name} chose {choice}, rule says {best}"
-        if isinstance(policy, WallE):
+        if isinstance(policy, WallE | FeatureScore):
             assert choice.score == best.score
             check_rank(policy, state, box, found, key)
         state.place(choice)
@@ -174,4 +197,5 @@ def test_policy_decisions_follow_the_rules(policy_name: str, support: str, inst:
 
 def test_default_alphas_are_the_seeds() -> None:
     assert DEFAULT_ALPHAS == (0.75, 1.0, 1.0, 0.01, 1.0)
-    assert WallE().alphas == DEFAULT_ALPHAS
+    assert WallESeed().alphas == DEFAULT_ALPHAS and WallESeed().name == "walle_seed"
+    assert WallE().alphas == FREE_ALPHAS and WallE().name == "walle"

@@ -1,13 +1,14 @@
-"""WallE.rank on hand cases: best first, ties by (container, x, y, orientation), no duplicates,
-top-K shorter when fewer candidates exist, the seed's search space, and the in_order / lined_up
-orderings across containers."""
+"""WallE.rank on hand cases, in the seed's units (WallESeed, whose S is easy to compute by hand): best
+first, ties by (container, x, y, orientation), no duplicates, top-K shorter when fewer candidates
+exist, the seed's search space, and the in_order / lined_up orderings across containers. The
+scale-free units are checked by hand in tests/engine/test_engine_features.py."""
 
 from __future__ import annotations
 
 import pytest
 
 from service.engine import Box, ContainerSpec, Placement, ShipmentState
-from service.policies import WallE
+from service.policies import WallESeed
 
 
 def _where(ranked: list[Placement]) -> list[tuple[int, int, int]]:
@@ -26,7 +27,7 @@ def test_cells_on_an_empty_container_ranked_by_hand() -> None:
     #   corner anchors: 4 ring cells -> S = -0.75*8 - 0.01*(x+y) = -6 - 0.01*(x+y)
     #   edge anchors:   6 ring cells -> S = -9 - 0.01*(x+y);  centre (1, 1): 8 -> -12.02
     state = ShipmentState(ContainerSpec(4, 4, 4), 1)
-    ranked = WallE(search="cells").rank(state, Box(2, 2, 2), 20)
+    ranked = WallESeed(search="cells").rank(state, Box(2, 2, 2), 20)
     assert len(ranked) == 9  # top-20 asked, only 9 candidates exist
     assert _where(ranked) == [
         (0, 0, 0),  # -6.00
@@ -43,13 +44,13 @@ def test_cells_on_an_empty_container_ranked_by_hand() -> None:
     assert _scores(ranked) == pytest.approx(expected, abs=1e-12)
     assert all(p.z == 0 and p.orientation == "lwh" for p in ranked)
     # the top-3 is the head of the same list
-    assert WallE(search="cells").rank(state, Box(2, 2, 2), 3) == ranked[:3]
+    assert WallESeed(search="cells").rank(state, Box(2, 2, 2), 3) == ranked[:3]
 
 
 def test_points_on_an_empty_container_use_the_seeds_offsets() -> None:
     # search space {(0, 0)}: anchors (0 + sx*2, 0 + sy*2), sx, sy in {-1, 0, 1}, inside -> the 4 corners
     state = ShipmentState(ContainerSpec(4, 4, 4), 1)
-    ranked = WallE().rank(state, Box(2, 2, 2), 20)
+    ranked = WallESeed().rank(state, Box(2, 2, 2), 20)
     assert _where(ranked) == [(0, 0, 0), (0, 0, 2), (0, 2, 0), (0, 2, 2)]
 
 
@@ -57,7 +58,7 @@ def test_equal_scores_go_to_the_earlier_orientation() -> None:
     # 2 x 1 x 1 this side up in an empty 4 x 4 x 4: at (0, 0) both lwh (2 x 1) and wlh (1 x 2) have a
     # ring of 3 cells at 0 against top 1: S = -0.75*3 = -2.25 for both; lwh is orientation 0
     state = ShipmentState(ContainerSpec(4, 4, 4), 1)
-    ranked = WallE(search="cells").rank(state, Box(2, 1, 1, frozenset({"height"})), 2)
+    ranked = WallESeed(search="cells").rank(state, Box(2, 1, 1, frozenset({"height"})), 2)
     assert [(p.x, p.y, p.orientation) for p in ranked] == [(0, 0, "lwh"), (0, 0, "wlh")]
     assert ranked[0].score == ranked[1].score == pytest.approx(-2.25)
 
@@ -68,7 +69,7 @@ def test_no_duplicates_when_points_share_anchors() -> None:
     state = ShipmentState(ContainerSpec(6, 6, 6), 1)
     state.place(Placement(0, 0, 0, 0, 2, 2, 2))
     state.place(Placement(0, 2, 0, 0, 2, 2, 2))
-    ranked = WallE().rank(state, Box(2, 2, 2), 100)
+    ranked = WallESeed().rank(state, Box(2, 2, 2), 100)
     keys = [(p.container, p.x, p.y, p.orientation) for p in ranked]
     assert len(keys) == len(set(keys))
     assert (0, 0, 0, "lwh") in keys and (0, 4, 0, "lwh") in keys
@@ -92,12 +93,12 @@ def test_in_order_fills_the_earlier_container_first(search: str) -> None:
     #   S = -1.5 + 1 - 0.01*(1*4 + 1 + 0) = -0.55, far better; (0, 1) mirrors it with the same
     #   S (ring (0,0) flush, (1,1), (0,2) at 0; i + j = 4 + 0 + 1) and wins the tie on lower x
     state = _two_containers()
-    in_order = WallE(search=search).rank(state, Box(1, 1, 1), 50)  # type: ignore[arg-type]
+    in_order = WallESeed(search=search).rank(state, Box(1, 1, 1), 50)  # type: ignore[arg-type]
     assert (in_order[0].container, in_order[0].x, in_order[0].y, in_order[0].z) == (0, 0, 0, 3)
     assert in_order[0].score == pytest.approx(-4.5)
     cs = [p.container for p in in_order]
     assert cs == sorted(cs), "in_order: every container-0 candidate before any container-1 one"
-    lined_up = WallE(search=search, containers="lined_up").rank(state, Box(1, 1, 1), 50)  # type: ignore[arg-type]
+    lined_up = WallESeed(search=search, containers="lined_up").rank(state, Box(1, 1, 1), 50)  # type: ignore[arg-type]
     assert (lined_up[0].container, lined_up[0].x, lined_up[0].y, lined_up[0].z) == (1, 0, 1, 0)
     assert (lined_up[1].container, lined_up[1].x, lined_up[1].y, lined_up[1].z) == (1, 1, 0, 0)
     assert lined_up[1].score == lined_up[0].score
@@ -109,7 +110,7 @@ def test_in_order_fills_the_earlier_container_first(search: str) -> None:
 
 def test_choose_is_the_head_of_rank() -> None:
     state = _two_containers()
-    for policy in (WallE(), WallE(search="cells"), WallE(containers="lined_up")):
+    for policy in (WallESeed(), WallESeed(search="cells"), WallESeed(containers="lined_up")):
         assert policy.choose(state, Box(1, 2, 1)) == policy.rank(state, Box(1, 2, 1), 5)[0]
 
 
@@ -117,19 +118,19 @@ def test_custom_alphas_change_the_choice() -> None:
     # lined up, a pure -h score picks the floor (only container 1 has z = 0 left), a pure +h score
     # the highest resting level (container 0's floor at 3)
     state = _two_containers()
-    low = WallE(alphas=(0, 0, 0, 0, 1), containers="lined_up").choose(state, Box(1, 1, 1))
+    low = WallESeed(alphas=(0, 0, 0, 0, 1), containers="lined_up").choose(state, Box(1, 1, 1))
     assert low is not None and low.z == 0 and low.container == 1
-    high = WallE(alphas=(0, 0, 0, 0, -1), containers="lined_up").choose(state, Box(1, 1, 1))
+    high = WallESeed(alphas=(0, 0, 0, 0, -1), containers="lined_up").choose(state, Box(1, 1, 1))
     assert high is not None and high.z == 3 and high.container == 0
 
 
 def test_bad_options_are_refused() -> None:
     with pytest.raises(ValueError, match="five weights"):
-        WallE(alphas=(1, 2, 3))  # type: ignore[arg-type]
+        WallESeed(alphas=(1, 2, 3))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="search must be"):
-        WallE(search="everywhere")  # type: ignore[arg-type]
+        WallESeed(search="everywhere")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="containers must be"):
-        WallE(containers="random")  # type: ignore[arg-type]
+        WallESeed(containers="random")  # type: ignore[arg-type]
 
 
 def test_points_fall_back_to_every_cell_before_opening_a_container() -> None:
@@ -140,6 +141,6 @@ def test_points_fall_back_to_every_cell_before_opening_a_container() -> None:
     state = ShipmentState(ContainerSpec(3, 3, 3), 2, "none")
     state.place(Placement(0, 1, 0, 0, 1, 1, 2))
     box = Box(3, 2, 3)
-    ranked = WallE().rank(state, box, 5)
+    ranked = WallESeed().rank(state, box, 5)
     assert [(p.container, p.x, p.y, p.z, p.orientation) for p in ranked] == [(0, 0, 1, 0, "lwh")]
-    assert WallE(search="cells").rank(state, box, 5) == ranked
+    assert WallESeed(search="cells").rank(state, box, 5) == ranked

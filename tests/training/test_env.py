@@ -7,7 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from service.engine import Box, ContainerSpec, ShipmentState
-from service.policies import WallE
+from service.policies import WallESeed
 from service.policies import packman as pm
 from tests.checker import replay
 from tests.engine.helpers import as_row, given
@@ -69,7 +69,7 @@ def test_masked_action_falls_back_to_walle() -> None:
     _, _, done, _, info = env.step(7)
     assert info["fallback"] and done
     assert info["unplaced"] == 1  # the small box fits nowhere once the single container is full
-    assert env.state is not None and env.state.placements[0] == WallE().choose(ShipmentState(SMALL, 1), Box(20, 15, 15))
+    assert env.state is not None and env.state.placements[0] == WallESeed().choose(ShipmentState(SMALL, 1), Box(20, 15, 15))
 
 
 def test_degenerate_episode_terminates_at_first_step() -> None:
