@@ -93,15 +93,84 @@ def cut_episodes(
 
 
 def rs_episodes(
-    episodes: int, seed: int = 0, n_boxes: int = 200, side: int = 10, max_item: int = 5
+    episodes: int,
+    seed: int = 0,
+    n_boxes: int = 200,
+    side: int = 10,
+    max_item: int = 5,
+    vertical: frozenset[str] = frozenset(DIMENSIONS),
 ) -> Iterator[Episode]:
-    """PCT's random-size setting. 200 boxes always outnumber what a 10^3 bin can take."""
+    """PCT's random-size setting. 200 boxes always outnumber what a 10^3 bin can take.
+
+    vertical: the dimensions every box may stand on (all three: 6 rotations; {"height"}: kept upright).
+    """
     container = ContainerSpec(side, side, side)
     for e in range(episodes):
         rng = np.random.default_rng([seed, e, 1])
         sizes = rng.integers(1, max_item + 1, size=(n_boxes, 3))
-        boxes = tuple(Box(int(a), int(b), int(c)) for a, b, c in sizes)
+        boxes = tuple(Box(int(a), int(b), int(c), vertical) for a, b, c in sizes)
         yield Episode(f"rs-{seed}-{e}", container, 1, boxes, stop_at_first_unplaced=True)
+
+
+PALLET = ContainerSpec(120, 80, 150)
+"""A Euro pallet's footprint, 120 x 80 cm, loaded up to 150 cm."""
+
+
+def parcel_episodes(
+    episodes: int,
+    seed: int = 0,
+    n_boxes: int = 250,
+    upright_share: float = 0.3,
+    container: ContainerSpec = PALLET,
+    max_containers: int = 16,
+) -> Iterator[Episode]:
+    """Mixed parcels on pallets: sides length 15..60, width 10..45, height 5..40 cm, independent and
+    uniform; a share `upright_share` of them is "this side up" (vertical = height only). 250 parcels
+    are about four to five pallets' worth."""
+    for e in range(episodes):
+        rng = np.random.default_rng([seed, e, 2])
+        boxes = []
+        for _ in range(n_boxes):
+            upright = rng.random() < upright_share
+            vertical = frozenset({"height"}) if upright else frozenset(DIMENSIONS)
+            boxes.append(
+                Box(int(rng.integers(15, 61)), int(rng.integers(10, 46)), int(rng.integers(5, 41)), vertical)
+            )
+        yield Episode(f"parcels-{seed}-{e}", container, max_containers, tuple(boxes))
+
+
+BR_CONTAINER = ContainerSpec(587, 233, 220)
+"""Bischoff & Ratcliff's container, cm."""
+
+
+def br_like_episodes(episodes: int, seed: int = 0, n_types: int | None = None) -> Iterator[Episode]:
+    """Generated instances in the style of BR1-7 (for tuning, never the reported files): one
+    587 x 233 x 220 container; 3, 5, 8, 10, 12, 15 or 20 box types, each of length 30..120, width
+    25..100 and height 20..80 cm (as Bischoff & Ratcliff's generator draws them), a sixth of the types
+    "this side up", a third allowed on two sides, the rest on any; quantities such that the boxes hold
+    about one container's volume (as BR's do). Boxes arrive in random order; a box that fits nowhere
+    is skipped."""
+    container = BR_CONTAINER
+    for e in range(episodes):
+        rng = np.random.default_rng([seed, e, 3])
+        types = n_types or int(rng.choice([3, 5, 8, 10, 12, 15, 20]))
+        kinds = []
+        for _ in range(types):
+            length, width, height = (int(rng.integers(lo, hi + 1)) for lo, hi in ((30, 120), (25, 100), (20, 80)))
+            u = rng.random()
+            if u < 1 / 6:
+                vertical = frozenset({"height"})
+            elif u < 1 / 2:
+                vertical = frozenset({"height", str(rng.choice(["length", "width"]))})
+            else:
+                vertical = frozenset(DIMENSIONS)
+            kinds.append(Box(length, width, height, vertical))
+        share = rng.dirichlet(np.ones(types))
+        boxes: list[Box] = []
+        for kind, part in zip(kinds, share, strict=True):
+            boxes.extend([kind] * max(1, round(part * container.volume / kind.volume)))
+        order = rng.permutation(len(boxes))
+        yield Episode(f"brlike-{seed}-{e}", container, 1, tuple(boxes[i] for i in order))
 
 
 @dataclass(frozen=True)
@@ -168,13 +237,28 @@ def thpack_episodes(
         yield Episode(f"thpack{file}-{p.number}", p.container, limit, tuple(boxes[i] for i in order))
 
 
+DATASETS = ("cut", "rs", "rs-upright", "parcels", "br-like", "imm", "thpack1..thpack9", "br1..br7")
+"""The dataset names `episodes` takes (imm = thpack9, the Ivancic multi-container problems)."""
+
+
 def episodes(name: str, count: int, seed: int = 0) -> Iterator[Episode]:
-    """Dataset by name: `cut`, `rs`, or `thpackN` / `brN` (BR N = thpack N, N in 1..7)."""
+    """Dataset by name (DATASETS): BR N = thpack N for N in 1..7."""
     if name == "cut":
         return cut_episodes(count, seed)
     if name == "rs":
         return rs_episodes(count, seed)
+    if name == "rs-upright":
+        return rs_episodes(count, seed, vertical=frozenset({"height"}))
+    if name == "parcels":
+        return parcel_episodes(count, seed)
+    if name == "br-like":
+        return br_like_episodes(count, seed)
+    if name == "imm":
+        return thpack_episodes(9, count, seed)
     for prefix in ("thpack", "br"):
         if name.startswith(prefix) and name[len(prefix) :].isdigit():
-            return thpack_episodes(int(name[len(prefix) :]), count, seed)
-    raise ValueError(f"unknown dataset {name!r}: use cut, rs, thpack1..thpack9 or br1..br7")
+            number = int(name[len(prefix) :])
+            if prefix == "br" and not 1 <= number <= 7:
+                break
+            return thpack_episodes(number, count, seed)
+    raise ValueError(f"unknown dataset {name!r}: use {', '.join(DATASETS)}")

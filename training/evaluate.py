@@ -1,5 +1,7 @@
 """Evaluation harness: run policies over dataset episodes, measure packing quality and decision time.
 
+    python -m training.evaluate                       # every suite (SUITES), the table the README carries
+    python -m training.evaluate --suites cut,br1 --policies dbl,walle
     python -m training.evaluate --dataset cut --episodes 20 \\
         --policies first_fit,floor_building,column_building,walle
 
@@ -55,9 +57,10 @@ from typing import Any
 import numpy as np
 
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support, warm_up
-from service.policies import HEURISTICS, Policy, WallE, make_policy
+from service.policies import DEFAULT_POLICY, HEURISTICS, Policy, WallE, make_policy
 
-from .datasets import Episode, episodes
+from .datasets import DATASETS, Episode, episodes
+from .suites import EVALUATION_SEED, SUITE_NAMES, SUITES, Suite, suite
 
 PolicyFactory = Callable[[], Policy]
 """Builds a fresh policy; called once per episode."""
@@ -417,6 +420,133 @@ def write_chart(results: EvalResults, path: Path, title: str) -> None:
     plt.close(fig)
 
 
+# -- suites -------------------------------------------------------------------------------------------
+
+
+def _suite_cell(results: PolicyResult, metric: str) -> dict[str, Any]:
+    """A policy's summary on one suite plus its headline figure (suites.Metric)."""
+    summary = results.summary()
+    eps = results.episodes
+    if metric == "ratio":
+        value = summary["competitive_ratio_mean"]
+    elif metric == "fill":
+        value = None if summary["fill_mean"] is None else 100 * summary["fill_mean"]
+    else:
+        value = float(sum(e.containers_used for e in eps))
+    summary["value"] = value
+    summary["containers_total"] = int(sum(e.containers_used for e in eps))
+    summary["unplaced_total"] = int(sum(e.boxes_unplaced for e in eps))
+    return summary
+
+
+def _run_suite_unit(unit: tuple[str, str | None, str, int | None, int]) -> tuple[str, str, dict[str, Any]]:
+    """One policy over one suite (a process-pool task)."""
+    spec, model, suite_name, count, seed = unit
+    s = suite(suite_name)
+    result = evaluate({spec: policy_factory(spec, model)}, s.episodes(seed, count), s.support)
+    return spec, suite_name, _suite_cell(result.policies[spec], s.metric)
+
+
+def run_suites(
+    specs: Sequence[str],
+    suite_list: Sequence[Suite],
+    *,
+    model: str | None = None,
+    count: int | None = None,
+    seed: int = EVALUATION_SEED,
+    jobs: int = 1,
+    progress: bool = False,
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """Every policy over every suite: {policy: {suite: summary with "value"}}. `count` overrides the
+    suites' episode counts (smoke runs); `jobs` > 1 runs (policy, suite) pairs in worker processes,
+    each with its own warmed kernels (decision times then share the cores: read them from jobs=1)."""
+    for spec in specs:
+        policy_factory(spec, model)  # refuse an unknown name before any work starts
+    units = [(spec, model, s.name, count, seed) for spec in specs for s in suite_list]
+    cells: dict[str, dict[str, dict[str, Any]]] = {spec: {} for spec in specs}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(units), file=sys.stderr, unit="suite", leave=False, disable=None)
+    try:
+        if jobs > 1:
+            import multiprocessing
+
+            with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+                for spec, name, cell in pool.imap_unordered(_run_suite_unit, units):
+                    cells[spec][name] = cell
+                    if bar is not None:
+                        bar.update(1)
+        else:
+            for unit in units:
+                spec, name, cell = _run_suite_unit(unit)
+                cells[spec][name] = cell
+                if bar is not None:
+                    bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return cells
+
+
+def _br_mean(row: Mapping[str, dict[str, Any]]) -> float | None:
+    values = [row[f"br{n}"]["value"] for n in range(1, 8) if f"br{n}" in row]
+    return float(np.mean(values)) if len(values) == 7 else None
+
+
+def format_suite_table(cells: Mapping[str, Mapping[str, dict[str, Any]]], suite_list: Sequence[Suite]) -> str:
+    """One markdown row per policy, one column per suite (plus the BR1-7 mean when all seven ran) and
+    the decision-time p50 on cut and BR1 where they ran."""
+    with_br = all(any(s.name == f"br{n}" for s in suite_list) for n in range(1, 8))
+    headers = [s.title for s in suite_list] + (["BR mean %"] if with_br else [])
+    timed = [s for s in suite_list if s.name in ("cut", "br1")]
+    headers += [f"ms p50 {s.name}" for s in timed]
+    lines = ["| policy | " + " | ".join(headers) + " |", "|---" * (len(headers) + 1) + "|"]
+    for spec, row in cells.items():
+        values = []
+        for s in suite_list:
+            v = row[s.name]["value"]
+            values.append(_fmt(v, ".3f" if s.metric == "ratio" else ".0f" if s.metric == "containers" else ".1f"))
+        if with_br:
+            values.append(_fmt(_br_mean(row), ".1f"))
+        values += [_fmt(row[s.name]["decision_ms_p50"], ".3f") for s in timed]
+        lines.append(f"| {spec} | " + " | ".join(values) + " |")
+    return "\n".join(lines)
+
+
+def write_suite_chart(
+    cells: Mapping[str, Mapping[str, dict[str, Any]]], suite_list: Sequence[Suite], path: Path
+) -> None:
+    """One bar panel per suite, a bar per policy (ratio and container totals: lower is better)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(cells)
+    cols = 4
+    rows = (len(suite_list) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+    xs = np.arange(len(names))
+    colours = plt.get_cmap("tab10")(np.arange(len(names)) % 10)
+    for ax, s in zip(axes.flat, suite_list, strict=False):
+        values = [cells[n][s.name]["value"] or 0 for n in names]
+        ax.bar(xs, values, color=colours)
+        lower = s.metric != "fill"
+        ax.set_title(s.title + (" (lower is better)" if lower else ""), fontsize=9)
+        finite = [v for v in values if v]
+        if finite:
+            lo, hi = min(finite), max(finite)
+            ax.set_ylim(max(0.0, lo - 0.15 * (hi - lo + 1e-9) - 0.02 * hi), hi + 0.1 * (hi - lo + 1e-9) + 0.01 * hi)
+        ax.set_xticks(xs, names, rotation=40, ha="right", fontsize=7)
+    for ax in list(axes.flat)[len(suite_list) :]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 # -- command line ---------------------------------------------------------------------------------------
 
 
@@ -432,29 +562,48 @@ def load_episodes(dataset: str, count: int, seed: int, max_containers: int | Non
     return eps
 
 
+DEFAULT_SUITE_POLICIES = ("dbl", "hm", "first_fit", "column_building", "walle_seed", "walle", "packman", DEFAULT_POLICY)
+"""The rows of the README's suite table: the references, the seed's heuristics, PackMan and the default."""
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m training.evaluate", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--dataset", default="cut", help="cut, rs, thpack1..thpack9 or br1..br7 (default cut)")
-    parser.add_argument("--episodes", type=int, default=20, help="episodes (thpack: problems), default 20")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--support", default="corners", choices=["corners", "full", "none"])
+    parser.add_argument("--suites", default=None,
+                        help="comma list of suites (default: all): " + ", ".join(SUITE_NAMES))
+    parser.add_argument("--dataset", default=None,
+                        help="one dataset instead of the suites: " + ", ".join(DATASETS))
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="episodes (thpack: problems); with --dataset default 20, with suites each suite's own")
+    parser.add_argument("--seed", type=int, default=EVALUATION_SEED)
+    parser.add_argument("--support", default=None, choices=[s.label for s in Support],
+                        help="with --dataset (default corners); each suite has its own")
     parser.add_argument(
-        "--policies", default="first_fit,floor_building,column_building,walle",
-        help="comma list: " + ", ".join([*HEURISTICS, *VARIANTS, "packman"]),
+        "--policies", default=None,
+        help="comma list (default: " + ",".join(DEFAULT_SUITE_POLICIES) + "; with --dataset "
+        "first_fit,floor_building,column_building,walle): " + ", ".join([*HEURISTICS, *VARIANTS, "packman"]),
     )
     parser.add_argument("--model", default=None, help="PackMan model id (default: the registry's default)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/eval-<dataset>-<UTC time>)")
     parser.add_argument("--max-containers", type=int, default=None, help="override the dataset's container limit")
     parser.add_argument("--save-placements", action="store_true", help="also write every placement into the JSON")
+    parser.add_argument("--jobs", type=int, default=1, help="suites: worker processes (decision times: use 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser.parse_args(argv)
 
 
+def _specs(text: str) -> list[str]:
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.dataset is None:
+        return _main_suites(args)
     try:
-        factories = policy_factories([s.strip() for s in args.policies.split(",") if s.strip()], args.model)
-        eps = load_episodes(args.dataset, args.episodes, args.seed, args.max_containers)
+        factories = policy_factories(_specs(args.policies or "first_fit,floor_building,column_building,walle"),
+                                     args.model)
+        eps = load_episodes(args.dataset, 20 if args.episodes is None else args.episodes, args.seed,
+                            args.max_containers)
     except (ValueError, OSError) as exc:  # InvalidInput is a ValueError
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -463,14 +612,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     progress = not args.no_progress
-    results = evaluate(factories, eps, args.support, keep_placements=args.save_placements, progress=progress)
+    support = args.support or "corners"
+    results = evaluate(factories, eps, support, keep_placements=args.save_placements, progress=progress)
 
-    title = f"{args.dataset}: {len(eps)} episodes, seed {args.seed}, support {args.support}"
+    title = f"{args.dataset}: {len(eps)} episodes, seed {args.seed}, support {support}"
     print(f"## {title}\n")
     print(format_table(results.summaries()))
     document = {
         "config": {
-            "dataset": args.dataset, "episodes": len(eps), "seed": args.seed, "support": args.support,
+            "dataset": args.dataset, "episodes": len(eps), "seed": args.seed, "support": support,
             "policies": list(factories), "model": args.model, "max_containers": args.max_containers,
             "created": stamp,
         },
@@ -478,6 +628,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     (out / "results.json").write_text(json.dumps(document, indent=1))
     write_chart(results, out / "chart.png", title)
+    print(f"\nwrote {out / 'results.json'} and {out / 'chart.png'}")
+    return 0
+
+
+def _main_suites(args: argparse.Namespace) -> int:
+    try:
+        if args.support is not None or args.max_containers is not None or args.save_placements:
+            raise ValueError("--support, --max-containers and --save-placements go with --dataset")
+        suite_list = [suite(n) for n in _specs(args.suites)] if args.suites else list(SUITES)
+        if not suite_list:
+            raise ValueError("no suite given")
+        specs = _specs(args.policies) if args.policies else list(DEFAULT_SUITE_POLICIES)
+        policy_factories(specs, args.model)  # unknown or repeated names
+        if args.episodes is not None and args.episodes < 1:
+            raise ValueError("--episodes must be >= 1")
+        if args.jobs < 1:
+            raise ValueError("--jobs must be >= 1")
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    out: Path = args.out or Path("runs") / f"eval-suites-{stamp}"
+    out.mkdir(parents=True, exist_ok=True)
+    cells = run_suites(specs, suite_list, model=args.model, count=args.episodes, seed=args.seed, jobs=args.jobs,
+                       progress=not args.no_progress)
+    print(f"## suites, seed {args.seed}\n")
+    print(format_suite_table(cells, suite_list))
+    document = {
+        "config": {
+            "suites": [s.name for s in suite_list], "episodes": args.episodes, "seed": args.seed,
+            "policies": specs, "model": args.model, "jobs": args.jobs, "created": stamp,
+        },
+        "suites": {s.name: {"title": s.title, "dataset": s.dataset, "count": s.count, "support": s.support.label,
+                            "metric": s.metric} for s in suite_list},
+        "results": cells,
+    }
+    (out / "results.json").write_text(json.dumps(document, indent=1))
+    write_suite_chart(cells, suite_list, out / "chart.png")
     print(f"\nwrote {out / 'results.json'} and {out / 'chart.png'}")
     return 0
 

@@ -1,0 +1,181 @@
+"""Tune the feature_score policy's weights (service/policies/feature_score.py) on tuning seeds only.
+
+    python -m training.tune_policy --out training/tuned/feature_score.json     # ~25 min on 2 cores
+
+Cross-entropy search over the weights of kernels.FEATURES: each generation samples `population`
+weight vectors around the mean (the mean itself included), scores each on the tuning suites, and
+moves the mean and spread to the `elite` best. Weight vectors are normalised to unit length (a
+score's scale does not change a ranking).
+
+Objective, per weight vector: the weighted mean fill % over the tuning suites, minus the points by
+which it falls below the best reference (dbl, hm, first_fit, column_building, walle_seed) on each.
+
+The tuning suites are generated instances with dataset seeds >= TUNING_SEED (cut, rs in its three
+settings, parcels, br-like); they never include the OR-Library files (the reported BR and IMM
+suites) nor the evaluation seed 0, and `tuning_episodes` refuses a seed below TRAIN_SEED_MIN.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from service.engine import Support, kernels, warm_up
+from service.policies import FeatureScore, make_policy
+
+from .datasets import Episode, episodes
+from .env import TRAIN_SEED_MIN, SeedOverlap
+from .evaluate import run_episode
+
+TUNING_SEED = 2000
+"""Dataset seed of the tuning suites: >= TRAIN_SEED_MIN, far below the validation seeds (900000+)."""
+
+REFERENCES = ("dbl", "hm", "first_fit", "column_building", "walle_seed")
+
+
+@dataclass(frozen=True)
+class TuningSuite:
+    name: str
+    dataset: str
+    count: int
+    support: Support
+    weight: float
+    """Share in the objective."""
+
+
+TUNING_SUITES = (
+    TuningSuite("cut", "cut", 6, Support.CORNERS, 1.0),
+    TuningSuite("rs_none", "rs", 40, Support.NONE, 1.0),
+    TuningSuite("rs_corners", "rs", 40, Support.CORNERS, 1.0),
+    TuningSuite("rs_upright", "rs-upright", 40, Support.CORNERS, 1.0),
+    TuningSuite("br_like", "br-like", 12, Support.CORNERS, 2.0),
+    TuningSuite("parcels", "parcels", 6, Support.CORNERS, 1.0),
+)
+"""BR-like counts twice: the reported table has seven BR columns."""
+
+_GENERATED = {"cut", "rs", "rs-upright", "parcels", "br-like"}
+
+
+def tuning_episodes(s: TuningSuite, seed: int) -> list[Episode]:
+    """The suite's episodes at a tuning seed; refuses reported data and evaluation seeds."""
+    if seed < TRAIN_SEED_MIN:
+        raise SeedOverlap(f"tuning seeds must be >= {TRAIN_SEED_MIN} (evaluation uses seed 0); got {seed}")
+    if s.dataset not in _GENERATED:
+        raise SeedOverlap(f"{s.dataset!r} is reported data, never tuned on")
+    return list(episodes(s.dataset, s.count, seed))
+
+
+_EPISODES: list[list[Episode]] = []
+
+
+def _init(seed: int) -> None:
+    warm_up()
+    _EPISODES[:] = [tuning_episodes(s, seed) for s in TUNING_SUITES]
+
+
+def _policy(spec: str | tuple[float, ...]) -> Any:
+    if isinstance(spec, str):
+        return make_policy(spec)
+    return FeatureScore(weights=dict(zip(kernels.FEATURES, spec, strict=True)))
+
+
+def _task(args: tuple[str | tuple[float, ...], int, int]) -> tuple[int, float]:
+    spec, si, ei = args
+    result, _ = run_episode(_policy(spec), _EPISODES[si][ei], TUNING_SUITES[si].support)
+    return si, result.fill
+
+
+def score(pool: Any, spec: str | tuple[float, ...]) -> dict[str, float]:
+    """Mean fill % per tuning suite."""
+    jobs = [(spec, si, ei) for si, s in enumerate(TUNING_SUITES) for ei in range(s.count)]
+    fills: dict[int, list[float]] = {}
+    for si, fill in pool.imap_unordered(_task, jobs, chunksize=2):
+        fills.setdefault(si, []).append(fill)
+    return {s.name: 100 * float(np.mean(fills[si])) for si, s in enumerate(TUNING_SUITES)}
+
+
+def objective(fills: dict[str, float], refs: dict[str, float]) -> float:
+    total = sum(s.weight for s in TUNING_SUITES)
+    mean = sum(s.weight * fills[s.name] for s in TUNING_SUITES) / total
+    return mean - sum(max(0.0, refs[s.name] - fills[s.name]) for s in TUNING_SUITES)
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m training.tune_policy", description=__doc__.split("\n\n")[0])
+    p.add_argument("--seed", type=int, default=TUNING_SEED, help="dataset seed of the tuning suites")
+    p.add_argument("--iterations", type=int, default=14, help="generations")
+    p.add_argument("--population", type=int, default=14, help="weight vectors per generation (the mean included)")
+    p.add_argument("--elite", type=int, default=4, help="best vectors the next generation is fitted to")
+    p.add_argument("--sigma", type=float, default=0.5, help="initial spread of every weight")
+    p.add_argument("--rng", type=int, default=0, help="seed of the search's own sampling")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--out", type=Path, default=Path("runs/tune-feature-score.json"))
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.elite < 1 or args.population <= args.elite or args.iterations < 1:
+        print("error: need iterations >= 1 and population > elite >= 1", file=sys.stderr)
+        return 2
+    started = time.time()
+    names = kernels.FEATURES
+    with get_context("spawn").Pool(args.jobs, initializer=_init, initargs=(args.seed,)) as pool:
+        refs: dict[str, float] = {}
+        ref_fills = {}
+        for ref in REFERENCES:
+            ref_fills[ref] = score(pool, ref)
+            print(f"reference {ref}: {json.dumps({k: round(v, 2) for k, v in ref_fills[ref].items()})}", flush=True)
+            for k, v in ref_fills[ref].items():
+                refs[k] = max(refs.get(k, 0.0), v)
+        rng = np.random.default_rng(args.rng)
+        mean = np.zeros(len(names))
+        for name, w in (("z", -1.0), ("x", -0.1), ("y", -0.01), ("contact", 0.5)):  # a lowest-level start
+            mean[names.index(name)] = w
+        std = np.full(len(names), args.sigma)
+        std[names.index("ij")] = 0.0  # (c * L + x + y): redundant with x and y when containers fill in order
+        best: tuple[float, np.ndarray, dict[str, float]] = (float("-inf"), mean, {})
+        history = []
+        for it in range(args.iterations):
+            population = [mean] + [mean + std * rng.standard_normal(len(names)) for _ in range(args.population - 1)]
+            scored: list[tuple[float, np.ndarray, dict[str, float]]] = []
+            for raw in population:
+                unit = raw / np.linalg.norm(raw)
+                fills = score(pool, tuple(float(x) for x in unit))
+                j = objective(fills, refs)
+                scored.append((j, unit, fills))
+                if j > best[0]:
+                    best = (j, unit, fills)
+            scored.sort(key=lambda t: -t[0])
+            elite = np.array([v for _, v, _ in scored[: args.elite]])
+            mean = elite.mean(axis=0)
+            std = np.maximum(elite.std(axis=0), 0.03)
+            std[names.index("ij")] = 0.0
+            history.append({"iteration": it, "best": scored[0][0], "mean_of_elite": float(np.mean(
+                [j for j, _, _ in scored[: args.elite]])), "fills": scored[0][2]})
+            print(f"generation {it}: best {scored[0][0]:.2f} (so far {best[0]:.2f}) "
+                  f"{json.dumps({k: round(v, 1) for k, v in scored[0][2].items()})}", flush=True)
+    weights = {n: round(float(x), 4) for n, x in zip(names, best[1], strict=True)}
+    record = {
+        "weights": weights, "objective": best[0], "fills": best[2], "references": ref_fills,
+        "best_reference": refs, "history": history, "args": {k: str(v) for k, v in vars(args).items()},
+        "suites": [s.__dict__ | {"support": s.support.label} for s in TUNING_SUITES],
+        "seconds": time.time() - started,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(record, indent=1))
+    print(f"best weights {json.dumps(weights)}\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
