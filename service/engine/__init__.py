@@ -24,7 +24,7 @@ Modules: `world` (value types), `kernels` (numba hot path), `shipment` (the muta
 
 from .kernels import warm_up
 from .shipment import ShipmentState
-from .world import DIMENSIONS, Box, ContainerSpec, InvalidInput, Orientation, Placement, Support
+from .world import DIMENSIONS, Box, ContainerSpec, InvalidInput, Orientation, Placement, Support, ordered_dimensions
 
 __all__ = [
     "DIMENSIONS",
@@ -35,5 +35,6 @@ __all__ = [
     "Placement",
     "ShipmentState",
     "Support",
+    "ordered_dimensions",
     "warm_up",
 ]

@@ -7,6 +7,7 @@ Axes: x along the container's length, y along its width, z up.
 from __future__ import annotations
 
 import enum
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -16,6 +17,11 @@ DIMENSIONS = ("length", "width", "height")
 """The three box dimensions, in the order used for `vertical` and orientation names."""
 
 _LETTER = {"length": "l", "width": "w", "height": "h"}
+
+
+def ordered_dimensions(names: Collection[str]) -> tuple[str, ...]:
+    """The DIMENSIONS among `names`, once each, in DIMENSIONS order: the canonical form of `vertical`."""
+    return tuple(d for d in DIMENSIONS if d in names)
 
 
 class InvalidInput(ValueError):
@@ -131,6 +137,16 @@ class Box:
     @property
     def volume(self) -> int:
         return self.length * self.width * self.height
+
+    @property
+    def sides(self) -> tuple[int, int, int]:
+        """(length, width, height)."""
+        return (self.length, self.width, self.height)
+
+    @cached_property
+    def vertical_ordered(self) -> tuple[str, ...]:
+        """`vertical` in canonical order (ordered_dimensions): how the placement log stores it."""
+        return ordered_dimensions(self.vertical)
 
     @cached_property
     def orientations(self) -> tuple[Orientation, ...]:

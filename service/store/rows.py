@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-from service.engine import DIMENSIONS, ContainerSpec, Placement
+from service.engine import DIMENSIONS, ContainerSpec, Placement, ordered_dimensions
 
 from .errors import SeqConflict
 
@@ -105,7 +105,7 @@ class PlacementRow:
             _positive_int(f"size {name}", side)
         object.__setattr__(self, "size", size)
         vertical = tuple(self.vertical)
-        canonical = tuple(d for d in DIMENSIONS if d in vertical)
+        canonical = ordered_dimensions(vertical)
         if not vertical or vertical != canonical:
             raise ValueError(
                 f"vertical must be a non-empty subset of {DIMENSIONS} in that order, got {self.vertical!r}"
