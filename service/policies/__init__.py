@@ -18,6 +18,12 @@ HEURISTICS: dict[str, type[Any]] = {
 }
 """The model-free policies by name."""
 
+PACKMAN = "packman"
+"""The model-based policy (packman.py), served from the ModelRegistry; imported only where it is served."""
+
+POLICY_NAMES: tuple[str, ...] = (*HEURISTICS, PACKMAN)
+"""Every policy a shipment may name: the API's `policy` values and /v1/policies list exactly these."""
+
 
 def make_policy(name: str, **options: Any) -> Policy:
     """A heuristic policy by name (options go to its constructor, e.g. WallE(search="cells"))."""
@@ -32,6 +38,8 @@ def make_policy(name: str, **options: Any) -> Policy:
 __all__ = [
     "DEFAULT_ALPHAS",
     "HEURISTICS",
+    "PACKMAN",
+    "POLICY_NAMES",
     "ColumnBuilding",
     "FirstFit",
     "FloorBuilding",

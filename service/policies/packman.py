@@ -49,6 +49,7 @@ from numba import njit
 
 from service.engine import Box, Placement, ShipmentState
 
+from . import PACKMAN
 from .models import ModelRegistry
 from .walle import WallE
 
@@ -317,7 +318,7 @@ class PackMan:
 
     registry: ModelRegistry
     model_id: str
-    name: str = field(default="packman", init=False)
+    name: str = field(default=PACKMAN, init=False)
 
     def __post_init__(self) -> None:
         self._session = self.registry.session(self.model_id)
