@@ -1,4 +1,5 @@
-"""The app factory: `create_app(settings) -> FastAPI`. Wiring only; behaviour lives in service/api.
+"""The app factory: `create_app(settings) -> FastAPI`. Wiring only: the HTTP adapter (service/api) over
+the application layer (service/packing).
 
 At start (lifespan): open the store (an unreachable database does not stop the start: /readyz
 says so), load the model registry (one ONNX Runtime session per model), warm the numba kernels in
@@ -17,16 +18,15 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
+from service.api import health, placements, policies, shipments
+from service.api.guard import Guard
+from service.api.metrics import Metrics
+from service.api.problems import install_handlers
 from service.engine import warm_up
+from service.packing import Packer
 from service.policies.models import ModelRegistry
-from service.problems import install_handlers
 from service.settings import Settings
 from service.store import open_store
-
-from .api import health, placements, policies, shipments
-from .api.guard import Guard
-from .api.metrics import Metrics
-from .api.packer import Packer
 
 log = logging.getLogger("service")
 
@@ -43,7 +43,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             log.warning("PACKING_API_KEYS is not set: open single-tenant mode, every request is accepted")
         store = open_store(settings.database_url, pool_size=settings.db_pool_size)
         registry = ModelRegistry.load(settings.models_dir, threads=settings.model_threads)
-        packer = Packer(store, registry, settings, metrics)
+        packer = Packer(store, registry, cache_bytes=settings.state_cache_mb * 1024 * 1024, events=metrics)
         metrics.bind_cache(packer.cache_info)
         app.state.packer = packer
         _start_warm_up(app, with_packman=any(m.ok for m in registry.statuses()))

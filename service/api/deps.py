@@ -13,12 +13,12 @@ from fastapi import Depends, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
 
-from service.problems import Problem, ProblemType
+from service.packing import Packer, Snapshot
 from service.settings import Settings
 from service.store import PlacementRow
 
 from .guard import TENANT_KEY
-from .packer import Packer, Snapshot
+from .problems import Problem, ProblemType
 from .schemas import PlacementOut, Point, ShipmentDetail, ShipmentOut, Size
 
 _bearer = HTTPBearer(auto_error=False, description="An API key from PACKING_API_KEYS (unneeded in open mode)")

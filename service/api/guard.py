@@ -24,10 +24,10 @@ from typing import Any
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.problems import ProblemType, problem_response
 from service.settings import OPEN_TENANT, Settings
 
 from .metrics import Metrics
+from .problems import ProblemType, problem_response
 
 TENANT_KEY = "packing.tenant"
 """Scope key holding the authenticated tenant."""

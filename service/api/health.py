@@ -14,10 +14,10 @@ from typing import Any
 from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from service.problems import Problem, ProblemType
 from service.store import StoreError
 
 from .deps import PackerDep, problems
+from .problems import Problem, ProblemType
 from .schemas import Health, ModelInfo
 
 router = APIRouter(tags=["health"])

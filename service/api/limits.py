@@ -7,9 +7,9 @@ no container, and the bound keeps every value far inside int64 for the kernels.
 
 from __future__ import annotations
 
-from service.problems import Problem, ProblemType
 from service.settings import Settings
 
+from .problems import Problem, ProblemType
 from .schemas import ShipmentCreate, Size
 
 

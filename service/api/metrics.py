@@ -46,6 +46,14 @@ class Metrics:
             "packing_live_state_bytes", "Bytes of cached heightmaps in this process", registry=self.registry
         )
 
+    # -- service.packing.PackingEvents --
+
+    def placed(self, policy: str) -> None:
+        self.placements.labels(policy=policy).inc()
+
+    def rejected(self, policy: str, reason: str) -> None:
+        self.rejections.labels(policy=policy, reason=reason).inc()
+
     def bind_cache(self, info: Callable[[], tuple[int, int]]) -> None:
         self.live_shipments.set_function(lambda: float(info()[0]))
         self.live_bytes.set_function(lambda: float(info()[1]))

@@ -5,9 +5,6 @@ from __future__ import annotations
 from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
-from service.engine import Box, InvalidInput
-from service.problems import Problem, ProblemType
-
 from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, placement_view, problems
 from .limits import check_box
 from .schemas import PlacementCreate, PlacementOut
@@ -38,13 +35,8 @@ async def place_box(
     stored answer). 409: box_id used with another box, or the shipment is closed. 422 with type
     ending `no-feasible-position`: nothing fits and max_containers is reached (nothing changed).
     """
-    s = body.size
-    check_box(s, settings)
-    try:
-        box = Box(s.length, s.width, s.height, vertical=frozenset(body.canonical_vertical()))
-    except InvalidInput as exc:
-        raise Problem(ProblemType.INVALID_INPUT, str(exc)) from None
-    result = await run_in_threadpool(packer.place, tenant, shipment_id, body.box_id, box)
+    check_box(body.size, settings)
+    result = await run_in_threadpool(packer.place, tenant, shipment_id, body.box_id, body.box())
     if not result.created:
         response.status_code = 200
     return placement_view(result.row)

@@ -15,7 +15,7 @@ router = APIRouter(prefix="/v1", tags=["policies"])
 @router.get("/policies", response_model=PoliciesOut, responses=problems(401))
 async def list_policies(tenant: Tenant, packer: PackerDep) -> PoliciesOut:
     """Every policy name with whether it can serve now; model versions with their load status."""
-    statuses = await run_in_threadpool(packer.policy_statuses)
+    statuses = await run_in_threadpool(packer.policies.statuses)
     return PoliciesOut(
         policies=[PolicyInfo(name=name, available=ok, detail=why) for name, ok, why in statuses],
         default_model=packer.registry.default,

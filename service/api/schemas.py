@@ -20,7 +20,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from service.engine import DIMENSIONS
+from service.engine import Box
 
 StrictPositive = Annotated[int, Field(strict=True, ge=1)]
 PolicyName = Literal["walle", "first_fit", "floor_building", "column_building", "packman"]
@@ -77,9 +77,10 @@ class PlacementCreate(_Strict):
         assert checked is not None
         return checked
 
-    def canonical_vertical(self) -> tuple[str, ...]:
-        chosen = set(self.vertical)
-        return tuple(d for d in DIMENSIONS if d in chosen)
+    def box(self) -> Box:
+        """The engine's box: validated here, so the layers below take it as it is."""
+        s = self.size
+        return Box(s.length, s.width, s.height, vertical=frozenset(self.vertical))
 
 
 class Point(BaseModel):

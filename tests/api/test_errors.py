@@ -225,3 +225,13 @@ def test_fuzzed_placements_never_5xx(client: TestClient, box_id: Any, size: Any,
     assert r.status_code < 500, r.text
     if r.status_code >= 400:
         assert_problem(r, r.status_code)
+
+
+def test_every_refusal_of_the_application_layer_has_its_problem_type() -> None:
+    from service.api.problems import DOMAIN_PROBLEMS
+    from service.packing import PackingError
+
+    def subclasses(cls: type[PackingError]) -> set[type[PackingError]]:
+        return {cls, *(s for sub in cls.__subclasses__() for s in subclasses(sub))}
+
+    assert set(DOMAIN_PROBLEMS) == subclasses(PackingError) - {PackingError}

@@ -1,4 +1,4 @@
-"""Fixtures for the store tests: a real SQLite file per test and a real PostgreSQL schema per module.
+"""Store fixtures (tests/store, tests/packing): a real SQLite file per test and a real PostgreSQL schema per module.
 
 PostgreSQL: PACKING_TEST_POSTGRES_URL, default postgresql://postgres@127.0.0.1:5432/test (trust auth).
 Each test module gets a fresh random schema (`?schema=store_test_<hex>`), dropped afterwards, because

@@ -5,6 +5,9 @@ Body: {"type", "title", "status", "detail"} and, for validation errors, "errors"
 Type URIs are `PROBLEM_BASE + slug`; the slugs are the `ProblemType` members below. `instance`
 is left out: shipment ids already appear in the request path the client knows.
 
+The application layer's refusals (service.packing.errors) map to their types in DOMAIN_PROBLEMS, one
+entry per error class; the detail is the error's message.
+
 Mapping of the framework's own errors (decided here):
 - JSON that does not parse, an empty body where one is required, or a body that cannot be
   decoded -> 400 malformed-json; a well-formed body with wrong values -> 422 validation-error.
@@ -25,6 +28,8 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import JSONResponse, Response
+
+from service.packing import errors
 
 log = logging.getLogger("service.problems")
 
@@ -75,6 +80,22 @@ _BY_STATUS = {
     415: ProblemType.UNSUPPORTED_MEDIA_TYPE,
     422: ProblemType.VALIDATION_ERROR,
 }
+
+
+RETRY_AFTER = {"Retry-After": "1"}
+
+DOMAIN_PROBLEMS: dict[type[errors.PackingError], tuple[ProblemType, Mapping[str, str]]] = {
+    errors.ShipmentNotFound: (ProblemType.NOT_FOUND, {}),
+    errors.ShipmentIsClosed: (ProblemType.SHIPMENT_CLOSED, {}),
+    errors.BoxIdReused: (ProblemType.BOX_ID_CONFLICT, {}),
+    errors.NoFeasiblePosition: (ProblemType.NO_FEASIBLE_POSITION, {}),
+    errors.InvalidRequest: (ProblemType.INVALID_INPUT, {}),
+    errors.BoxTooLarge: (ProblemType.INVALID_INPUT, {}),
+    errors.ModelNotServable: (ProblemType.MODEL_UNAVAILABLE, {}),
+    errors.StoreUnavailable: (ProblemType.STORE_UNAVAILABLE, RETRY_AFTER),
+    errors.ShipmentBusy: (ProblemType.BUSY, RETRY_AFTER),
+}
+"""Each refusal of the application layer (service.packing) -> its problem type and response headers."""
 
 
 class Problem(Exception):
@@ -173,6 +194,12 @@ async def _problem_handler(request: Request, exc: Exception) -> Response:
     return exc.response()
 
 
+async def _domain_handler(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, errors.PackingError)
+    kind, headers = DOMAIN_PROBLEMS[type(exc)]
+    return problem_response(kind, str(exc), headers)
+
+
 async def _internal_handler(request: Request, exc: Exception) -> Response:
     log.exception("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
     return problem_response(ProblemType.INTERNAL, "internal error; see the service log")
@@ -183,4 +210,5 @@ def install_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(StarletteHTTPException, _http_handler)
     app.add_exception_handler(Problem, _problem_handler)
+    app.add_exception_handler(errors.PackingError, _domain_handler)
     app.add_exception_handler(Exception, _internal_handler)

@@ -1,0 +1,43 @@
+"""The application layer: shipments and their placements, whatever the transport.
+
+`Packer` (packer.py) keeps each shipment's live state as a cache of its placement log, decides with
+the shipment's policy (policy_set.py) and appends the choice to the store, with the per-shipment
+locks, the optimistic append / catch-up / retry loop and the idempotent replay of a placed box_id.
+It refuses with the errors of errors.py, which the HTTP layer (service/api) maps to problem types.
+Stands on service.engine, service.policies and service.store; imports no web framework.
+"""
+
+from __future__ import annotations
+
+from .errors import (
+    BoxIdReused,
+    BoxTooLarge,
+    InvalidRequest,
+    ModelNotServable,
+    NoFeasiblePosition,
+    PackingError,
+    ShipmentBusy,
+    ShipmentIsClosed,
+    ShipmentNotFound,
+    StoreUnavailable,
+)
+from .packer import MAX_ATTEMPTS, NoEvents, Packer, PackingEvents, PlaceResult, Snapshot
+
+__all__ = [
+    "MAX_ATTEMPTS",
+    "BoxIdReused",
+    "BoxTooLarge",
+    "InvalidRequest",
+    "ModelNotServable",
+    "NoEvents",
+    "NoFeasiblePosition",
+    "Packer",
+    "PackingError",
+    "PackingEvents",
+    "PlaceResult",
+    "ShipmentBusy",
+    "ShipmentIsClosed",
+    "ShipmentNotFound",
+    "Snapshot",
+    "StoreUnavailable",
+]

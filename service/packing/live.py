@@ -1,0 +1,97 @@
+"""The live side of a shipment: its placement log replayed into a ShipmentState, and the bounded cache
+of them (least recently used entries dropped past a byte budget of heightmaps)."""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+from service.engine import ShipmentState
+from service.store import PlacementRow, ShipmentRow
+
+
+@dataclass
+class LiveShipment:
+    """One shipment's replayed log. Mutated only under the shipment's stripe lock."""
+
+    row: ShipmentRow
+    state: ShipmentState
+    rows: list[PlacementRow] = field(default_factory=list)
+    by_box: dict[str, PlacementRow] = field(default_factory=dict)
+    counted: int = 0
+    """Bytes this entry adds to the cache total, as last measured."""
+
+    @classmethod
+    def empty(cls, row: ShipmentRow) -> LiveShipment:
+        """A shipment with nothing replayed yet."""
+        return cls(row, ShipmentState(row.container, row.max_containers, row.support))
+
+    @property
+    def last_seq(self) -> int:
+        return len(self.rows)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.state.heights.nbytes + self.state.points.nbytes)
+
+    def apply(self, prow: PlacementRow) -> None:
+        if prow.seq != self.last_seq + 1:
+            raise RuntimeError(f"log of {prow.shipment_id} jumps from seq {self.last_seq} to {prow.seq}")
+        self.state.place(prow.placement)
+        self.rows.append(prow)
+        self.by_box[prow.box_id] = prow
+
+
+class LiveCache:
+    """shipment id -> LiveShipment, bounded by a byte budget of heightmaps. Thread-safe."""
+
+    def __init__(self, budget_bytes: int):
+        self._budget = budget_bytes
+        self._entries: OrderedDict[str, LiveShipment] = OrderedDict()
+        self._bytes = 0
+        self._lock = threading.Lock()
+
+    def get(self, shipment_id: str) -> LiveShipment | None:
+        """The cached entry (now the most recently used), or None."""
+        with self._lock:
+            live = self._entries.get(shipment_id)
+            if live is not None:
+                self._entries.move_to_end(shipment_id)
+            return live
+
+    def remember(self, live: LiveShipment) -> None:
+        with self._lock:
+            old = self._entries.pop(live.row.id, None)
+            if old is not None:
+                self._bytes -= old.counted
+            self._entries[live.row.id] = live
+            live.counted = live.nbytes
+            self._bytes += live.counted
+            self._evict()
+
+    def account(self, live: LiveShipment) -> None:
+        """Re-measure an entry: heightmaps grow as containers open."""
+        with self._lock:
+            if self._entries.get(live.row.id) is live:
+                now = live.nbytes
+                self._bytes += now - live.counted
+                live.counted = now
+                self._evict()
+
+    def forget(self, shipment_id: str) -> None:
+        with self._lock:
+            old = self._entries.pop(shipment_id, None)
+            if old is not None:
+                self._bytes -= old.counted
+
+    def info(self) -> tuple[int, int]:
+        """(entries, bytes)."""
+        with self._lock:
+            return len(self._entries), self._bytes
+
+    def _evict(self) -> None:
+        # the most recently used entry always stays, even alone over the budget
+        while self._bytes > self._budget and len(self._entries) > 1:
+            _, old = self._entries.popitem(last=False)
+            self._bytes -= old.counted

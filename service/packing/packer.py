@@ -1,0 +1,320 @@
+"""The Packer: shipments' states rebuilt from the log, decisions, appends.
+
+Every method here is synchronous and blocking; the HTTP layer calls it from worker threads, never on
+its event loop. The numba kernels release the GIL, so decisions for different shipments run in
+parallel.
+
+The store's placement log is the truth; the heightmaps here are a cache of its replay:
+- The cache (live.LiveCache) maps shipment id -> LiveShipment (state, rows, box_id index, last seq). It
+  is bounded by a byte budget of heightmaps; least recently used entries are dropped and rebuilt by
+  replay on their next request.
+- One lock per shipment, from a fixed set of lock stripes (hash of the id), so the lock table stays
+  bounded however many shipments exist; two shipments sharing a stripe only wait for each other.
+- Placements are optimistic: a cached entry decides on its state as it is and appends with
+  seq = last_seq + 1. Seqs are gapless and unique per shipment in the store, so the append
+  succeeding proves nobody appended since; if another worker process or replica did, the store
+  answers SeqConflict (or BoxIdConflict), and the entry catches up with
+  `store.placements(id, after_seq=last_seq)` and decides again, at most MAX_ATTEMPTS times (then
+  ShipmentBusy, which needs pathological contention). One store transaction per placement, no reads.
+- The shipment row is read from the store when the entry is not cached (then the log is replayed),
+  and before any answer the cache alone could get wrong: a repeat of a placed box_id and "closed"
+  (both could hide a delete by another process). A placement into a shipment another process
+  closed or deleted is refused by the append itself (ShipmentClosed), then the row is re-read.
+  Tenants: the cached row's tenant must be the caller's, else the store is asked (-> not found).
+- Reads (get, close) always read the shipment row and catch up the log first.
+- A box_id already in the log answers from the log: same size and same vertical set -> the stored
+  placement (created=False); anything else -> BoxIdReused. This is checked before the closed flag,
+  so a client retrying an acknowledged placement after the shipment was closed still gets its answer.
+- If anything unexpected happens between deciding and applying (a StoreError whose commit may or
+  may not have happened), the entry is dropped: the next request rebuilds it from the log.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import uuid
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any, Protocol
+
+from service.engine import Box, ContainerSpec, InvalidInput, Placement
+from service.policies.models import ModelRegistry
+from service.store import (
+    BoxIdConflict,
+    PlacementRow,
+    SeqConflict,
+    ShipmentClosed,
+    ShipmentRow,
+    Store,
+    StoreError,
+)
+
+from .errors import (
+    BoxIdReused,
+    BoxTooLarge,
+    NoFeasiblePosition,
+    ShipmentBusy,
+    ShipmentIsClosed,
+    ShipmentNotFound,
+    StoreUnavailable,
+)
+from .live import LiveCache, LiveShipment
+from .policy_set import PolicySet
+
+log = logging.getLogger("service.packer")
+
+MAX_ATTEMPTS = 32
+"""Decide-and-append attempts per placement before ShipmentBusy."""
+LOCK_STRIPES = 1024
+
+
+class PackingEvents(Protocol):
+    """What the Packer reports as it goes (the HTTP layer counts them as metrics)."""
+
+    def placed(self, policy: str) -> None:
+        """A placement was committed (not an idempotent repeat)."""
+
+    def rejected(self, policy: str, reason: str) -> None:
+        """A box was refused after validation; reason "no-feasible-position" or "box-too-large"."""
+
+
+class NoEvents:
+    def placed(self, policy: str) -> None:
+        pass
+
+    def rejected(self, policy: str, reason: str) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A consistent view of one shipment for a response."""
+
+    row: ShipmentRow
+    containers_used: int
+    boxes_placed: int
+    fill: float
+    placements: tuple[PlacementRow, ...]
+
+
+@dataclass(frozen=True)
+class PlaceResult:
+    row: PlacementRow
+    created: bool
+    """False when the box_id was already placed (idempotent repeat)."""
+
+
+class Packer:
+    def __init__(
+        self, store: Store, registry: ModelRegistry, cache_bytes: int, events: PackingEvents | None = None
+    ):
+        self.store = store
+        self.registry = registry
+        self.policies = PolicySet(registry)
+        self.events: PackingEvents = events or NoEvents()
+        self._cache = LiveCache(cache_bytes)
+        self._stripes = [threading.Lock() for _ in range(LOCK_STRIPES)]
+
+    def cache_info(self) -> tuple[int, int]:
+        """(entries, bytes) of the live-state cache."""
+        return self._cache.info()
+
+    # -- shipments ---------------------------------------------------------------------------------
+
+    def create(
+        self,
+        tenant: str,
+        container: ContainerSpec,
+        max_containers: int,
+        policy: str,
+        model: str | None,
+        support: str,
+        reference: str | None,
+    ) -> Snapshot:
+        model_id = self.policies.resolve_model(policy, model)
+        row = ShipmentRow(
+            id=uuid.uuid4().hex,
+            tenant=tenant,
+            reference=reference,
+            container=container,
+            max_containers=max_containers,
+            policy=policy,
+            model=model_id,
+            support=support,
+            closed=False,
+            created_at=datetime.now(UTC),
+        )
+        self._store_call(self.store.create_shipment, row)
+        live = LiveShipment.empty(row)
+        with self._stripe(row.id):
+            self._cache.remember(live)
+            return _snapshot(live, with_placements=False)
+
+    def get(self, tenant: str, shipment_id: str, with_placements: bool = True) -> Snapshot:
+        row = self._shipment(tenant, shipment_id)
+        with self._stripe(shipment_id):
+            live = self._caught_up(row)
+            return _snapshot(live, with_placements)
+
+    def close(self, tenant: str, shipment_id: str) -> Snapshot:
+        row = self._store_call(self.store.close_shipment, tenant, shipment_id)
+        if row is None:
+            raise _not_found(shipment_id)
+        with self._stripe(shipment_id):
+            live = self._caught_up(row)
+            return _snapshot(live, with_placements=False)
+
+    def delete(self, tenant: str, shipment_id: str) -> None:
+        with self._stripe(shipment_id):
+            deleted = self._store_call(self.store.delete_shipment, tenant, shipment_id)
+            self._cache.forget(shipment_id)
+        if not deleted:
+            raise _not_found(shipment_id)
+
+    # -- placements --------------------------------------------------------------------------------
+
+    def place(self, tenant: str, shipment_id: str, box_id: str, box: Box) -> PlaceResult:
+        with self._stripe(shipment_id):
+            live = self._cache.get(shipment_id)
+            verified = False  # whether this request has read the shipment row from the store
+            if live is None or live.row.tenant != tenant:
+                live = self._caught_up(self._shipment(tenant, shipment_id))
+                verified = True
+            for _ in range(MAX_ATTEMPTS):
+                known = live.by_box.get(box_id)
+                if (known is not None or live.row.closed) and not verified:
+                    # answers from the cache alone could miss a delete by another process
+                    live = self._caught_up(self._shipment(tenant, shipment_id))
+                    verified = True
+                    continue
+                if known is not None:
+                    return PlaceResult(_same_box(known, box), created=False)
+                if live.row.closed:
+                    raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
+                prow = self._decide(live, box_id, box)
+                try:
+                    self.store.append_placement(prow)
+                except (SeqConflict, BoxIdConflict):
+                    # another process appended first (maybe this very box): catch up, decide again
+                    live = self._caught_up(live.row)
+                    continue
+                except ShipmentClosed:
+                    # closed or deleted meanwhile: not found from _shipment, or the checks above answer
+                    live = self._caught_up(self._shipment(tenant, shipment_id))
+                    verified = True
+                    continue
+                except StoreError as exc:
+                    # the commit may or may not have happened: rebuild from the log next time
+                    self._cache.forget(shipment_id)
+                    raise _store_down(exc) from None
+                live.apply(prow)
+                self._cache.account(live)
+                self.events.placed(live.row.policy)
+                return PlaceResult(prow, created=True)
+        raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
+
+    def _decide(self, live: LiveShipment, box_id: str, box: Box) -> PlacementRow:
+        """The policy's choice as the next log row (seq = last + 1)."""
+        row = live.row
+        policy = self.policies.get(row.policy, row.model)
+        try:
+            choice = policy.choose(live.state, box)
+        except InvalidInput as exc:  # the box fits no container in any allowed orientation
+            self.events.rejected(row.policy, "box-too-large")
+            raise BoxTooLarge(str(exc)) from None
+        if choice is None:
+            self.events.rejected(row.policy, "no-feasible-position")
+            length, width, height = box.sides
+            raise NoFeasiblePosition(
+                f"box {box_id!r} ({length}x{width}x{height}) fits in none of the "
+                f"{live.state.n_open} open containers and max_containers={row.max_containers} is reached"
+            )
+        return PlacementRow(
+            shipment_id=row.id,
+            seq=live.last_seq + 1,
+            box_id=box_id,
+            size=box.sides,
+            vertical=box.vertical_ordered,
+            placement=_finite_score(choice),
+            created_at=datetime.now(UTC),
+        )
+
+    # -- the log and the cache ---------------------------------------------------------------------
+
+    def _stripe(self, shipment_id: str) -> threading.Lock:
+        return self._stripes[zlib.crc32(shipment_id.encode()) % LOCK_STRIPES]
+
+    def _shipment(self, tenant: str, shipment_id: str) -> ShipmentRow:
+        row = self._store_call(self.store.get_shipment, tenant, shipment_id)
+        if row is None:
+            self._cache.forget(shipment_id)
+            raise _not_found(shipment_id)
+        return row
+
+    def _caught_up(self, row: ShipmentRow) -> LiveShipment:
+        """The cached live shipment, brought up to the log's end (caller holds the stripe lock)."""
+        live = self._cache.get(row.id)
+        if live is None or live.row.created_at != row.created_at:
+            live = LiveShipment.empty(row)
+            self._cache.remember(live)
+        live.row = row
+        new_rows = self._store_call(self.store.placements, row.id, live.last_seq)
+        try:
+            for prow in new_rows:
+                live.apply(prow)
+        except (InvalidInput, RuntimeError) as exc:
+            # the log is written only by this code, so this is a bug or a tampered database, not input
+            self._cache.forget(row.id)
+            raise RuntimeError(f"placement log of shipment {row.id} does not replay: {exc}") from exc
+        if new_rows:
+            self._cache.account(live)
+        return live
+
+    def _store_call(self, fn: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return fn(*args)
+        except ShipmentClosed:
+            raise
+        except StoreError as exc:
+            raise _store_down(exc) from None
+
+
+def _snapshot(live: LiveShipment, with_placements: bool) -> Snapshot:
+    return Snapshot(
+        row=live.row,
+        containers_used=live.state.n_open,
+        boxes_placed=live.state.boxes_placed,
+        fill=live.state.fill,
+        placements=tuple(live.rows) if with_placements else (),
+    )
+
+
+def _same_box(known: PlacementRow, box: Box) -> PlacementRow:
+    size, vertical = box.sides, box.vertical_ordered
+    if known.size == size and known.vertical == vertical:
+        return known
+    raise BoxIdReused(
+        f"box_id {known.box_id!r} was placed as {known.size[0]}x{known.size[1]}x{known.size[2]} "
+        f"(vertical {list(known.vertical)}), not {size[0]}x{size[1]}x{size[2]} (vertical {list(vertical)})"
+    )
+
+
+def _finite_score(p: Placement) -> Placement:
+    # the log refuses non-finite scores; a policy should never produce one, but a NaN must not
+    # turn an otherwise good placement into an error
+    if p.score is None or math.isfinite(p.score):
+        return p
+    return Placement(p.container, p.x, p.y, p.z, p.dx, p.dy, p.dz, p.orientation, None)
+
+
+def _not_found(shipment_id: str) -> ShipmentNotFound:
+    return ShipmentNotFound(f"no shipment {shipment_id}")
+
+
+def _store_down(exc: Exception) -> StoreUnavailable:
+    log.error("store failure: %s", exc)
+    return StoreUnavailable("the state store is unavailable; retry")
