@@ -7,17 +7,9 @@ Bad settings (e.g. a malformed PACKING_API_KEYS) print the reason and exit with 
 
 from __future__ import annotations
 
-import logging
 import sys
 
 from pydantic import ValidationError
-
-
-def configure_logging(level: str) -> None:
-    logging.basicConfig(
-        level=getattr(logging, level.upper(), logging.INFO),
-        format="%(asctime)s %(levelname)s %(name)s [%(process)d] %(message)s",
-    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,7 +22,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     import uvicorn
 
-    from service.settings import Settings
+    from service.settings import Settings, configure_logging
 
     try:
         settings = Settings()

@@ -25,7 +25,7 @@ from service.api.problems import install_handlers
 from service.engine import warm_up
 from service.packing import Packer
 from service.policies.models import ModelRegistry
-from service.settings import Settings
+from service.settings import Settings, configure_logging
 from service.store import open_store
 
 log = logging.getLogger("service")
@@ -73,8 +73,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 def app_from_env() -> FastAPI:
     """Factory for `uvicorn --factory` (used by the multi-worker start): settings from the environment."""
-    from .__main__ import configure_logging
-
     settings = Settings()
     configure_logging(settings.log_level)
     return create_app(settings)

@@ -15,6 +15,7 @@ Decisions where the issue is silent:
 
 from __future__ import annotations
 
+import logging
 from functools import cached_property
 from pathlib import Path
 
@@ -91,3 +92,11 @@ def parse_api_keys(value: str | None) -> dict[str, str]:
             raise ValueError(f"PACKING_API_KEYS entry {n} repeats a key")
         result[key] = tenant
     return result
+
+
+def configure_logging(level: str) -> None:
+    """Root logging for the process at PACKING_LOG_LEVEL (an unknown name means info)."""
+    logging.basicConfig(
+        level=getattr(logging, level.upper(), logging.INFO),
+        format="%(asctime)s %(levelname)s %(name)s [%(process)d] %(message)s",
+    )
