@@ -24,6 +24,7 @@ from service.api.metrics import Metrics
 from service.api.problems import install_handlers
 from service.engine import warm_up
 from service.packing import Packer
+from service.policies import features
 from service.policies.models import ModelRegistry
 from service.settings import Settings, configure_logging
 from service.store import open_store
@@ -83,9 +84,7 @@ def _start_warm_up(app: FastAPI, with_packman: bool) -> None:
         try:
             warm_up()
             if with_packman:
-                from service.policies import packman  # lazy: only with a model to serve
-
-                packman.warm_up()
+                features.warm_up()
             app.state.kernels_warm.set()
         except Exception as exc:  # a compile failure must show in /readyz, not kill the process
             log.exception("kernel warm-up failed")

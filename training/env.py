@@ -4,7 +4,7 @@
     obs, info = env.reset(seed=1, options={"index": 0})
     obs, reward, terminated, truncated, info = env.step(action)
 
-- Observation: {"candidates": float32 (K, F) rows of service.policies.packman.candidate_features
+- Observation: {"candidates": float32 (K, F) rows of service.policies.features.candidate_features
   for WallE's top-K placements of the current box (zero rows past the last candidate),
   "mask": int8 (K,) 1 for a real candidate}. Action: Discrete(K), an index into the candidates.
   An action on a masked (missing) candidate falls back to candidate 0, WallE's own choice, and
@@ -39,7 +39,7 @@ from gymnasium import spaces
 
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support
 from service.policies import WallE
-from service.policies.packman import DEFAULT_K, N_FEATURES, Reduction, candidate_features, check_reduction
+from service.policies.features import DEFAULT_K, N_FEATURES, Reduction, candidate_features, check_reduction
 
 from .datasets import Episode, cut_episodes, rs_episodes
 from .rewards import RewardWeights, step_reward, terminal_reward

@@ -41,11 +41,10 @@ from typing import Any
 
 import numpy as np
 import onnx
-import onnxruntime as ort
 import torch
 
-from service.policies import packman as pm
-from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, sha256_of
+from service.policies import features as pm
+from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, open_session, sha256_of
 
 from .datasets import episodes
 from .env import EVAL_SEED
@@ -82,18 +81,11 @@ def export_onnx(net: QNet, path: Path) -> None:
     onnx.checker.check_model(onnx.load(str(path)), full_check=True)
 
 
-def ort_session(path: Path, threads: int = 1) -> ort.InferenceSession:
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
-
-
 def parity(net: QNet, path: Path, rows: np.ndarray) -> float:
     """max |Q_torch - Q_ort| over the float32 (n, F) rows."""
     with torch.no_grad():
         expected = net(torch.from_numpy(rows)).numpy()
-    got = ort_session(path).run([pm.OUTPUT_NAME], {pm.INPUT_NAME: rows})[0]
+    got = open_session(path).run([pm.OUTPUT_NAME], {pm.INPUT_NAME: rows})[0]
     return float(np.max(np.abs(expected - got)))
 
 

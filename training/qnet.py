@@ -1,6 +1,6 @@
 """PackMan's Q-network (the seed's "Networks Used"): an MLP scoring one candidate row at a time.
 
-Input: float32 (K, F) candidate rows of service.policies.packman.candidate_features (F = 2 * 800
+Input: float32 (K, F) candidate rows of service.policies.features.candidate_features (F = 2 * 800
 + extras), the K candidates of one decision as one batch; output: float32 (K,), one Q each.
 Decided here: the two 800-d views and the extras are concatenated at the input (not before the
 last layer: extras such as dz/H and the stability score are what most separates WallE's
@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from service.policies.packman import N_FEATURES
+from service.policies.features import N_FEATURES
 
 
 class QNet(nn.Module):

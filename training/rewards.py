@@ -13,8 +13,8 @@ Definitions where the seed is silent:
   f_new_edges = (edges after placing - edges before placing) / (2 * (dx + dy)): the net number of
   height edges the box creates, per unit of its footprint perimeter. It is negative when the box
   removes steps (e.g. fills a hole flush with its surroundings), so it rewards flush placements.
-- S_norm: WallE's stability score of the chosen placement divided by H * 2 * (dx + dy), the same
-  scale-free form as the feature in service.policies.packman.
+- S_norm: WallE's stability score of the chosen placement divided by H * 2 * (dx + dy): the
+  feature's own function, service.policies.features.stability_norm.
 - tau: the mean fill of the past training episodes (kept by the trainer, `RunningMean`); before
   the first episode it is `tau_init`.
 - propagation: the terminal reward is added to every step of the episode, the last step (t = T)
@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.engine import Placement, ShipmentState
+from service.policies.features import stability_norm
 
 
 @dataclass(frozen=True)
@@ -68,10 +69,6 @@ def height_spread(state: ShipmentState) -> int:
     if hs.size == 0:
         return 0
     return int(hs.max()) - int(hs.min())
-
-
-def stability_norm(p: Placement, height: int) -> float:
-    return (p.score or 0.0) / (height * 2 * (p.dx + p.dy))
 
 
 def step_reward(before_hm: np.ndarray, state_after: ShipmentState, p: Placement, w: RewardWeights) -> float:

@@ -7,7 +7,7 @@ checkpoints/last.pt and checkpoints/best.pt (the best validation score), args.js
 
 Algorithm 0, with the choices the seed leaves open:
 
-- Per step: WallE's top-K candidates, their feature rows (service.policies.packman), eps-greedy over
+- Per step: WallE's top-K candidates, their feature rows (service.policies.features), eps-greedy over
   the valid candidates (a uniformly random one with probability eps, else argmax Q).
 - Rewards: eq. 2 per step, eq. 3 at the end propagated back with rho (training.rewards); because
   the terminal reward is known only at the end, an episode's transitions enter the replay buffer
@@ -67,7 +67,7 @@ import torch
 
 from service.engine import ShipmentState, warm_up
 from service.policies import WallE
-from service.policies import packman as pm
+from service.policies import features as pm
 
 from .datasets import Episode
 from .env import TRAIN_SEED_MIN, PackingEnv, training_episode

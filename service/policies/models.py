@@ -9,7 +9,7 @@ Layout (written by training/, read here):
 
 Each listed model gets one ONNX Runtime session (CPU provider, thread counts set explicitly),
 created at start. A model whose file is missing, whose sha256 does not match its manifest, that
-ONNX Runtime cannot load, or whose inputs are not the features PackMan computes is refused:
+ONNX Runtime cannot load, or whose inputs are not PackMan's features (features.py) is refused:
 a log line says why, `statuses()` reports it (for /readyz and /v1/policies), and asking for it
 raises ModelUnavailable. Nothing here raises at load time, so the heuristics keep serving
 whatever the models folder holds.
@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from service.engine import InvalidInput
+
+from .features import ModelMismatch, check_session_inputs
 
 log = logging.getLogger("service.models")
 
@@ -61,6 +63,17 @@ def sha256_of(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             digest.update(chunk)
     return digest.hexdigest()
+
+
+def open_session(path: Path, threads: int = 1) -> Any:
+    """An ONNX Runtime session on the CPU provider with explicit thread counts (intra-op `threads`,
+    inter-op 1): the one way this project opens a model, for serving and for export's parity checks."""
+    import onnxruntime as ort  # here, not at the top: a service without models never loads it
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
 
 
 class ModelRegistry:
@@ -113,16 +126,9 @@ class ModelRegistry:
             error = f"sha256 mismatch: file has {actual}, manifest says {manifest.get('sha256')}"
             return ModelStatus(model_id, False, error, actual, manifest), None
         try:
-            import onnxruntime as ort
-
-            options = ort.SessionOptions()
-            options.intra_op_num_threads = threads
-            options.inter_op_num_threads = 1
-            session = ort.InferenceSession(str(model_path), sess_options=options, providers=["CPUExecutionProvider"])
+            session = open_session(model_path, threads)
         except Exception as exc:  # onnxruntime raises its own exception types for bad files
             return ModelStatus(model_id, False, f"ONNX Runtime cannot load it: {exc}", actual, manifest), None
-        from .packman import ModelMismatch, check_session_inputs  # packman imports this module
-
         try:
             check_session_inputs(session)
         except ModelMismatch as exc:

@@ -18,14 +18,14 @@ def _write_model(models: Path, model_id: str) -> None:
     onnx = pytest.importorskip("onnx")
     from onnx import TensorProto, helper
 
-    from service.policies import packman
+    from service.policies import features
 
     # q = sum of the features of each candidate: a real, deterministic Q-network stand-in
     graph = helper.make_graph(
-        [helper.make_node("ReduceSum", [packman.INPUT_NAME, "axes"], [packman.OUTPUT_NAME], keepdims=0)],
+        [helper.make_node("ReduceSum", [features.INPUT_NAME, "axes"], [features.OUTPUT_NAME], keepdims=0)],
         "sum-q",
-        [helper.make_tensor_value_info(packman.INPUT_NAME, TensorProto.FLOAT, ["K", packman.N_FEATURES])],
-        [helper.make_tensor_value_info(packman.OUTPUT_NAME, TensorProto.FLOAT, ["K"])],
+        [helper.make_tensor_value_info(features.INPUT_NAME, TensorProto.FLOAT, ["K", features.N_FEATURES])],
+        [helper.make_tensor_value_info(features.OUTPUT_NAME, TensorProto.FLOAT, ["K"])],
         [helper.make_tensor("axes", TensorProto.INT64, [1], [1])],
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])

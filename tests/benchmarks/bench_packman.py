@@ -19,13 +19,13 @@ from collections.abc import Iterable
 import numpy as np
 
 from service.engine import ShipmentState, warm_up
-from service.policies import WallE
-from service.policies import packman as pm
+from service.policies import WallE, features
 from service.policies.models import ModelRegistry
+from service.policies.packman import PackMan
 from training.datasets import Episode, cut_episodes, thpack_episodes
 
 
-def bench(policy: pm.PackMan, episodes: Iterable[Episode]) -> dict[str, np.ndarray]:
+def bench(policy: PackMan, episodes: Iterable[Episode]) -> dict[str, np.ndarray]:
     walle = WallE()
     times: dict[str, list[float]] = {"decision": [], "rank": [], "features": [], "onnx": [], "walle": []}
     for ep in episodes:
@@ -38,7 +38,7 @@ def bench(policy: pm.PackMan, episodes: Iterable[Episode]) -> dict[str, np.ndarr
             t2 = time.perf_counter()
             cands = walle.rank(state, box, policy.k)
             t3 = time.perf_counter()
-            rows = pm.candidate_features(state, box, cands, policy.reduction, policy.k)
+            rows = features.candidate_features(state, box, cands, policy.reduction, policy.k)
             t4 = time.perf_counter()
             if cands:
                 policy.q_values(rows)
@@ -67,9 +67,9 @@ def main() -> None:
     ns = parser.parse_args()
     registry = ModelRegistry.load(threads=1)
     model_id = registry.resolve(ns.model)
-    policy = pm.PackMan(registry, model_id)
+    policy = PackMan(registry, model_id)
     warm_up()
-    pm.warm_up()
+    features.warm_up()
     bench(policy, cut_episodes(1, seed=99))  # warm the ORT session and caches
     print(f"model {model_id}, reduction {policy.reduction}, K = {policy.k}")
     report("cut 16 x 80x45x45", bench(policy, cut_episodes(ns.episodes, seed=0)))

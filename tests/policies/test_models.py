@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from service.policies import packman
+from service.policies import features
 from service.policies.models import ModelRegistry, ModelUnavailable, sha256_of
 
 onnx = pytest.importorskip("onnx")
@@ -18,10 +18,10 @@ def _write(models: Path, model_id: str, n_features: int) -> None:
 
     axes = helper.make_tensor("axes", TensorProto.INT64, [1], [1])
     graph = helper.make_graph(
-        [helper.make_node("ReduceSum", [packman.INPUT_NAME, "axes"], [packman.OUTPUT_NAME], keepdims=0)],
+        [helper.make_node("ReduceSum", [features.INPUT_NAME, "axes"], [features.OUTPUT_NAME], keepdims=0)],
         "q",
-        [helper.make_tensor_value_info(packman.INPUT_NAME, TensorProto.FLOAT, ["K", n_features])],
-        [helper.make_tensor_value_info(packman.OUTPUT_NAME, TensorProto.FLOAT, ["K"])],
+        [helper.make_tensor_value_info(features.INPUT_NAME, TensorProto.FLOAT, ["K", n_features])],
+        [helper.make_tensor_value_info(features.OUTPUT_NAME, TensorProto.FLOAT, ["K"])],
         initializer=[axes],
     )
     folder = models / model_id
@@ -34,8 +34,8 @@ def _write(models: Path, model_id: str, n_features: int) -> None:
 
 def test_model_with_other_inputs_is_refused_at_load_and_others_still_serve(tmp_path: Path) -> None:
     models = tmp_path / "models"
-    _write(models, "packman-good", packman.N_FEATURES)
-    _write(models, "packman-wide", packman.N_FEATURES + 1)
+    _write(models, "packman-good", features.N_FEATURES)
+    _write(models, "packman-wide", features.N_FEATURES + 1)
     (models / "registry.json").write_text(
         json.dumps({"default": "packman-good", "models": ["packman-good", "packman-wide"]})
     )

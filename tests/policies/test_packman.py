@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from service.engine import Box, ContainerSpec, ShipmentState
-from service.policies import WallE
-from service.policies import packman as pm
+from service.policies import WallE, features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry
+from service.policies.packman import PackMan
 from tests.checker import replay
 from tests.engine.helpers import as_row, given
 from training.datasets import cut_episodes, thpack_episodes
@@ -31,8 +31,8 @@ def lined_up(state: ShipmentState) -> np.ndarray:
 def reference_reduce(view: np.ndarray, height: int, reduction: str) -> np.ndarray:
     """The reduction written again with numpy: blocks [floor(i n/m), ceil((i+1) n/m))."""
     n_u, n_v = view.shape
-    rows, cols = pm.GRID
-    out = np.zeros(pm.GRID)
+    rows, cols = features.GRID
+    out = np.zeros(features.GRID)
     for r in range(rows):
         v0, v1 = (r * n_v) // rows, -(-((r + 1) * n_v) // rows)
         for q in range(cols):
@@ -57,7 +57,7 @@ def play(state: ShipmentState, boxes: list[Box], k: int = 10, pick: int = 3) -> 
 
 @pytest.mark.parametrize("n, m", [(1280, 160), (45, 5), (587, 160), (233, 5), (10, 160), (3, 5), (161, 160)])
 def test_block_edges_cover_every_cell(n: int, m: int) -> None:
-    start, end = pm.block_edges(n, m)
+    start, end = features.block_edges(n, m)
     assert start[0] == 0 and end[-1] == n
     assert np.all(end > start)  # no empty block, even when n < m
     assert np.all(start[1:] <= end[:-1])  # consecutive blocks leave no gap
@@ -65,10 +65,10 @@ def test_block_edges_cover_every_cell(n: int, m: int) -> None:
         assert np.all(end - start == n // m)  # the seed's exact 8 x 9 blocks
 
 
-@pytest.mark.parametrize("reduction", pm.REDUCTIONS)
+@pytest.mark.parametrize("reduction", features.REDUCTIONS)
 @pytest.mark.parametrize("spec, max_containers", [(ContainerSpec(80, 45, 45), 16), (ContainerSpec(23, 7, 9), 3)])
 def test_reduction_matches_reference_and_projection_matches_recompute(
-    reduction: pm.Reduction, spec: ContainerSpec, max_containers: int
+    reduction: features.Reduction, spec: ContainerSpec, max_containers: int
 ) -> None:
     small = spec.length < 80
     ep = next(
@@ -85,25 +85,25 @@ def test_reduction_matches_reference_and_projection_matches_recompute(
     state = ShipmentState(spec, max_containers)
     play(state, list(ep.boxes[: len(ep.boxes) // 2]))
     assert state.n_open >= 1
-    current = pm.reduce_view(state, reduction)
+    current = features.reduce_view(state, reduction)
     np.testing.assert_allclose(current, reference_reduce(lined_up(state), spec.height, reduction), atol=1e-6)
     box = ep.boxes[len(ep.boxes) // 2]
     cands = WallE().rank(state, box, 10)
     assert cands
-    rows = pm.candidate_features(state, box, cands, reduction)
-    assert rows.shape == (len(cands), pm.N_FEATURES) and rows.dtype == np.float32
+    rows = features.candidate_features(state, box, cands, reduction)
+    assert rows.shape == (len(cands), features.N_FEATURES) and rows.dtype == np.float32
     for row, p in zip(rows, cands, strict=True):
         after = state.copy()
         after.place(p)
         expected = reference_reduce(lined_up(after), spec.height, reduction)
-        np.testing.assert_allclose(row[: pm.VIEW_SIZE], current.ravel(), atol=0)
-        np.testing.assert_allclose(row[pm.VIEW_SIZE : 2 * pm.VIEW_SIZE], expected.ravel(), atol=1e-6)
+        np.testing.assert_allclose(row[: features.VIEW_SIZE], current.ravel(), atol=0)
+        np.testing.assert_allclose(row[features.VIEW_SIZE : 2 * features.VIEW_SIZE], expected.ravel(), atol=1e-6)
 
 
 def test_aggregate_of_a_flat_block_is_zero_and_max_of_empty_is_zero() -> None:
     state = ShipmentState(ContainerSpec(80, 45, 45), 16)
-    assert np.all(pm.reduce_view(state, "aggregate") == 0)
-    assert np.all(pm.reduce_view(state, "max") == 0)
+    assert np.all(features.reduce_view(state, "aggregate") == 0)
+    assert np.all(features.reduce_view(state, "max") == 0)
 
 
 def test_extras_are_documented_ratios() -> None:
@@ -111,8 +111,8 @@ def test_extras_are_documented_ratios() -> None:
     state = ShipmentState(spec, 16)
     box = Box(10, 20, 30)
     cands = WallE().rank(state, box, 10)
-    ex = pm.extras(state, box, cands, 10)
-    names = {n: i for i, n in enumerate(pm.EXTRAS)}
+    ex = features.extras(state, box, cands, 10)
+    names = {n: i for i, n in enumerate(features.EXTRAS)}
     p = cands[0]
     assert ex[0, names["dx_over_L"]] == pytest.approx(p.dx / 80)
     assert ex[0, names["dz_over_H"]] == pytest.approx(p.dz / 45)
@@ -125,7 +125,7 @@ def test_extras_are_documented_ratios() -> None:
 
 def test_reduction_is_refused_when_unknown() -> None:
     with pytest.raises(ValueError, match="reduction"):
-        pm.check_reduction("mean")
+        features.check_reduction("mean")
 
 
 # -- serving with the committed model ---------------------------------------------------------------
@@ -145,7 +145,7 @@ COMMITTED = json.loads((DEFAULT_MODELS_DIR / "registry.json").read_text())["mode
 
 @pytest.mark.parametrize("model_id", COMMITTED)
 def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry, model_id: str) -> None:
-    policy = pm.PackMan(registry, registry.resolve(model_id))
+    policy = PackMan(registry, registry.resolve(model_id))
     manifest = json.loads((Path(registry.models_dir) / model_id / "manifest.json").read_text())
     assert policy.k == manifest["k"] and policy.reduction == manifest["reduction"]
     walle = WallE()
@@ -170,7 +170,7 @@ def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry, m
 @pytest.mark.parametrize("model_id", COMMITTED)
 def test_committed_model_serves_another_container_size(registry: ModelRegistry, model_id: str) -> None:
     # BR1's 587 x 233 x 220 single container, never seen in training: the pooling adapts
-    policy = pm.PackMan(registry, registry.resolve(model_id))
+    policy = PackMan(registry, registry.resolve(model_id))
     ep = next(thpack_episodes(1, problems=1))
     state = ShipmentState(ep.container, ep.max_containers)
     placed_boxes = []
@@ -184,7 +184,7 @@ def test_committed_model_serves_another_container_size(registry: ModelRegistry, 
 
 
 def test_no_candidate_gives_none(registry: ModelRegistry) -> None:
-    policy = pm.PackMan(registry, registry.resolve(None))
+    policy = PackMan(registry, registry.resolve(None))
     state = ShipmentState(ContainerSpec(10, 10, 10), 1)
     state.place(WallE().choose(state, Box(10, 10, 10)))  # type: ignore[arg-type]
     assert policy.choose(state, Box(1, 1, 1)) is None
@@ -206,19 +206,19 @@ class FakeSession:
 @pytest.mark.parametrize(
     "inputs, message",
     [
-        ([FakeInput("x", ["K", pm.N_FEATURES])], "inputs are"),
-        ([FakeInput(pm.INPUT_NAME, ["K", pm.N_FEATURES - 1])], "shape"),
-        ([FakeInput(pm.INPUT_NAME, [10, pm.N_FEATURES])], "shape"),
-        ([FakeInput(pm.INPUT_NAME, ["K", pm.N_FEATURES], "tensor(double)")], "type"),
-        ([FakeInput(pm.INPUT_NAME, ["K", pm.N_FEATURES]), FakeInput("y", [1])], "inputs are"),
+        ([FakeInput("x", ["K", features.N_FEATURES])], "inputs are"),
+        ([FakeInput(features.INPUT_NAME, ["K", features.N_FEATURES - 1])], "shape"),
+        ([FakeInput(features.INPUT_NAME, [10, features.N_FEATURES])], "shape"),
+        ([FakeInput(features.INPUT_NAME, ["K", features.N_FEATURES], "tensor(double)")], "type"),
+        ([FakeInput(features.INPUT_NAME, ["K", features.N_FEATURES]), FakeInput("y", [1])], "inputs are"),
     ],
 )
 def test_session_inputs_are_checked(inputs: list[FakeInput], message: str) -> None:
-    with pytest.raises(pm.ModelMismatch, match=message):
-        pm.check_session_inputs(FakeSession(inputs))
+    with pytest.raises(features.ModelMismatch, match=message):
+        features.check_session_inputs(FakeSession(inputs))
 
 
 def test_committed_model_session_passes_the_check(registry: ModelRegistry) -> None:
-    pm.check_session_inputs(registry.session(registry.resolve(None)))
+    features.check_session_inputs(registry.session(registry.resolve(None)))
     manifest = json.loads((Path(registry.models_dir) / registry.resolve(None) / "manifest.json").read_text())
-    assert manifest["reduction"] in pm.REDUCTIONS and manifest["n_features"] == pm.N_FEATURES
+    assert manifest["reduction"] in features.REDUCTIONS and manifest["n_features"] == features.N_FEATURES

@@ -7,8 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from service.engine import Box, ContainerSpec, ShipmentState
-from service.policies import WallE
-from service.policies import packman as pm
+from service.policies import WallE, features
 from tests.checker import replay
 from tests.engine.helpers import as_row, given
 from training.datasets import Episode, cut_episodes
@@ -31,7 +30,7 @@ def test_episode_runs_to_the_end_and_is_legal() -> None:
     env = PackingEnv(k=10, reduction="aggregate")
     ep = small_episode()
     obs, info = env.reset(seed=0, options={"episode": ep})
-    assert obs["candidates"].shape == (10, pm.N_FEATURES) and obs["mask"].sum() >= 1
+    assert obs["candidates"].shape == (10, features.N_FEATURES) and obs["mask"].sum() >= 1
     assert info == {
         "fill": 0.0,
         "containers_used": 0,

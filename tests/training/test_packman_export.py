@@ -12,9 +12,10 @@ import onnx
 import pytest
 import torch
 
-from service.policies import packman as pm
-from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, ModelUnavailable, sha256_of
-from training.export import OPSET, PARITY_TOL, export, export_onnx, ort_session, parity, real_rows
+from service.policies import features
+from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, ModelUnavailable, open_session, sha256_of
+from service.policies.packman import PackMan
+from training.export import OPSET, PARITY_TOL, export, export_onnx, parity, real_rows
 from training.qnet import QNet
 
 
@@ -30,22 +31,22 @@ def test_onnx_is_valid_with_dynamic_k_and_named_io(tmp_path: Path, net: QNet) ->
     model = onnx.load(str(path))
     onnx.checker.check_model(model, full_check=True)
     assert model.opset_import[0].version >= OPSET >= 17
-    session = ort_session(path)
-    pm.check_session_inputs(session)
-    assert [o.name for o in session.get_outputs()] == [pm.OUTPUT_NAME]
+    session = open_session(path)
+    features.check_session_inputs(session)
+    assert [o.name for o in session.get_outputs()] == [features.OUTPUT_NAME]
     for k in (1, 3, 10, 17):
-        rows = np.random.default_rng(k).random((k, pm.N_FEATURES), dtype=np.float32)
-        assert session.run([pm.OUTPUT_NAME], {pm.INPUT_NAME: rows})[0].shape == (k,)
+        rows = np.random.default_rng(k).random((k, features.N_FEATURES), dtype=np.float32)
+        assert session.run([features.OUTPUT_NAME], {features.INPUT_NAME: rows})[0].shape == (k,)
 
 
-@pytest.mark.parametrize("reduction", pm.REDUCTIONS)
+@pytest.mark.parametrize("reduction", features.REDUCTIONS)
 def test_torch_and_onnxruntime_agree_on_random_and_real_states(tmp_path: Path, net: QNet, reduction: str) -> None:
     path = tmp_path / "q.onnx"
     export_onnx(net, path)
     rng = np.random.default_rng(0)
-    random_rows = rng.uniform(-1, 1, size=(200, pm.N_FEATURES)).astype(np.float32)
+    random_rows = rng.uniform(-1, 1, size=(200, features.N_FEATURES)).astype(np.float32)
     real = real_rows(reduction, 10)
-    assert real.shape[0] > 100 and np.ptp(real[:, : pm.VIEW_SIZE]) > 0
+    assert real.shape[0] > 100 and np.ptp(real[:, : features.VIEW_SIZE]) > 0
     assert parity(net, path, random_rows) <= PARITY_TOL
     assert parity(net, path, real) <= PARITY_TOL
 
@@ -55,7 +56,7 @@ def test_export_writes_manifest_and_registry(tmp_path: Path, net: QNet) -> None:
     (run / "checkpoints").mkdir(parents=True)
     args = {"hidden": [256, 64], "reduction": "aggregate", "k": 10, "dataset": "cut", "base_seed": 1000, "episodes": 3}
     torch.save(
-        {"net": net.state_dict(), "args": args, "n_features": pm.N_FEATURES, "episode": 2},
+        {"net": net.state_dict(), "args": args, "n_features": features.N_FEATURES, "episode": 2},
         run / "checkpoints" / "best.pt",
     )
     models = tmp_path / "models"
@@ -70,7 +71,7 @@ def test_export_writes_manifest_and_registry(tmp_path: Path, net: QNet) -> None:
     }
     registry = ModelRegistry.load(models)
     assert registry.ready and registry.resolve(None) == "packman-test-v9"
-    assert pm.PackMan(registry, "packman-test-v9").reduction == "aggregate"
+    assert PackMan(registry, "packman-test-v9").reduction == "aggregate"
 
 
 def test_corrupted_committed_model_is_refused(tmp_path: Path) -> None:
