@@ -21,12 +21,8 @@
 - terminated: no box left. truncated: never (an episode is finite by construction).
 - info: fill, containers_used, unplaced, placed, box (index of the current box), candidates.
 
-Seeds: training and evaluation never share episodes. Evaluation is dataset seed EVAL_SEED = 0,
-episodes 0..EVAL_EPISODES - 1 (training.evaluate's default seed); training episode `index` is
-dataset seed TRAIN_SEED_MIN + index, episode 0 of that seed (`training_episode`), and
-`training_episode` refuses any seed below TRAIN_SEED_MIN. The cut generator seeds its RNG with
-[seed, episode], so the two sets are disjoint. Without options["index"], reset draws the index
-from the env's seeded np_random.
+Seeds: episodes come from training.seeds (`training_episode`), which keeps training off the evaluation
+seeds. Without options["index"], reset draws the index from the env's seeded np_random.
 """
 
 from __future__ import annotations
@@ -41,31 +37,9 @@ from service.engine import Box, InvalidInput, Placement, ShipmentState, Support
 from service.policies import WallE
 from service.policies.features import DEFAULT_K, N_FEATURES, Reduction, candidate_features, check_reduction
 
-from .datasets import Episode, cut_episodes, rs_episodes
+from .datasets import Episode
 from .rewards import RewardWeights, step_reward, terminal_reward
-
-TRAIN_SEED_MIN = 1000
-"""Lowest dataset seed training may use."""
-EVAL_SEED = 0
-"""Dataset seed of the evaluation episodes."""
-EVAL_EPISODES = 50
-TRAIN_DATASETS = ("cut", "rs")
-
-
-class SeedOverlap(ValueError):
-    """A training episode was asked for with an evaluation seed."""
-
-
-def training_episode(dataset: str, index: int, base_seed: int = TRAIN_SEED_MIN) -> Episode:
-    """Training episode `index`: dataset seed base_seed + index (>= TRAIN_SEED_MIN), its episode 0."""
-    seed = base_seed + index
-    if index < 0 or seed < TRAIN_SEED_MIN:
-        raise SeedOverlap(f"training seeds must be >= {TRAIN_SEED_MIN} (evaluation uses seed {EVAL_SEED}); got {seed}")
-    if dataset == "cut":
-        return next(cut_episodes(1, seed=seed))
-    if dataset == "rs":
-        return next(rs_episodes(1, seed=seed))
-    raise ValueError(f"training dataset must be one of {TRAIN_DATASETS}, got {dataset!r}")
+from .seeds import TRAIN_DATASETS, TRAIN_SEED_MIN, SeedOverlap, training_episode
 
 
 class PackingEnv(gym.Env[dict[str, np.ndarray], int]):

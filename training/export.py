@@ -19,9 +19,9 @@ models/registry.json (`--default` makes it the default). Layout: service/policie
   evaluation against WallE run through training.evaluate on the evaluation seeds (cut seed 0,
   episodes 0..n-1, never trained on) and, with --br-problems, on BR1 (thpack1, 587 x 233 x 220,
   one container) without retraining.
-- Code revision: `git rev-parse HEAD`, with "+dirty" only when MODEL_CODE_PATHS (the code that
-  shapes a model: the engine, the policies with the shared state reduction, and training/) have
-  uncommitted changes; other helpers' work elsewhere in the tree (service/api, service/store,
+- Code revision (training.revision): `git rev-parse HEAD`, with "+dirty" only when MODEL_CODE_PATHS
+  (the code that shapes a model: the engine, the policies with the shared state reduction, and
+  training/) have uncommitted changes; other helpers' work elsewhere in the tree (service/api, service/store,
   tests, docs) does not make a model's revision dirty. "code_revision" is the revision the
   training ran from, which train_packman records in the run's summary.json at start; a run that
   predates that record falls back to the export-time revision. "export_code_revision" is the
@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import json
-import subprocess
 import warnings
 from pathlib import Path
 from typing import Any
@@ -43,12 +42,16 @@ import numpy as np
 import onnx
 import torch
 
-from service.policies import features as pm
+from service.engine import ShipmentState
+from service.policies import WallE, features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, open_session, sha256_of
+from service.policies.packman import PackMan
 
 from .datasets import episodes
-from .env import EVAL_SEED
+from .evaluate import evaluate
 from .qnet import QNet
+from .revision import code_revision, dirty_model_paths
+from .seeds import EVAL_SEED, seed_ranges, validation_episodes
 
 OPSET = 17
 PARITY_TOL = 1e-5
@@ -70,11 +73,11 @@ def export_onnx(net: QNet, path: Path) -> None:
         warnings.simplefilter("ignore", DeprecationWarning)
         torch.onnx.export(
             net,
-            (torch.zeros(pm.DEFAULT_K, net.n_features),),
+            (torch.zeros(features.DEFAULT_K, net.n_features),),
             str(path),
-            input_names=[pm.INPUT_NAME],
-            output_names=[pm.OUTPUT_NAME],
-            dynamic_axes={pm.INPUT_NAME: {0: "K"}, pm.OUTPUT_NAME: {0: "K"}},
+            input_names=[features.INPUT_NAME],
+            output_names=[features.OUTPUT_NAME],
+            dynamic_axes={features.INPUT_NAME: {0: "K"}, features.OUTPUT_NAME: {0: "K"}},
             opset_version=OPSET,
             dynamo=False,
         )
@@ -85,19 +88,13 @@ def parity(net: QNet, path: Path, rows: np.ndarray) -> float:
     """max |Q_torch - Q_ort| over the float32 (n, F) rows."""
     with torch.no_grad():
         expected = net(torch.from_numpy(rows)).numpy()
-    got = open_session(path).run([pm.OUTPUT_NAME], {pm.INPUT_NAME: rows})[0]
+    got = open_session(path).run([features.OUTPUT_NAME], {features.INPUT_NAME: rows})[0]
     return float(np.max(np.abs(expected - got)))
 
 
 def real_rows(reduction: str, k: int, decisions: int = 60) -> np.ndarray:
-    """Feature rows of real states: WallE-played decisions of a validation-seed cut episode."""
-    from service.engine import ShipmentState
-    from service.policies import WallE
-
-    from .env import training_episode
-    from .train_packman import VAL_SEED
-
-    ep = training_episode("cut", VAL_SEED - 1000)
+    """Feature rows of real states: WallE-played decisions of the first validation cut episode."""
+    ep = validation_episodes("cut", 1)[0]
     state = ShipmentState(ep.container, ep.max_containers)
     walle = WallE()
     out = []
@@ -105,51 +102,9 @@ def real_rows(reduction: str, k: int, decisions: int = 60) -> np.ndarray:
         cands = walle.rank(state, box, k)
         if not cands:
             continue
-        out.append(pm.candidate_features(state, box, cands, pm.check_reduction(reduction), k))
+        out.append(features.candidate_features(state, box, cands, features.check_reduction(reduction), k))
         state.place(cands[0])
     return np.concatenate(out)
-
-
-def dataset_seeds(args: dict[str, Any]) -> dict[str, Any]:
-    """The dataset seed ranges (inclusive) the run touched, and the evaluation's."""
-    from .train_packman import DEMO_SEED, VAL_SEED
-
-    first = int(args["base_seed"])
-    return {
-        "training": [first, first + int(args["episodes"]) - 1],
-        "demonstrations": [DEMO_SEED, DEMO_SEED + int(args.get("demo_episodes", 0)) - 1]
-        if args.get("teacher", "none") != "none"
-        else None,
-        "validation": [VAL_SEED, VAL_SEED + int(args.get("val_episodes", 0)) - 1],
-        "evaluation": f"cut seed {EVAL_SEED} episodes 0..n-1; thpack1 box order seed {EVAL_SEED}",
-    }
-
-
-MODEL_CODE_PATHS = ("service/engine", "service/policies", "training")
-"""Repository paths whose code shapes a trained model (training imports nothing else of ours)."""
-
-
-def dirty_model_paths(root: Path | None = None) -> list[str]:
-    """`git status --porcelain` lines (changed or untracked files) under MODEL_CODE_PATHS."""
-    root = root or Path(__file__).resolve().parents[1]
-    out = subprocess.run(
-        ["git", "status", "--porcelain", "--", *MODEL_CODE_PATHS], cwd=root, capture_output=True, text=True, check=True
-    ).stdout
-    # pycache and other ignored files never show; the line is "XY path"
-    return [line[3:] for line in out.splitlines() if line.strip()]
-
-
-def code_revision(root: Path | None = None) -> str:
-    """HEAD's commit, + "+dirty" when MODEL_CODE_PATHS hold uncommitted changes; "unknown" without git."""
-    root = root or Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = dirty_model_paths(root)
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("+dirty" if dirty else "")
 
 
 def revisions(summary: dict[str, Any]) -> dict[str, Any]:
@@ -184,11 +139,6 @@ def register(models_dir: Path, model_id: str, make_default: bool) -> None:
 
 def evaluation(models_dir: Path, model_id: str, eval_episodes: int, br_problems: int) -> dict[str, Any]:
     """WallE vs this model through training.evaluate on the evaluation seeds (and BR1 when asked)."""
-    from service.policies import WallE
-    from service.policies.packman import PackMan
-
-    from .evaluate import evaluate
-
     registry = ModelRegistry.load(models_dir)
     model_id = registry.resolve(model_id)
     factories = {"walle": lambda: WallE(), "packman": lambda: PackMan(registry, model_id)}
@@ -246,17 +196,17 @@ def export(
         "reduction": args["reduction"],
         "k": args["k"],
         "n_features": net.n_features,
-        "grid": list(pm.GRID),
-        "extras": list(pm.EXTRAS),
-        "inputs": {pm.INPUT_NAME: ["K", net.n_features]},
-        "outputs": {pm.OUTPUT_NAME: ["K"]},
+        "grid": list(features.GRID),
+        "extras": list(features.EXTRAS),
+        "inputs": {features.INPUT_NAME: ["K", net.n_features]},
+        "outputs": {features.OUTPUT_NAME: ["K"]},
         "opset": OPSET,
         "hidden": list(net.hidden),
         "parity_max_abs": errors,
         "training": {
             "args": args,
             "dataset": args["dataset"],
-            "seeds": dataset_seeds(args),
+            "seeds": seed_ranges(args),
             "checkpoint_episode": ckpt.get("episode"),
             "validation": ckpt.get("validation"),
             "summary": json.loads(summary_path.read_text()) if summary_path.exists() else None,

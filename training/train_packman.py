@@ -3,15 +3,18 @@
     python -m training.train_packman --reduction max --out runs/packman-max   # defaults: 200 episodes
 
 Writes into --out: log.csv (one row per episode), validation.csv, learning_curve.png,
-checkpoints/last.pt and checkpoints/best.pt (the best validation score), args.json.
+checkpoints/last.pt and checkpoints/best.pt (the best validation score), args.json, summary.json.
+`train()` reads top to bottom in named steps: seed, open the run folder, warm start, then per episode
+play-and-learn, log, and every `eval_every` episodes validate, checkpoint and plot; last the summary.
 
 Algorithm 0, with the choices the seed leaves open:
 
 - Per step: WallE's top-K candidates, their feature rows (service.policies.features), eps-greedy over
   the valid candidates (a uniformly random one with probability eps, else argmax Q).
-- Rewards: eq. 2 per step, eq. 3 at the end propagated back with rho (training.rewards); because
-  the terminal reward is known only at the end, an episode's transitions enter the replay buffer
-  when it ends. tau is the running mean fill of the past training episodes.
+- Rewards: eq. 2 per step, eq. 3 at the end propagated back with rho (training.rewards, whose
+  RewardWeights holds the weights' defaults); because the terminal reward is known only at the end,
+  an episode's transitions enter the replay buffer when it ends. tau is the running mean fill of the
+  past training episodes.
 - Replay buffer: a ring of `buffer_steps` steps, each storing all K candidate rows (float16, the
   views are heights / H so 3 significant digits are plenty), the action, the reward and whether it
   ended the episode; a step's next state is the following slot, so no state is stored twice.
@@ -20,31 +23,24 @@ Algorithm 0, with the choices the seed leaves open:
   the terminal step), loss = mean (y - Q(s, a))^2, Adam; the target network is copied every
   `target_sync` updates.
 - Warm start (the seed's behavioural cloning, as "Deep Q-learning from Demonstrations"): with a
-  teacher, `demo_episodes` teacher-played episodes (dataset seeds DEMO_SEED + i, disjoint from the
-  training and validation seeds; their terminal reward uses tau_init) fill a demonstration buffer;
-  `pretrain_updates` updates use it alone, with the TD loss plus the large-margin loss
+  teacher, `demo_episodes` teacher-played episodes (training.seeds' demonstration seeds, disjoint from
+  the training and validation seeds; their terminal reward uses tau_init) fill a demonstration
+  buffer; `pretrain_updates` updates use it alone, with the TD loss plus the large-margin loss
   max_a [Q(s,a) + margin * (a != a_teacher)] - Q(s, a_teacher); afterwards every update adds
   `demo_weight` times that loss on a demonstration minibatch to the agent's TD loss, so the
   agent starts from the teacher's ranking and TD learning may move away where returns say so.
-  The "tallest" teacher takes WallE's candidate with the largest dz: on 10 cut episodes of seed
-  3000 it used 13.2 containers (fill 75.8 %) against WallE's 13.9 (72.0 %), while a look-ahead
-  teacher (each candidate followed by WallE on the next 8 true boxes) matched WallE at 14.0 and
-  cost 25 s per episode (4 episodes). On the 50 evaluation episodes (seed 0) the teacher alone
-  uses 13.32 containers (75.2 %) against WallE's 13.96 (71.7 %), at K = 10 and at K = 20 alike
-  (on the 10 validation episodes: 13.1 at K = 10, 13.2 at K = 20; WallE 13.8), so a larger K
-  does not make the teacher better on cut; on BR1 (100 problems) it fills 57.8 % at K = 10 and
-  59.2 % at K = 20 (WallE 58.3 %).
+  The "tallest" teacher takes WallE's candidate with the largest dz (how it compares with WallE and
+  with a look-ahead teacher: the README's PackMan section).
 - eps decays linearly from eps_start to eps_end over the first `eps_decay` fraction of episodes.
 - Validation (model selection, never the evaluation set): every `eval_every` episodes the greedy
-  policy runs `val_episodes` episodes of dataset seeds VAL_SEED + i. Seed ranges: training
-  base_seed + index < DEMO_SEED <= demonstrations < VAL_SEED <= validation, all >= TRAIN_SEED_MIN
-  (evaluation: seed 0), enforced by `validate`;
+  policy runs `val_episodes` validation episodes (training.seeds, whose ranges `validate` enforces);
   best.pt is the checkpoint with the lowest mean containers used, ties broken by higher fill.
-- The learning curve plots each episode's fill (and a rolling mean), tau, and WallE's fill on the
-  same episode (WallE is run on every training episode for that, cheaply: ~0.2 s).
-- summary.json records the code revision the run started from (training.export.code_revision:
-  HEAD, "+dirty" when the model code has uncommitted changes, with those paths), so the exported
-  manifest names the code that trained the model, not the code that exported it.
+- The learning curve (training.plots) shows each episode's fill (and a rolling mean), tau, and
+  WallE's fill on the same episode (WallE is run on every training episode for that; it is cheap
+  next to the episode itself).
+- summary.json records the code revision the run started from (training.revision: HEAD, "+dirty"
+  when the model code has uncommitted changes, with those paths), so the exported manifest names the
+  code that trained the model, not the code that exported it.
 - Seeding: one block (python, numpy, torch, the env) from `seed`; the dataset seeds are separate
   (`base_seed`). Device "auto" (default): CUDA when present, else the CPU.
 """
@@ -57,6 +53,8 @@ import dataclasses
 import json
 import random
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -66,19 +64,19 @@ import numpy as np
 import torch
 
 from service.engine import ShipmentState, warm_up
-from service.policies import WallE
-from service.policies import features as pm
+from service.policies import WallE, features
 
+from . import plots
 from .datasets import Episode
-from .env import TRAIN_SEED_MIN, PackingEnv, training_episode
+from .env import PackingEnv
 from .qnet import QNet
+from .revision import code_revision, dirty_model_paths
 from .rewards import RewardWeights, RunningMean, propagate_terminal
+from .seeds import TRAIN_SEED_MIN, check_training_seeds, demonstration_episodes, validation_episodes
 
-VAL_SEED = 900_000
-"""First dataset seed of the validation episodes."""
-DEMO_SEED = 800_000
-"""First dataset seed of the teacher's demonstration episodes (training seeds must stay below it)."""
 TEACHERS = ("none", "tallest")
+REWARD = RewardWeights()
+"""The reward weights' defaults, declared in training.rewards and offered as the --beta1..4 / --rho flags."""
 
 
 @dataclass
@@ -87,10 +85,10 @@ class Args:
     """Training episodes (each one cut episode of ~470 boxes)."""
     reduction: str = "max"
     """State reduction: "max" (max-pooling) or "aggregate" ((mean-min)/(max-min))."""
-    k: int = pm.DEFAULT_K
+    k: int = features.DEFAULT_K
     """Candidates per decision (WallE's top-K)."""
     dataset: str = "cut"
-    """Training dataset (training.env.TRAIN_DATASETS)."""
+    """Training dataset (training.seeds.TRAIN_DATASETS)."""
     base_seed: int = TRAIN_SEED_MIN
     """Training episode i uses dataset seed base_seed + i (>= 1000: never an evaluation seed)."""
     seed: int = 0
@@ -119,20 +117,16 @@ class Args:
     """Fraction of the episodes over which eps decays linearly."""
     tau_init: float = 0.7
     """tau before the first episode ends (about WallE's fill on cut)."""
-    beta1: float = 1.0
-    """Step reward weight of v_box / (T*L*B*H)."""
-    beta2: float = 0.002
-    """Step reward weight of (h_max - h_min) / H."""
-    beta3: float = 0.01
-    """Step reward weight of f_new_edges."""
-    beta4: float = 0.01
-    """Step reward weight of the normalised stability score."""
-    rho: float = 0.99
-    """Back-propagation discount of the terminal reward."""
+    beta1: float = REWARD.beta1
+    beta2: float = REWARD.beta2
+    beta3: float = REWARD.beta3
+    beta4: float = REWARD.beta4
+    rho: float = REWARD.rho
+    """beta1..beta4 and rho: the reward weights, as training.rewards.RewardWeights describes them."""
     teacher: str = "tallest"
     """Demonstrations for the warm start: "tallest" (WallE's candidate with the largest dz, ties by rank) or "none"."""
     demo_episodes: int = 30
-    """Teacher episodes stored as demonstrations (dataset seeds DEMO_SEED + i)."""
+    """Teacher episodes stored as demonstrations (training.seeds' demonstration seeds)."""
     pretrain_updates: int = 2_000
     """Updates on the demonstrations alone before the first agent episode."""
     demo_batch: int = 32
@@ -155,7 +149,13 @@ class Args:
     """Show a tqdm progress bar."""
 
     def weights(self) -> RewardWeights:
-        return RewardWeights(self.beta1, self.beta2, self.beta3, self.beta4, self.rho)
+        return RewardWeights(**{f.name: getattr(self, f.name) for f in dataclasses.fields(RewardWeights)})
+
+    def epsilon(self, index: int) -> float:
+        """Exploration probability of training episode `index`."""
+        return self.eps_end + (self.eps_start - self.eps_end) * max(
+            0.0, 1 - index / max(1, self.eps_decay * self.episodes)
+        )
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -178,17 +178,12 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 
 def validate(args: Args) -> None:
-    pm.check_reduction(args.reduction)
+    features.check_reduction(args.reduction)
     if args.episodes < 1 or args.k < 1 or args.batch < 1 or args.buffer_steps < args.batch:
         raise ValueError("episodes, k, batch must be >= 1 and buffer_steps >= batch")
-    if args.base_seed < TRAIN_SEED_MIN:
-        raise ValueError(f"base_seed must be >= {TRAIN_SEED_MIN}: lower seeds are evaluation seeds")
-    if args.base_seed + args.episodes > DEMO_SEED:
-        raise ValueError(f"training seeds base_seed + index must stay below the demonstration seeds ({DEMO_SEED})")
+    check_training_seeds(args.base_seed, args.episodes, args.demo_episodes)
     if args.teacher not in TEACHERS:
         raise ValueError(f"teacher must be one of {TEACHERS}, got {args.teacher!r}")
-    if args.demo_episodes > VAL_SEED - DEMO_SEED:
-        raise ValueError("too many demonstration episodes: they would reach the validation seeds")
 
 
 # -- replay buffer ------------------------------------------------------------------------------------
@@ -239,13 +234,15 @@ class Trainer:
 
     def __post_init__(self) -> None:
         a = self.args
-        self.net = QNet(pm.N_FEATURES, a.hidden).to(self.device)
-        self.target = QNet(pm.N_FEATURES, a.hidden).to(self.device)
+        self.net = QNet(features.N_FEATURES, a.hidden).to(self.device)
+        self.target = QNet(features.N_FEATURES, a.hidden).to(self.device)
         self.target.load_state_dict(self.net.state_dict())
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=a.lr)
-        self.replay = Replay(a.buffer_steps, a.k, pm.N_FEATURES)
+        self.replay = Replay(a.buffer_steps, a.k, features.N_FEATURES)
         self.rng = np.random.default_rng(a.seed)
         self.updates = 0
+        self.steps = 0
+        """Env steps the agent has taken (updates happen every `train_every` of them)."""
         self.losses: list[float] = []
 
     @torch.no_grad()
@@ -312,7 +309,7 @@ class Trainer:
                 "optimizer": self.optimizer.state_dict(),
                 "episode": episode,
                 "args": dataclasses.asdict(self.args),
-                "n_features": pm.N_FEATURES,
+                "n_features": features.N_FEATURES,
                 **extra,
             },
             path,
@@ -336,17 +333,13 @@ def teacher_action(candidates: list[Any]) -> int:
 
 
 def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str, float]]:
-    """Teacher episodes on dataset seeds DEMO_SEED + i, stored like agent episodes (tau = tau_init)."""
+    """Teacher episodes on the demonstration seeds, stored like agent episodes (tau = tau_init)."""
     if args.teacher == "none" or args.demo_episodes == 0:
         return None, {}
-    episodes_ = [
-        training_episode(args.dataset, DEMO_SEED - args.base_seed + i, args.base_seed)
-        for i in range(args.demo_episodes)
-    ]
     runs: list[tuple[list[np.ndarray], list[int], np.ndarray]] = []
     fills, used = [], []
     env.tau = args.tau_init
-    for ep in episodes_:
+    for ep in demonstration_episodes(args.dataset, args.demo_episodes):
         _, info = env.reset(options={"episode": ep})
         feats: list[np.ndarray] = []
         actions: list[int] = []
@@ -367,7 +360,7 @@ def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str
             )
         fills.append(float(info["fill"]))
         used.append(float(info["containers_used"]))
-    demo = Replay(sum(len(r[1]) for r in runs), args.k, pm.N_FEATURES)
+    demo = Replay(sum(len(r[1]) for r in runs), args.k, features.N_FEATURES)
     for run in runs:
         demo.push_episode(*run)
     return demo, {
@@ -387,199 +380,210 @@ def walle_episode(episode: Episode) -> ShipmentState:
     return state
 
 
-def plot_curve(rows: list[dict[str, Any]], val_rows: list[dict[str, Any]], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ep = np.array([r["episode"] for r in rows])
-    fill = np.array([r["fill"] for r in rows])
-    walle = np.array([r["walle_fill"] for r in rows])
-    tau = np.array([r["tau"] for r in rows])
-    window = max(1, min(25, len(rows) // 5))
-    kernel = np.ones(window) / window
-    fig, ax = plt.subplots(figsize=(9, 4.5))
-    ax.plot(ep, 100 * fill, ".", color="tab:blue", alpha=0.25, markersize=3, label="PackMan episode fill")
-    if len(rows) >= window:
-        xs = ep[window - 1 :]
-        ax.plot(xs, 100 * np.convolve(fill, kernel, "valid"), color="tab:blue", label=f"PackMan (rolling {window})")
-        ax.plot(
-            xs,
-            100 * np.convolve(walle, kernel, "valid"),
-            color="tab:orange",
-            label=f"WallE same episodes (rolling {window})",
-        )
-    ax.plot(ep, 100 * tau, color="black", linestyle="--", linewidth=1, label="tau (running mean fill)")
-    if val_rows:
-        ax.plot(
-            [v["episode"] for v in val_rows],
-            [100 * v["fill"] for v in val_rows],
-            "o-",
-            color="tab:green",
-            label="greedy validation fill",
-        )
-        ax.plot(
-            [v["episode"] for v in val_rows],
-            [100 * v["walle_fill"] for v in val_rows],
-            "s:",
-            color="tab:red",
-            label="WallE validation fill",
-        )
-    ax.set_xlabel("training episode")
-    ax.set_ylabel("fill %")
-    ax.set_title(title)
-    ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+# -- the steps of a run -------------------------------------------------------------------------------
 
 
-def train(args: Args) -> Path:
-    """Run training; returns the output folder."""
-    validate(args)
-    # -- the one seeding block --
+def seed_everything(args: Args) -> torch.device:
+    """The one seeding block (python, numpy, torch), torch's threads, and the device."""
     random.seed(args.seed)
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     if args.device == "auto":
-        device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    else:
-        device = torch.device(args.device)
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(args.device)
 
-    from .export import code_revision, dirty_model_paths  # lazy: export imports onnx
 
-    revision = code_revision()  # at start: the code this run trains with
-    dirty = dirty_model_paths() if revision.endswith("+dirty") else []
+def open_run(args: Args) -> Path:
+    """The output folder, created, with args.json in it."""
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     out = Path(args.out or f"runs/packman-{args.reduction}-{stamp}")
     out.mkdir(parents=True, exist_ok=True)
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=1))
+    return out
+
+
+def pretrain(trainer: Trainer, demo: Replay | None, updates: int) -> None:
+    """Updates on the demonstrations alone (none without a teacher)."""
+    for _ in range(updates if demo is not None else 0):
+        trainer.update(demo, agent=False)
+
+
+def play_and_learn(
+    trainer: Trainer, env: PackingEnv, index: int, eps: float, tau: RunningMean, demo: Replay | None
+) -> dict[str, Any]:
+    """Training episode `index`: eps-greedy play with updates as it goes, the episode into the replay
+    buffer once its terminal reward is known, WallE on the same episode, tau updated. Its log row."""
+    args = trainer.args
+    t0 = time.perf_counter()
+    env.tau = tau.value
+    _, info = env.reset(options={"index": index})
+    feats: list[np.ndarray] = []
+    actions: list[int] = []
+    rewards: list[float] = []
+    losses: list[float] = []
+    done = False
+    while not done:
+        rows_now = env.features
+        if rows_now.shape[0] == 0:  # degenerate episode: nothing placeable
+            _, _, done, _, info = env.step(0)
+            break
+        action = trainer.act(rows_now, eps)
+        feats.append(rows_now.astype(np.float16))
+        actions.append(action)
+        _, reward, done, _, info = env.step(action)
+        rewards.append(reward)
+        trainer.steps += 1
+        if trainer.replay.size >= args.warmup_steps and trainer.steps % args.train_every == 0:
+            losses.append(trainer.update(demo))
+    zeta = float(info["terminal_reward"])
+    if actions:
+        trainer.replay.push_episode(feats, actions, propagate_terminal(np.array(rewards), zeta, args.rho))
+    walle = walle_episode(env.episode) if env.episode is not None else None
+    row = {
+        "episode": index,
+        "steps": len(actions),
+        "fill": info["fill"],
+        "containers_used": info["containers_used"],
+        "unplaced": info["unplaced"],
+        "walle_fill": walle.fill if walle else 0.0,
+        "walle_containers": walle.containers_used if walle else 0,
+        "tau": tau.value,
+        "zeta": zeta,
+        "epsilon": eps,
+        "return": float(np.sum(rewards)),
+        "loss": float(np.mean(losses)) if losses else "",
+        "updates": trainer.updates,
+        "seconds": time.perf_counter() - t0,
+    }
+    tau.add(float(info["fill"]))
+    return row
+
+
+class Validation:
+    """The greedy policy on the validation episodes, against WallE's once-computed result there;
+    each run writes last.pt, best.pt when it is the best so far, and validation.csv."""
+
+    def __init__(self, args: Args, out: Path):
+        self.out = out
+        self.episodes = validation_episodes(args.dataset, args.val_episodes)
+        walle = [walle_episode(e) for e in self.episodes]
+        self.walle_fill = float(np.mean([s.fill for s in walle]))
+        self.walle_used = float(np.mean([s.containers_used for s in walle]))
+        self.rows: list[dict[str, Any]] = []
+        self._best: tuple[float, float] | None = None
+
+    def run(self, trainer: Trainer, env: PackingEnv, index: int, tau: float) -> None:
+        states = [greedy_episode(trainer, env, e) for e in self.episodes]
+        used = float(np.mean([s.containers_used for s in states]))
+        fill = float(np.mean([s.fill for s in states]))
+        self.rows.append(
+            {
+                "episode": index,
+                "containers_used": used,
+                "fill": fill,
+                "walle_containers_used": self.walle_used,
+                "walle_fill": self.walle_fill,
+            }
+        )
+        extra = {"validation": self.rows[-1], "tau": tau}
+        trainer.checkpoint(self.out / "checkpoints" / "last.pt", index, extra)
+        if self._best is None or (used, -fill) < self._best:
+            self._best = (used, -fill)
+            trainer.checkpoint(self.out / "checkpoints" / "best.pt", index, extra)
+        with (self.out / "validation.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(self.rows[0]))
+            w.writeheader()
+            w.writerows(self.rows)
+
+    def best(self) -> dict[str, Any] | None:
+        return min(self.rows, key=lambda v: (v["containers_used"], -v["fill"])) if self.rows else None
+
+
+class EpisodeLog:
+    """log.csv, one row per training episode, flushed as it goes; the rows are kept for the plot."""
+
+    def __init__(self, path: Path):
+        self._file = path.open("w", newline="")
+        self._writer: csv.DictWriter[str] | None = None
+        self.rows: list[dict[str, Any]] = []
+
+    def write(self, row: dict[str, Any]) -> None:
+        self.rows.append(row)
+        if self._writer is None:
+            self._writer = csv.DictWriter(self._file, fieldnames=list(row))
+            self._writer.writeheader()
+        self._writer.writerow(row)
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+@contextmanager
+def progress_bar(args: Args) -> Iterator[Any]:
+    """A tqdm bar over the episodes, or None without --progress."""
+    if not args.progress:
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.episodes, unit="episode")
+    try:
+        yield bar
+    finally:
+        bar.close()
+
+
+def train(args: Args) -> Path:
+    """Run training; returns the output folder."""
+    validate(args)
+    device = seed_everything(args)
+    revision = code_revision()  # at start: the code this run trains with
+    dirty = dirty_model_paths() if revision.endswith("+dirty") else []
+    out = open_run(args)
     warm_up()
-    pm.warm_up()
+    features.warm_up()
 
     trainer = Trainer(args, device)
-    env = PackingEnv(args.dataset, args.base_seed, args.k, pm.check_reduction(args.reduction), args.weights())
+    env = PackingEnv(args.dataset, args.base_seed, args.k, features.check_reduction(args.reduction), args.weights())
     env.reset(seed=args.seed)
     started = time.perf_counter()
     demo, demo_info = demonstrations(args, env)
-    for _ in range(args.pretrain_updates if demo is not None else 0):
-        trainer.update(demo, agent=False)
+    pretrain(trainer, demo, args.pretrain_updates)
     tau = RunningMean(args.tau_init)
-    val_eps = [
-        training_episode(args.dataset, VAL_SEED - args.base_seed + i, args.base_seed) for i in range(args.val_episodes)
-    ]
-    val_walle = [walle_episode(e) for e in val_eps]
-    val_walle_fill = float(np.mean([s.fill for s in val_walle]))
-    val_walle_used = float(np.mean([s.containers_used for s in val_walle]))
-    best: tuple[float, float] | None = None
-    rows: list[dict[str, Any]] = []
-    val_rows: list[dict[str, Any]] = []
-    steps_total = 0
-    log_file = (out / "log.csv").open("w", newline="")
-    log: csv.DictWriter[str] | None = None
-    bar = None
-    if args.progress:
-        from tqdm import tqdm
+    validation = Validation(args, out)
 
-        bar = tqdm(total=args.episodes, unit="episode")
+    log = EpisodeLog(out / "log.csv")
     try:
-        for index in range(args.episodes):
-            t0 = time.perf_counter()
-            eps = args.eps_end + (args.eps_start - args.eps_end) * max(
-                0.0, 1 - index / max(1, args.eps_decay * args.episodes)
-            )
-            env.tau = tau.value
-            _, info = env.reset(options={"index": index})
-            feats: list[np.ndarray] = []
-            actions: list[int] = []
-            rewards: list[float] = []
-            losses: list[float] = []
-            done = False
-            while not done:
-                rows_now = env.features
-                if rows_now.shape[0] == 0:  # degenerate episode: nothing placeable
-                    _, _, done, _, info = env.step(0)
-                    break
-                action = trainer.act(rows_now, eps)
-                feats.append(rows_now.astype(np.float16))
-                actions.append(action)
-                _, reward, done, _, info = env.step(action)
-                rewards.append(reward)
-                steps_total += 1
-                if trainer.replay.size >= args.warmup_steps and steps_total % args.train_every == 0:
-                    losses.append(trainer.update(demo))
-            zeta = float(info["terminal_reward"])
-            if actions:
-                trainer.replay.push_episode(feats, actions, propagate_terminal(np.array(rewards), zeta, args.rho))
-            walle = walle_episode(env.episode) if env.episode is not None else None
-            row = {
-                "episode": index,
-                "steps": len(actions),
-                "fill": info["fill"],
-                "containers_used": info["containers_used"],
-                "unplaced": info["unplaced"],
-                "walle_fill": walle.fill if walle else 0.0,
-                "walle_containers": walle.containers_used if walle else 0,
-                "tau": tau.value,
-                "zeta": zeta,
-                "epsilon": eps,
-                "return": float(np.sum(rewards)),
-                "loss": float(np.mean(losses)) if losses else "",
-                "updates": trainer.updates,
-                "seconds": time.perf_counter() - t0,
-            }
-            tau.add(float(info["fill"]))
-            rows.append(row)
-            if log is None:
-                log = csv.DictWriter(log_file, fieldnames=list(row))
-                log.writeheader()
-            log.writerow(row)
-            log_file.flush()
-            if (index + 1) % args.eval_every == 0 or index + 1 == args.episodes:
-                states = [greedy_episode(trainer, env, e) for e in val_eps]
-                used = float(np.mean([s.containers_used for s in states]))
-                fill = float(np.mean([s.fill for s in states]))
-                val_rows.append(
-                    {
-                        "episode": index,
-                        "containers_used": used,
-                        "fill": fill,
-                        "walle_containers_used": val_walle_used,
-                        "walle_fill": val_walle_fill,
-                    }
-                )
-                extra = {"validation": val_rows[-1], "tau": tau.value}
-                trainer.checkpoint(out / "checkpoints" / "last.pt", index, extra)
-                if best is None or (used, -fill) < best:
-                    best = (used, -fill)
-                    trainer.checkpoint(out / "checkpoints" / "best.pt", index, extra)
-                with (out / "validation.csv").open("w", newline="") as f:
-                    w = csv.DictWriter(f, fieldnames=list(val_rows[0]))
-                    w.writeheader()
-                    w.writerows(val_rows)
-                plot_curve(rows, val_rows, out / "learning_curve.png", f"PackMan ({args.reduction}) on {args.dataset}")
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(
-                    fill=f"{info['fill']:.3f}",
-                    walle=f"{row['walle_fill']:.3f}",
-                    tau=f"{tau.value:.3f}",
-                    eps=f"{eps:.2f}",
-                )
+        with progress_bar(args) as bar:
+            for index in range(args.episodes):
+                eps = args.epsilon(index)
+                row = play_and_learn(trainer, env, index, eps, tau, demo)
+                log.write(row)
+                if (index + 1) % args.eval_every == 0 or index + 1 == args.episodes:
+                    validation.run(trainer, env, index, tau.value)
+                    title = f"PackMan ({args.reduction}) on {args.dataset}"
+                    plots.learning_curve(log.rows, validation.rows, out / "learning_curve.png", title)
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(
+                        fill=f"{row['fill']:.3f}",
+                        walle=f"{row['walle_fill']:.3f}",
+                        tau=f"{tau.value:.3f}",
+                        eps=f"{eps:.2f}",
+                    )
     finally:
-        log_file.close()
-        if bar is not None:
-            bar.close()
+        log.close()
+
     summary = {
         "seconds": time.perf_counter() - started,
-        "steps": steps_total,
+        "steps": trainer.steps,
         "updates": trainer.updates,
         "code_revision": revision,
         "code_dirty_paths": dirty,
         **demo_info,
-        "best_validation": min(val_rows, key=lambda v: (v["containers_used"], -v["fill"])) if val_rows else None,
+        "best_validation": validation.best(),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return out

@@ -11,7 +11,8 @@ from service.policies import WallE, features
 from tests.checker import replay
 from tests.engine.helpers import as_row, given
 from training.datasets import Episode, cut_episodes
-from training.env import EVAL_SEED, TRAIN_SEED_MIN, PackingEnv, SeedOverlap, training_episode
+from training.env import PackingEnv
+from training.seeds import EVAL_SEED, TRAIN_SEED_MIN, SeedOverlap, training_episode
 
 SMALL = ContainerSpec(20, 15, 15)
 

@@ -103,7 +103,7 @@ def _git(root: Path, *args: str) -> None:
 
 
 def test_code_revision_is_dirty_only_for_model_code(tmp_path: Path) -> None:
-    from training.export import MODEL_CODE_PATHS, code_revision, dirty_model_paths
+    from training.revision import MODEL_CODE_PATHS, code_revision, dirty_model_paths
 
     assert "training" in MODEL_CODE_PATHS and "service/engine" in MODEL_CODE_PATHS
     (tmp_path / "training").mkdir()
@@ -126,7 +126,8 @@ def test_code_revision_is_dirty_only_for_model_code(tmp_path: Path) -> None:
 
 
 def test_manifest_names_the_training_revision_from_the_run_summary() -> None:
-    from training.export import code_revision, revisions
+    from training.export import revisions
+    from training.revision import code_revision
 
     recorded = {"code_revision": "0" * 40 + "+dirty", "code_dirty_paths": ["training/env.py"]}
     got = revisions(recorded)

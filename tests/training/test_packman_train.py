@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from training.env import TRAIN_SEED_MIN
 from training.qnet import QNet
+from training.seeds import TRAIN_SEED_MIN
 from training.train_packman import Args, Replay, parse_args, teacher_action, train, validate
 
 
