@@ -7,6 +7,8 @@ Decisions where the contract is silent:
   control, format, surrogate or unassigned code points); box_id 1-128 characters, reference up to 256.
 - `vertical` lists 1-3 dimension names; repeats collapse; the stored order is canonical
   (length, width, height), so ["height", "length"] and ["length", "height"] are the same box.
+- The names a field may take are spelled once, where they are defined: policies in
+  service.policies.POLICY_NAMES, supports in service.engine.SUPPORT_NAMES, dimensions in DIMENSIONS.
 - `model` is only for policy "packman"; with it null the registry's default model is used, and
   the shipment records the resolved model id (the model version is pinned per shipment).
 - The configurable upper limits (side, cells, max_containers) are checked by the API layer
@@ -16,16 +18,22 @@ Decisions where the contract is silent:
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from service.engine import Box
+from service.engine import DIMENSIONS, SUPPORT_NAMES, Box, Support
+from service.policies import POLICY_NAMES
 
 StrictPositive = Annotated[int, Field(strict=True, ge=1)]
-PolicyName = Literal["walle", "first_fit", "floor_building", "column_building", "packman"]
-SupportName = Literal["corners", "full", "none"]
-Dimension = Literal["length", "width", "height"]
+if TYPE_CHECKING:  # the values are the tuples below; to a type checker each is a str
+    PolicyName = str
+    SupportName = str
+    Dimension = str
+else:
+    PolicyName = Literal[POLICY_NAMES]
+    SupportName = Literal[SUPPORT_NAMES]
+    Dimension = Literal[DIMENSIONS]
 
 
 def _printable(value: str | None, what: str) -> str | None:
@@ -50,7 +58,7 @@ class ShipmentCreate(_Strict):
     container: Size
     max_containers: StrictPositive = 16
     policy: PolicyName = "walle"
-    support: SupportName = "corners"
+    support: SupportName = Support.CORNERS.label
     model: Annotated[str, Field(min_length=1, max_length=128)] | None = None
     reference: Annotated[str, Field(max_length=256)] | None = None
 
@@ -68,7 +76,7 @@ class ShipmentCreate(_Strict):
 class PlacementCreate(_Strict):
     box_id: Annotated[str, Field(min_length=1, max_length=128)]
     size: Size
-    vertical: Annotated[list[Dimension], Field(min_length=1, max_length=3)] = ["length", "width", "height"]
+    vertical: Annotated[list[Dimension], Field(min_length=1, max_length=3)] = list(DIMENSIONS)
 
     @field_validator("box_id")
     @classmethod

@@ -24,10 +24,21 @@ Modules: `world` (value types), `kernels` (numba hot path), `shipment` (the muta
 
 from .kernels import warm_up
 from .shipment import ShipmentState
-from .world import DIMENSIONS, Box, ContainerSpec, InvalidInput, Orientation, Placement, Support, ordered_dimensions
+from .world import (
+    DIMENSIONS,
+    SUPPORT_NAMES,
+    Box,
+    ContainerSpec,
+    InvalidInput,
+    Orientation,
+    Placement,
+    Support,
+    ordered_dimensions,
+)
 
 __all__ = [
     "DIMENSIONS",
+    "SUPPORT_NAMES",
     "Box",
     "ContainerSpec",
     "InvalidInput",

@@ -13,6 +13,8 @@ from functools import cached_property
 
 import numpy as np
 
+from . import kernels
+
 DIMENSIONS = ("length", "width", "height")
 """The three box dimensions, in the order used for `vertical` and orientation names."""
 
@@ -29,30 +31,36 @@ class InvalidInput(ValueError):
 
 
 class Support(enum.IntEnum):
-    """What a box must rest on. The integer values are the codes the numba kernels take."""
+    """What a box must rest on. The integer values are the codes the numba kernels take; the
+    lower-case member names (`label`) are the names everything outside the engine uses."""
 
-    NONE = 0
+    NONE = kernels.NONE
     """Only the no-floating rule: z is the maximum height under the footprint."""
-    CORNERS = 1
+    CORNERS = kernels.CORNERS
     """The seed's rule (default): the four corner cells of the footprint are all at level z."""
-    FULL = 2
+    FULL = kernels.FULL
     """Every footprint cell is at level z."""
 
     @classmethod
     def parse(cls, value: str | Support) -> Support:
         if isinstance(value, Support):
             return value
+        refusal = f"support must be one of {', '.join(s.label for s in cls)}; got {value!r}"
         if not isinstance(value, str):
             # str(None) is "None", which would silently select Support.NONE
-            raise InvalidInput(f"support must be one of none, corners, full; got {value!r}")
+            raise InvalidInput(refusal)
         try:
             return cls[value.upper()]
         except KeyError:
-            raise InvalidInput(f"support must be one of none, corners, full; got {value!r}") from None
+            raise InvalidInput(refusal) from None
 
     @property
     def label(self) -> str:
         return self.name.lower()
+
+
+SUPPORT_NAMES: tuple[str, ...] = tuple(sorted(s.label for s in Support))
+"""Every Support label, alphabetically ("corners", "full", "none"): the order the API and the store list them in."""
 
 
 def _check_side(name: str, value: object) -> int:

@@ -1,54 +1,152 @@
-"""Column lists and row <-> tuple codecs shared by both backends.
+"""The two tables, described once, and the row <-> tuple codecs shared by both backends.
 
-Every field is its own column (no pickles, no JSON blobs). Both backends use the same column names
-and order; only the representation of created_at (SQLite: ISO-8601 text, PostgreSQL: timestamptz)
-and of closed (SQLite: 0/1, PostgreSQL: boolean) differ, and created_at is the last column of both
-tables so a backend can convert it in one place.
+SHIPMENTS and PLACEMENTS list every column with its kind, nullability and checks, and the keys;
+each backend's Dialect turns them into its DDL (and PostgreSQL its parameter casts), so a column
+is added or changed here and nowhere else. Every field is its own column (no pickles, no JSON
+blobs). Both backends use the same column names and order; only the representation of created_at
+(SQLite: ISO-8601 text, PostgreSQL: timestamptz) and of closed (SQLite: 0/1, PostgreSQL: boolean)
+differ, and created_at is the last column of both tables so a backend can convert it in one place.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
-from service.engine import ContainerSpec, Placement
+from service.engine import SUPPORT_NAMES, ContainerSpec, Placement
 
 from .rows import PlacementRow, ShipmentRow, decode_vertical, encode_vertical
 
-SHIPMENT_COLUMNS = (
-    "id",
-    "tenant",
-    "reference",
-    "container_length",
-    "container_width",
-    "container_height",
-    "max_containers",
-    "policy",
-    "model",
-    "support",
-    "closed",
-    "created_at",
+
+@dataclass(frozen=True)
+class Column:
+    name: str
+    kind: str
+    """One of KINDS; each backend's Dialect names its SQL type."""
+    nullable: bool = False
+    check: str | None = None
+    """A condition on the column's value, after its name: ">= 1" -> CHECK (name >= 1)."""
+    primary_key: bool = False
+    references: str | None = None
+    """"table (column)": a foreign key, ON DELETE CASCADE."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """A table constraint over several columns; `name` is used where the backend names constraints."""
+
+    name: str
+    kind: str  # "PRIMARY KEY" or "UNIQUE"
+    columns: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Table:
+    name: str
+    columns: tuple[Column, ...]
+    keys: tuple[Key, ...] = ()
+
+    @property
+    def column_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.columns)
+
+
+KINDS = ("text", "int", "float", "bool", "time")
+
+
+def _positive(name: str) -> Column:
+    return Column(name, "int", check=">= 1")
+
+
+SHIPMENTS = Table(
+    "shipments",
+    (
+        Column("id", "text", primary_key=True),
+        Column("tenant", "text"),
+        Column("reference", "text", nullable=True),
+        _positive("container_length"),
+        _positive("container_width"),
+        _positive("container_height"),
+        _positive("max_containers"),
+        Column("policy", "text"),
+        Column("model", "text", nullable=True),
+        Column("support", "text", check="IN (" + ", ".join(f"'{name}'" for name in SUPPORT_NAMES) + ")"),
+        Column("closed", "bool"),
+        Column("created_at", "time"),
+    ),
 )
 
-PLACEMENT_COLUMNS = (
-    "shipment_id",
-    "seq",
-    "box_id",
-    "box_length",
-    "box_width",
-    "box_height",
-    "vertical",
-    "container",
-    "x",
-    "y",
-    "z",
-    "dx",
-    "dy",
-    "dz",
-    "orientation",
-    "score",
-    "created_at",
+PLACEMENTS = Table(
+    "placements",
+    (
+        Column("shipment_id", "text", references="shipments (id)"),
+        _positive("seq"),
+        Column("box_id", "text"),
+        Column("box_length", "int"),
+        Column("box_width", "int"),
+        Column("box_height", "int"),
+        Column("vertical", "text"),
+        Column("container", "int"),
+        Column("x", "int"),
+        Column("y", "int"),
+        Column("z", "int"),
+        Column("dx", "int"),
+        Column("dy", "int"),
+        Column("dz", "int"),
+        Column("orientation", "text"),
+        Column("score", "float", nullable=True),
+        Column("created_at", "time"),
+    ),
+    keys=(
+        Key("placements_seq_key", "PRIMARY KEY", ("shipment_id", "seq")),
+        Key("placements_box_key", "UNIQUE", ("shipment_id", "box_id")),
+    ),
 )
+
+SHIPMENT_COLUMNS = SHIPMENTS.column_names
+PLACEMENT_COLUMNS = PLACEMENTS.column_names
+
+
+@dataclass(frozen=True)
+class Dialect:
+    """How one backend spells the tables."""
+
+    types: Mapping[str, str]
+    """Column kind -> SQL type."""
+    checks: Mapping[str, str] = field(default_factory=dict)
+    """Column kind -> a CHECK condition every column of that kind gets (e.g. 0/1 for a bool stored as integer)."""
+    table_options: Mapping[str, str] = field(default_factory=dict)
+    """Table name -> what follows its closing parenthesis (e.g. "STRICT")."""
+    named_keys: bool = False
+    """Whether table constraints carry their Key.name."""
+
+    def column_sql(self, column: Column, qualifier: str) -> str:
+        parts = [column.name, self.types[column.kind]]
+        if column.primary_key:
+            parts.append("PRIMARY KEY")
+        elif not column.nullable:
+            parts.append("NOT NULL")
+        if column.references:
+            parts.append(f"REFERENCES {qualifier}{column.references} ON DELETE CASCADE")
+        check = column.check or self.checks.get(column.kind)
+        if check:
+            parts.append(f"CHECK ({column.name} {check})")
+        return " ".join(parts)
+
+    def create_table(self, table: Table, qualifier: str = "") -> str:
+        """CREATE TABLE IF NOT EXISTS for `table`; `qualifier` ("schema".) prefixes every table name."""
+        lines = [self.column_sql(c, qualifier) for c in table.columns]
+        for key in table.keys:
+            named = f"CONSTRAINT {key.name} " if self.named_keys else ""
+            lines.append(f"{named}{key.kind} ({', '.join(key.columns)})")
+        options = self.table_options.get(table.name)
+        body = ",\n".join(f"    {line}" for line in lines)
+        return f"CREATE TABLE IF NOT EXISTS {qualifier}{table.name} (\n{body}\n){' ' + options if options else ''};"
+
+    def create_schema(self, qualifier: str = "") -> str:
+        """Both tables, shipments first (placements references it)."""
+        return "\n".join(self.create_table(t, qualifier) for t in (SHIPMENTS, PLACEMENTS))
 
 
 def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:

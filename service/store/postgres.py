@@ -69,7 +69,9 @@ from psycopg_pool import ConnectionPool, PoolClosed, PoolTimeout
 
 from .columns import (
     PLACEMENT_COLUMNS,
+    PLACEMENTS,
     SHIPMENT_COLUMNS,
+    Dialect,
     placement_from,
     placement_values,
     shipment_from,
@@ -87,8 +89,7 @@ CONNECT_TIMEOUT_S = 5
 """libpq connect_timeout, unless the URL sets its own."""
 
 _SCHEMA_NAME = re.compile(r"[a-z_][a-z0-9_]{0,62}")
-_SEQ_CONSTRAINT = "placements_seq_key"
-_BOX_CONSTRAINT = "placements_box_key"
+_SEQ_CONSTRAINT, _BOX_CONSTRAINT = (key.name for key in PLACEMENTS.keys)
 
 T = TypeVar("T")
 
@@ -139,69 +140,20 @@ def postgres_target(url: str) -> PostgresTarget:
     return PostgresTarget(conninfo, schema, pool_timeout_s)
 
 
+POSTGRES = Dialect(
+    types={"text": "text", "int": "integer", "float": "double precision", "bool": "boolean", "time": "timestamptz"},
+    named_keys=True,
+)
+"""Keys carry their names: _unique_violation tells a seq clash from a box_id clash by constraint name."""
+
+
 def _schema_ddl(q: str, schema: str | None) -> str:
     create_schema = f'CREATE SCHEMA IF NOT EXISTS "{schema}";' if schema else ""
-    return f"""
-{create_schema}
-CREATE TABLE IF NOT EXISTS {q}shipments (
-    id text PRIMARY KEY,
-    tenant text NOT NULL,
-    reference text,
-    container_length integer NOT NULL CHECK (container_length >= 1),
-    container_width integer NOT NULL CHECK (container_width >= 1),
-    container_height integer NOT NULL CHECK (container_height >= 1),
-    max_containers integer NOT NULL CHECK (max_containers >= 1),
-    policy text NOT NULL,
-    model text,
-    support text NOT NULL CHECK (support IN ('corners', 'full', 'none')),
-    closed boolean NOT NULL,
-    created_at timestamptz NOT NULL
-);
-CREATE TABLE IF NOT EXISTS {q}placements (
-    shipment_id text NOT NULL REFERENCES {q}shipments (id) ON DELETE CASCADE,
-    seq integer NOT NULL CHECK (seq >= 1),
-    box_id text NOT NULL,
-    box_length integer NOT NULL,
-    box_width integer NOT NULL,
-    box_height integer NOT NULL,
-    vertical text NOT NULL,
-    container integer NOT NULL,
-    x integer NOT NULL,
-    y integer NOT NULL,
-    z integer NOT NULL,
-    dx integer NOT NULL,
-    dy integer NOT NULL,
-    dz integer NOT NULL,
-    orientation text NOT NULL,
-    score double precision,
-    created_at timestamptz NOT NULL,
-    CONSTRAINT {_SEQ_CONSTRAINT} PRIMARY KEY (shipment_id, seq),
-    CONSTRAINT {_BOX_CONSTRAINT} UNIQUE (shipment_id, box_id)
-);
-"""
+    return f"{create_schema}\n{POSTGRES.create_schema(q)}\n"
 
 
-_PLACEMENT_SQL_TYPES = {
-    "shipment_id": "text",
-    "seq": "integer",
-    "box_id": "text",
-    "box_length": "integer",
-    "box_width": "integer",
-    "box_height": "integer",
-    "vertical": "text",
-    "container": "integer",
-    "x": "integer",
-    "y": "integer",
-    "z": "integer",
-    "dx": "integer",
-    "dy": "integer",
-    "dz": "integer",
-    "orientation": "text",
-    "score": "double precision",
-    "created_at": "timestamptz",
-}
+_PLACEMENT_SQL_TYPES = {c.name: POSTGRES.types[c.kind] for c in PLACEMENTS.columns}
 """SQL type of each placements column (as in the DDL), for the casts in the append statement."""
-assert tuple(_PLACEMENT_SQL_TYPES) == PLACEMENT_COLUMNS
 
 
 def _append_sql(q: str) -> str:

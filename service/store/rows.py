@@ -18,12 +18,9 @@ import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-from service.engine import DIMENSIONS, ContainerSpec, Placement, ordered_dimensions
+from service.engine import DIMENSIONS, SUPPORT_NAMES, ContainerSpec, Placement, ordered_dimensions
 
 from .errors import SeqConflict
-
-SUPPORTS = ("corners", "full", "none")
-"""Allowed values of ShipmentRow.support (the engine's Support labels)."""
 
 
 def _utc(name: str, value: datetime) -> datetime:
@@ -62,9 +59,9 @@ class ShipmentRow:
     reference: str | None  # the client's own reference, free text
     container: ContainerSpec  # grid cells
     max_containers: int  # >= 1
-    policy: str  # "walle", "first_fit", ..., "packman"
+    policy: str  # one of service.policies.POLICY_NAMES (the store does not check which)
     model: str | None  # model id for packman, else None
-    support: str  # "corners" | "full" | "none"
+    support: str  # one of the engine's SUPPORT_NAMES
     closed: bool
     created_at: datetime  # timezone-aware, normalised to UTC
 
@@ -76,8 +73,8 @@ class ShipmentRow:
             raise ValueError(f"container must be a ContainerSpec, got {self.container!r}")
         _positive_int("max_containers", self.max_containers)
         _non_empty_str("policy", self.policy)
-        if self.support not in SUPPORTS:
-            raise ValueError(f"support must be one of {SUPPORTS}, got {self.support!r}")
+        if self.support not in SUPPORT_NAMES:
+            raise ValueError(f"support must be one of {SUPPORT_NAMES}, got {self.support!r}")
         object.__setattr__(self, "closed", bool(self.closed))
         object.__setattr__(self, "created_at", _utc("created_at", self.created_at))
 

@@ -34,6 +34,7 @@ from typing import Any
 from .columns import (
     PLACEMENT_COLUMNS,
     SHIPMENT_COLUMNS,
+    Dialect,
     placement_from,
     placement_values,
     shipment_from,
@@ -48,43 +49,13 @@ BUSY_TIMEOUT_S = 5.0
 
 URL_PREFIX = "sqlite:///"
 
-SCHEMA = """
-CREATE TABLE IF NOT EXISTS shipments (
-    id TEXT PRIMARY KEY,
-    tenant TEXT NOT NULL,
-    reference TEXT,
-    container_length INTEGER NOT NULL CHECK (container_length >= 1),
-    container_width INTEGER NOT NULL CHECK (container_width >= 1),
-    container_height INTEGER NOT NULL CHECK (container_height >= 1),
-    max_containers INTEGER NOT NULL CHECK (max_containers >= 1),
-    policy TEXT NOT NULL,
-    model TEXT,
-    support TEXT NOT NULL CHECK (support IN ('corners', 'full', 'none')),
-    closed INTEGER NOT NULL CHECK (closed IN (0, 1)),
-    created_at TEXT NOT NULL
-) STRICT;
-CREATE TABLE IF NOT EXISTS placements (
-    shipment_id TEXT NOT NULL REFERENCES shipments (id) ON DELETE CASCADE,
-    seq INTEGER NOT NULL CHECK (seq >= 1),
-    box_id TEXT NOT NULL,
-    box_length INTEGER NOT NULL,
-    box_width INTEGER NOT NULL,
-    box_height INTEGER NOT NULL,
-    vertical TEXT NOT NULL,
-    container INTEGER NOT NULL,
-    x INTEGER NOT NULL,
-    y INTEGER NOT NULL,
-    z INTEGER NOT NULL,
-    dx INTEGER NOT NULL,
-    dy INTEGER NOT NULL,
-    dz INTEGER NOT NULL,
-    orientation TEXT NOT NULL,
-    score REAL,
-    created_at TEXT NOT NULL,
-    PRIMARY KEY (shipment_id, seq),
-    UNIQUE (shipment_id, box_id)
-) STRICT, WITHOUT ROWID;
-"""
+SQLITE = Dialect(
+    types={"text": "TEXT", "int": "INTEGER", "float": "REAL", "bool": "INTEGER", "time": "TEXT"},
+    checks={"bool": "IN (0, 1)"},
+    table_options={"shipments": "STRICT", "placements": "STRICT, WITHOUT ROWID"},
+)
+"""closed is 0/1, created_at ISO-8601 text (see _to_db); STRICT tables refuse values of another type."""
+SCHEMA = SQLITE.create_schema()
 
 _SHIPMENT_SELECT = f"SELECT {', '.join(SHIPMENT_COLUMNS)} FROM shipments"
 _PLACEMENT_SELECT = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM placements"
