@@ -6,8 +6,6 @@ environments step. It never chooses anything: policies do (service/policies/).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-
 import numpy as np
 
 from . import kernels
@@ -63,25 +61,9 @@ class ShipmentState:
             return 0.0
         return float(self.packed_volume[: self.n_open].sum()) / (self.n_open * self.container.volume)
 
-    def heightmap(self, c: int) -> np.ndarray:
-        """Read-only view of container c's top view, shape (L, W)."""
-        if not 0 <= c < self.n_open:
-            raise IndexError(f"container {c} is not open (0..{self.n_open - 1})")
-        view = self.heights[c].view()
-        view.flags.writeable = False
-        return view
-
-    def open_heights(self, with_next: bool = False) -> np.ndarray:
-        """heights[:n_open] (plus the empty next container when `with_next` and one may open)."""
-        n = self.n_open + (1 if with_next and self.can_open else 0)
-        return self.heights[:n]
-
-    def search_points(self, with_next: bool = False) -> np.ndarray:
-        """Search-space points (c, x, y); with_next adds (n_open, 0, 0) for the next container."""
-        pts = self.points[: self.n_points]
-        if with_next and self.can_open:
-            pts = np.concatenate([pts, np.array([[self.n_open, 0, 0]], dtype=np.int32)])
-        return pts
+    def open_heights(self) -> np.ndarray:
+        """heights[:n_open], the open containers' top views."""
+        return self.heights[: self.n_open]
 
     def fitting_extents(self, box: Box) -> tuple[np.ndarray, np.ndarray]:
         """Orientations of `box` that fit this container type (InvalidInput if none)."""
@@ -176,28 +158,3 @@ class ShipmentState:
             grown = np.zeros((max(need, 2 * self.points.shape[0]), 3), dtype=np.int32)
             grown[: self.n_points] = self.points[: self.n_points]
             self.points = grown
-
-    def copy(self) -> ShipmentState:
-        """An independent copy (for look-ahead: projected top views)."""
-        other = ShipmentState.__new__(ShipmentState)
-        other.container = self.container
-        other.max_containers = self.max_containers
-        other.support = self.support
-        other.n_open = self.n_open
-        other.heights = self.heights.copy()
-        other.points = self.points.copy()
-        other.n_points = self.n_points
-        other.placements = list(self.placements)
-        other.packed_volume = self.packed_volume.copy()
-        other._unfit_open = set(self._unfit_open)
-        return other
-
-    @classmethod
-    def replay(
-        cls, container: ContainerSpec, max_containers: int, support: Support | str, placements: Iterable[Placement]
-    ) -> ShipmentState:
-        """Rebuild a state from a placement log, checking every placement on the way."""
-        state = cls(container, max_containers, support)
-        for p in placements:
-            state.place(p)
-        return state

@@ -1,7 +1,7 @@
 """WallE: the seed's stability-score heuristic, and the top-K candidate ranking PackMan uses.
 
 S = -a1*G_var + a2*G_high + a3*G_flush - a4*(i+j) - a5*h, with a = (0.75, 1, 1, 0.01, 1) by default.
-Where the seed is silent, decided here (and tested in tests/engine/test_scores.py):
+Where the seed is silent, decided here (and tested in tests/engine/test_engine_scores.py):
 
 - Neighbour ring: the cells sharing an edge with the footprint (four side strips, no diagonal
   corners), inside the container; walls contribute nothing.

@@ -1,14 +1,14 @@
 """The state store: shipments and their append-only placement logs, in SQLite or PostgreSQL.
 
-The API keeps each shipment's heightmaps in memory as a cache and rebuilds them by replaying the
-log (placements(shipment_id) in seq order), so the log holds everything a replay needs. A row is
-written once and never updated; closing a shipment flips one flag on the shipment row; deleting a
-shipment removes it and its log.
+The application layer keeps each shipment's heightmaps in memory as a cache and rebuilds them by
+replaying the log (placements(shipment_id) in seq order), so the log holds everything a replay needs.
+A row is written once and never updated; closing a shipment flips one flag on the shipment row;
+deleting a shipment removes it and its log.
 
 - rows.py: ShipmentRow, PlacementRow (validated on construction), check_next_seq.
 - errors.py: StoreError and the ConflictError family.
 - base.py: the Store protocol and the semantics both backends share.
-- sqlite.py / postgres.py: the backends; columns.py: the column lists they share.
+- sqlite.py / postgres.py: the backends; columns.py: the tables they share, described once.
 
 open_store(url) picks the backend from the URL scheme:
   sqlite:///relative/path.db, sqlite:////absolute/path.db          -> SqliteStore

@@ -1,11 +1,12 @@
-"""The Store protocol: what the API calls, in worker threads. Every method is synchronous.
+"""The Store protocol: what the application layer (service.packing) calls, in worker threads. Every
+method is synchronous.
 
 Two implementations: SqliteStore (sqlite.py) and PostgresStore (postgres.py); open_store picks one
-from the URL. Semantics shared by both (tests/store/test_store.py runs the same tests on each):
+from the URL. Semantics shared by both (tests/store/test_store_backends.py runs the same tests on each):
 
 - Tenancy: get_shipment / close_shipment / delete_shipment take the tenant and treat another tenant's
   shipment exactly like an absent one. placements / find_placement / append_placement take only the
-  shipment id: the API has already resolved the shipment through get_shipment for its tenant.
+  shipment id: the caller has already resolved the shipment through get_shipment for its tenant.
 - Deleting removes the shipment row and its whole log in one transaction (a hard delete, so the id is
   simply absent afterwards). An append racing a delete either commits first and is deleted with the
   rest, or finds the shipment gone and raises ShipmentClosed.

@@ -1,4 +1,5 @@
-"""Exceptions the store raises. The API maps them: StoreError -> 503, ConflictError family -> retry or 409.
+"""Exceptions the store raises. The application layer (service.packing) maps them: StoreError -> store
+unavailable, ConflictError family -> catch up and retry, or closed / not found.
 
 Rows that break the store's own invariants (a naive datetime, a seq that leaves a gap, a non-finite
 score) are programming errors of the caller and raise ValueError, not these.

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-import pytest
+import onnx
 from fastapi.testclient import TestClient
 
 from tests.api.helpers import AUTH_A, assert_problem, new_shipment
@@ -15,7 +15,6 @@ from tests.checker import GivenBox, replay
 
 
 def _write_model(models: Path, model_id: str) -> None:
-    onnx = pytest.importorskip("onnx")
     from onnx import TensorProto, helper
 
     from service.policies import features

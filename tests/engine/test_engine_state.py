@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, kernels
 from tests.checker import replay
 from tests.engine import brute_force as bf
-from tests.engine.helpers import as_row, assert_unchanged, snapshot
+from tests.engine.helpers import as_row, assert_unchanged, replayed, search_points, snapshot
 
 SUPPORT_CODE = {"none": kernels.NONE, "corners": kernels.CORNERS, "full": kernels.FULL}
 
@@ -50,16 +50,16 @@ def test_update_points_keeps_far_wall_corners() -> None:
 
 def test_state_search_points_follow_placements() -> None:
     state = ShipmentState(ContainerSpec(6, 4, 5), 3)
-    assert state.search_points().shape == (0, 3)
-    assert [tuple(p) for p in state.search_points(with_next=True)] == [(0, 0, 0)]
+    assert search_points(state).shape == (0, 3)
+    assert [tuple(p) for p in search_points(state, with_next=True)] == [(0, 0, 0)]
     state.place(Placement(0, 0, 0, 0, 3, 2, 1))
-    assert {tuple(p) for p in state.search_points()} == {(0, 0, 0), (0, 3, 0), (0, 0, 2), (0, 3, 2)}
+    assert {tuple(p) for p in search_points(state)} == {(0, 0, 0), (0, 3, 0), (0, 0, 2), (0, 3, 2)}
     state.place(Placement(0, 3, 0, 0, 3, 4, 1))  # covers (3, 2): removed, except its own corner (3, 0)
-    assert {tuple(p) for p in state.search_points()} == {(0, 0, 0), (0, 3, 0), (0, 0, 2), (0, 6, 0), (0, 3, 4),
+    assert {tuple(p) for p in search_points(state)} == {(0, 0, 0), (0, 3, 0), (0, 0, 2), (0, 6, 0), (0, 3, 4),
                                                          (0, 6, 4)}
     state.place(Placement(1, 0, 0, 0, 1, 1, 1))  # opening container 1 adds its origin
-    assert {tuple(p) for p in state.search_points() if p[0] == 1} == {(1, 0, 0), (1, 1, 0), (1, 0, 1), (1, 1, 1)}
-    assert tuple(state.search_points(with_next=True)[-1]) == (2, 0, 0)
+    assert {tuple(p) for p in search_points(state) if p[0] == 1} == {(1, 0, 0), (1, 1, 0), (1, 0, 1), (1, 1, 1)}
+    assert tuple(search_points(state, with_next=True)[-1]) == (2, 0, 0)
 
 
 # -- feasibility against the oracle --------------------------------------------------------------
@@ -119,7 +119,7 @@ def test_check_and_place_agree_with_the_oracle(
         state.place(p)
         oracle.apply(*as_row(p))
         rows.append(as_row(p))
-        assert np.array_equal(state.heightmap(0), oracle.cols[0])
+        assert np.array_equal(state.heights[0], oracle.cols[0])
     if rows:
         replay(container, rows, support=support, max_containers=1)
         assert state.packed_volume[0] == sum(r[4] * r[5] * r[6] for r in rows)
@@ -129,37 +129,21 @@ def test_check_and_place_agree_with_the_oracle(
 # -- the state's bookkeeping ---------------------------------------------------------------------
 
 
-def test_copy_is_independent() -> None:
-    state = ShipmentState(ContainerSpec(4, 4, 4), 2)
-    state.place(Placement(0, 0, 0, 0, 2, 2, 2))
-    twin = state.copy()
-    twin.place(Placement(0, 0, 0, 2, 2, 2, 2))
-    twin.place(Placement(1, 0, 0, 0, 1, 1, 1))
-    assert state.n_open == 1 and len(state.placements) == 1
-    assert int(state.heightmap(0).max()) == 2
-    assert state.n_points == 4 and twin.n_open == 2
-
-
 def test_replay_rebuilds_and_checks() -> None:
     log = [Placement(0, 0, 0, 0, 2, 2, 2), Placement(1, 0, 0, 0, 1, 1, 1), Placement(0, 0, 0, 2, 1, 1, 1)]
-    state = ShipmentState.replay(ContainerSpec(3, 3, 3), 2, "corners", log)
+    state = replayed(ContainerSpec(3, 3, 3), 2, "corners", log)
     assert state.placements == log
     assert state.n_open == 2
-    assert state.heightmap(0)[0, 0] == 3
+    assert state.heights[0][0, 0] == 3
     with pytest.raises(InvalidInput, match="must rest at z=0"):
-        ShipmentState.replay(ContainerSpec(3, 3, 3), 2, "corners", [*log, Placement(0, 2, 2, 1, 1, 1, 1)])
+        replayed(ContainerSpec(3, 3, 3), 2, "corners", [*log, Placement(0, 2, 2, 1, 1, 1, 1)])
 
 
-def test_heightmap_is_read_only_and_only_for_open_containers() -> None:
+def test_open_heights_are_the_open_containers() -> None:
     state = ShipmentState(ContainerSpec(3, 3, 3), 2)
-    with pytest.raises(IndexError):
-        state.heightmap(0)
+    assert state.open_heights().shape == (0, 3, 3)
     state.place(Placement(0, 0, 0, 0, 1, 1, 1))
-    view = state.heightmap(0)
-    with pytest.raises(ValueError):
-        view[0, 0] = 2
-    assert state.open_heights().shape == (1, 3, 3)
-    assert state.open_heights(with_next=True).shape == (2, 3, 3)
+    assert state.open_heights().shape == (1, 3, 3) and state.open_heights()[0, 0, 0] == 1
 
 
 def test_many_containers_grow_the_arrays() -> None:
@@ -168,7 +152,7 @@ def test_many_containers_grow_the_arrays() -> None:
         state.place(Placement(c, 0, 0, 0, 2, 2, 1))
     assert state.n_open == 9 and not state.can_open
     assert state.fill == 1.0
-    assert len(state.search_points()) == 9 * 4
+    assert len(search_points(state)) == 9 * 4
     assert state.check(Placement(9, 0, 0, 0, 1, 1, 1)) == "container 9 is outside 0..8"
 
 

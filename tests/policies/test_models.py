@@ -5,12 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import onnx
 import pytest
 
 from service.policies import features
 from service.policies.models import ModelRegistry, ModelUnavailable, sha256_of
-
-onnx = pytest.importorskip("onnx")
 
 
 def _write(models: Path, model_id: str, n_features: int) -> None:

@@ -16,7 +16,7 @@ from service.policies import WallE, features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry
 from service.policies.packman import PackMan
 from tests.checker import replay
-from tests.engine.helpers import as_row, given
+from tests.engine.helpers import as_row, given, replayed
 from training.datasets import cut_episodes, thpack_episodes
 
 
@@ -93,8 +93,7 @@ def test_reduction_matches_reference_and_projection_matches_recompute(
     rows = features.candidate_features(state, box, cands, reduction)
     assert rows.shape == (len(cands), features.N_FEATURES) and rows.dtype == np.float32
     for row, p in zip(rows, cands, strict=True):
-        after = state.copy()
-        after.place(p)
+        after = replayed(state.container, state.max_containers, state.support, [*state.placements, p])
         expected = reference_reduce(lined_up(after), spec.height, reduction)
         np.testing.assert_allclose(row[: features.VIEW_SIZE], current.ravel(), atol=0)
         np.testing.assert_allclose(row[features.VIEW_SIZE : 2 * features.VIEW_SIZE], expected.ravel(), atol=1e-6)

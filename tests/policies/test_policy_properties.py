@@ -33,7 +33,7 @@ from service.engine import DIMENSIONS, Box, ContainerSpec, InvalidInput, Placeme
 from service.policies import DEFAULT_ALPHAS, HEURISTICS, FirstFit, FloorBuilding, Policy, WallE
 from tests.checker import GivenBox, replay
 from tests.engine import brute_force as bf
-from tests.engine.helpers import as_row, assert_unchanged, snapshot
+from tests.engine.helpers import as_row, assert_unchanged, search_points, snapshot
 from tests.engine.helpers import given as given_box
 
 POLICIES: dict[str, Callable[[], Policy]] = {
@@ -153,13 +153,13 @@ def run_shipment(policy: Policy, inst: Instance, support: str) -> None:
         oracle.apply(*as_row(choice))
         rows.append(as_row(choice))
         placed_boxes.append(given_box(box))
-        assert {tuple(int(v) for v in p) for p in state.search_points()} == oracle.points
+        assert {tuple(int(v) for v in p) for p in search_points(state)} == oracle.points
     grids = replay(inst.container, rows, support=support, max_containers=inst.max_containers, boxes=placed_boxes)
     assert state.n_open == oracle.n_open == len(grids)
     for c, grid in enumerate(grids):
         voxel_columns = np.where(grid.any(axis=2), grid.shape[2] - np.argmax(grid[:, :, ::-1], axis=2), 0)
         assert np.array_equal(oracle.cols[c], voxel_columns)
-        assert np.array_equal(state.heightmap(c), oracle.cols[c])
+        assert np.array_equal(state.heights[c], oracle.cols[c])
         assert state.packed_volume[c] == int(grid.sum())
     assert [as_row(p) for p in state.placements] == rows
 

@@ -34,12 +34,3 @@ def test_misfit_is_remembered_then_forgotten_after_a_placement(name: str, policy
     state.place(Placement(0, 2, 0, 0, 1, 1, 1))
     chosen = policy.choose(state, LONG)  # heights [1, 1, 1]: now it fits on top
     assert chosen is not None and (chosen.container, chosen.x, chosen.z, chosen.dx) == (0, 0, 1, 3)
-
-
-def test_copy_keeps_the_cache_independent() -> None:
-    state = _bumpy()
-    assert WallE().choose(state, LONG) is None
-    twin = state.copy()
-    twin.place(Placement(0, 0, 0, 0, 1, 1, 1))
-    assert state.known_unfit(state.fitting_extents(LONG)[0])
-    assert not twin.known_unfit(twin.fitting_extents(LONG)[0])
