@@ -29,7 +29,7 @@ from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import JSONResponse, Response
 
-from service.packing import errors
+from service.packing import errors as domain
 
 log = logging.getLogger("service.problems")
 
@@ -84,16 +84,16 @@ _BY_STATUS = {
 
 RETRY_AFTER = {"Retry-After": "1"}
 
-DOMAIN_PROBLEMS: dict[type[errors.PackingError], tuple[ProblemType, Mapping[str, str]]] = {
-    errors.ShipmentNotFound: (ProblemType.NOT_FOUND, {}),
-    errors.ShipmentIsClosed: (ProblemType.SHIPMENT_CLOSED, {}),
-    errors.BoxIdReused: (ProblemType.BOX_ID_CONFLICT, {}),
-    errors.NoFeasiblePosition: (ProblemType.NO_FEASIBLE_POSITION, {}),
-    errors.InvalidRequest: (ProblemType.INVALID_INPUT, {}),
-    errors.BoxTooLarge: (ProblemType.INVALID_INPUT, {}),
-    errors.ModelNotServable: (ProblemType.MODEL_UNAVAILABLE, {}),
-    errors.StoreUnavailable: (ProblemType.STORE_UNAVAILABLE, RETRY_AFTER),
-    errors.ShipmentBusy: (ProblemType.BUSY, RETRY_AFTER),
+DOMAIN_PROBLEMS: dict[type[domain.PackingError], tuple[ProblemType, Mapping[str, str]]] = {
+    domain.ShipmentNotFound: (ProblemType.NOT_FOUND, {}),
+    domain.ShipmentIsClosed: (ProblemType.SHIPMENT_CLOSED, {}),
+    domain.BoxIdReused: (ProblemType.BOX_ID_CONFLICT, {}),
+    domain.NoFeasiblePosition: (ProblemType.NO_FEASIBLE_POSITION, {}),
+    domain.InvalidRequest: (ProblemType.INVALID_INPUT, {}),
+    domain.BoxTooLarge: (ProblemType.INVALID_INPUT, {}),
+    domain.ModelNotServable: (ProblemType.MODEL_UNAVAILABLE, {}),
+    domain.StoreUnavailable: (ProblemType.STORE_UNAVAILABLE, RETRY_AFTER),
+    domain.ShipmentBusy: (ProblemType.BUSY, RETRY_AFTER),
 }
 """Each refusal of the application layer (service.packing) -> its problem type and response headers."""
 
@@ -195,7 +195,7 @@ async def _problem_handler(request: Request, exc: Exception) -> Response:
 
 
 async def _domain_handler(request: Request, exc: Exception) -> Response:
-    assert isinstance(exc, errors.PackingError)
+    assert isinstance(exc, domain.PackingError)
     kind, headers = DOMAIN_PROBLEMS[type(exc)]
     return problem_response(kind, str(exc), headers)
 
@@ -210,5 +210,5 @@ def install_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(StarletteHTTPException, _http_handler)
     app.add_exception_handler(Problem, _problem_handler)
-    app.add_exception_handler(errors.PackingError, _domain_handler)
+    app.add_exception_handler(domain.PackingError, _domain_handler)
     app.add_exception_handler(Exception, _internal_handler)

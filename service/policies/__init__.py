@@ -1,4 +1,9 @@
-"""Placement policies, one per file, all behind `Policy.choose(state, box)`."""
+"""Placement policies, one per file, all behind `Policy.choose(state, box)`.
+
+The heuristics are listed in HEURISTICS; PackMan (packman.py) is served from the model registry
+(models.py) and reads its input from features.py, which training shares. POLICY_NAMES is every name
+a shipment may give.
+"""
 
 from __future__ import annotations
 
