@@ -60,7 +60,8 @@ from service.engine import Box, InvalidInput, Placement, ShipmentState, Support,
 from service.policies import DEFAULT_POLICY, HEURISTICS, Policy, WallE, make_policy
 
 from .datasets import DATASETS, Episode, episodes
-from .suites import EVALUATION_SEED, SUITE_NAMES, SUITES, Suite, suite
+from .seeds import EVAL_SEED
+from .suites import SUITE_NAMES, SUITES, Suite, suite
 
 PolicyFactory = Callable[[], Policy]
 """Builds a fresh policy; called once per episode."""
@@ -453,7 +454,7 @@ def run_suites(
     *,
     model: str | None = None,
     count: int | None = None,
-    seed: int = EVALUATION_SEED,
+    seed: int = EVAL_SEED,
     jobs: int = 1,
     progress: bool = False,
 ) -> dict[str, dict[str, dict[str, Any]]]:
@@ -574,7 +575,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         help="one dataset instead of the suites: " + ", ".join(DATASETS))
     parser.add_argument("--episodes", type=int, default=None,
                         help="episodes (thpack: problems); with --dataset default 20, with suites each suite's own")
-    parser.add_argument("--seed", type=int, default=EVALUATION_SEED)
+    parser.add_argument("--seed", type=int, default=EVAL_SEED)
     parser.add_argument("--support", default=None, choices=[s.label for s in Support],
                         help="with --dataset (default corners); each suite has its own")
     parser.add_argument(

@@ -6,7 +6,7 @@ Each suite is a dataset, an episode count, a support rule and the figure reporte
 - "containers": the total count of containers used over the suite's problems, lower is better.
 
 Reported suites use evaluation seed 0 and the OR-Library files; tuning (training/tune_policy.py) and
-training use only seeds >= TUNING_SEED_MIN and generated instances, never these.
+training use only seeds >= training.seeds.TRAIN_SEED_MIN and generated instances, never these.
 """
 
 from __future__ import annotations
@@ -17,11 +17,9 @@ from typing import Literal
 from service.engine import Support
 
 from .datasets import Episode, episodes
+from .seeds import EVAL_SEED
 
 Metric = Literal["ratio", "fill", "containers"]
-
-EVALUATION_SEED = 0
-"""The seed of every reported suite (the arrival order of the thpack files too)."""
 
 
 @dataclass(frozen=True)
@@ -37,7 +35,7 @@ class Suite:
     support: Support
     metric: Metric
 
-    def episodes(self, seed: int = EVALUATION_SEED, count: int | None = None) -> list[Episode]:
+    def episodes(self, seed: int = EVAL_SEED, count: int | None = None) -> list[Episode]:
         return list(episodes(self.dataset, count or self.count, seed))
 
 

@@ -33,11 +33,8 @@ from service.engine import Support, kernels, warm_up
 from service.policies import FeatureScore, make_policy
 
 from .datasets import Episode, episodes
-from .env import TRAIN_SEED_MIN, SeedOverlap
 from .evaluate import run_episode
-
-TUNING_SEED = 2000
-"""Dataset seed of the tuning suites: >= TRAIN_SEED_MIN, far below the validation seeds (900000+)."""
+from .seeds import TRAIN_SEED_MIN, TUNING_SEED, SeedOverlap
 
 REFERENCES = ("dbl", "hm", "first_fit", "column_building", "walle_seed")
 

@@ -7,10 +7,13 @@ Axes: x along the container's length, y along its width, z up.
 from __future__ import annotations
 
 import enum
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+
+from . import kernels
 
 DIMENSIONS = ("length", "width", "height")
 """The three box dimensions, in the order used for `vertical` and orientation names."""
@@ -18,35 +21,46 @@ DIMENSIONS = ("length", "width", "height")
 _LETTER = {"length": "l", "width": "w", "height": "h"}
 
 
+def ordered_dimensions(names: Collection[str]) -> tuple[str, ...]:
+    """The DIMENSIONS among `names`, once each, in DIMENSIONS order: the canonical form of `vertical`."""
+    return tuple(d for d in DIMENSIONS if d in names)
+
+
 class InvalidInput(ValueError):
     """Raised for input the engine refuses; the shipment state is left unchanged."""
 
 
 class Support(enum.IntEnum):
-    """What a box must rest on. The integer values are the codes the numba kernels take."""
+    """What a box must rest on. The integer values are the codes the numba kernels take; the
+    lower-case member names (`label`) are the names everything outside the engine uses."""
 
-    NONE = 0
+    NONE = kernels.NONE
     """Only the no-floating rule: z is the maximum height under the footprint."""
-    CORNERS = 1
+    CORNERS = kernels.CORNERS
     """The seed's rule (default): the four corner cells of the footprint are all at level z."""
-    FULL = 2
+    FULL = kernels.FULL
     """Every footprint cell is at level z."""
 
     @classmethod
     def parse(cls, value: str | Support) -> Support:
         if isinstance(value, Support):
             return value
+        refusal = f"support must be one of {', '.join(s.label for s in cls)}; got {value!r}"
         if not isinstance(value, str):
             # str(None) is "None", which would silently select Support.NONE
-            raise InvalidInput(f"support must be one of none, corners, full; got {value!r}")
+            raise InvalidInput(refusal)
         try:
             return cls[value.upper()]
         except KeyError:
-            raise InvalidInput(f"support must be one of none, corners, full; got {value!r}") from None
+            raise InvalidInput(refusal) from None
 
     @property
     def label(self) -> str:
         return self.name.lower()
+
+
+SUPPORT_NAMES: tuple[str, ...] = tuple(sorted(s.label for s in Support))
+"""Every Support label, alphabetically ("corners", "full", "none"): the order the API and the store list them in."""
 
 
 def _check_side(name: str, value: object) -> int:
@@ -131,6 +145,16 @@ class Box:
     @property
     def volume(self) -> int:
         return self.length * self.width * self.height
+
+    @property
+    def sides(self) -> tuple[int, int, int]:
+        """(length, width, height)."""
+        return (self.length, self.width, self.height)
+
+    @cached_property
+    def vertical_ordered(self) -> tuple[str, ...]:
+        """`vertical` in canonical order (ordered_dimensions): how the placement log stores it."""
+        return ordered_dimensions(self.vertical)
 
     @cached_property
     def orientations(self) -> tuple[Orientation, ...]:

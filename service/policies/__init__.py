@@ -1,4 +1,9 @@
-"""Placement policies, one per file, all behind `Policy.choose(state, box)`."""
+"""Placement policies, one per file, all behind `Policy.choose(state, box)`.
+
+The heuristics are listed in HEURISTICS; PackMan (packman.py) is served from the model registry
+(models.py) and reads its input from features.py, which training shares. POLICY_NAMES is every name
+a shipment may give.
+"""
 
 from __future__ import annotations
 
@@ -28,6 +33,12 @@ HEURISTICS: dict[str, type[Any]] = {
 DEFAULT_POLICY: Final = "feature_score"
 """The policy a shipment gets when it names none."""
 
+PACKMAN = "packman"
+"""The model-based policy (packman.py), served from the ModelRegistry; imported only where it is served."""
+
+POLICY_NAMES: tuple[str, ...] = (*HEURISTICS, PACKMAN)
+"""Every policy a shipment may name: the API's `policy` values and /v1/policies list exactly these."""
+
 
 def make_policy(name: str, **options: Any) -> Policy:
     """A heuristic policy by name (options go to its constructor, e.g. WallE(search="cells"))."""
@@ -43,6 +54,8 @@ __all__ = [
     "DEFAULT_ALPHAS",
     "DEFAULT_POLICY",
     "HEURISTICS",
+    "PACKMAN",
+    "POLICY_NAMES",
     "ColumnBuilding",
     "DeepestBottomLeft",
     "FeatureScore",

@@ -32,6 +32,8 @@ class FeatureScore:
     cells_below: int = 2048
     """Search every cell when L x W x orientations is at most this (a 10 x 10 bin: 600 anchors), else
     the seed's points; 0: always the points."""
+    in_order: bool = True
+    """Containers fill in order (any candidate in an earlier one first); False: the score alone decides."""
     name: str = field(default="feature_score", init=False)
 
     def __post_init__(self) -> None:
@@ -61,6 +63,6 @@ class FeatureScore:
         """The k best feasible placements by the weighted features, best first."""
         ext, _ = state.fitting_extents(box)
         return rank_candidates(
-            state, box, k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
+            state, box, k, scorer=kernels.SCORE_FEATURES, weights=self._weights, in_order=self.in_order,
             search=self.search_for(state.container, len(ext)),
         )

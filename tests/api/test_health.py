@@ -66,8 +66,9 @@ def test_readyz_reports_a_refused_model(client_for: Any, db_url: str, tmp_path: 
 def test_policies_lists_every_policy(client: TestClient) -> None:
     body = client.get("/v1/policies", headers=AUTH_A).json()
     names = {p["name"]: p for p in body["policies"]}
-    assert set(names) == {"walle", "first_fit", "floor_building", "column_building", "packman"}
-    assert all(names[n]["available"] for n in ("walle", "first_fit", "floor_building", "column_building"))
+    heuristics = {"feature_score", "walle", "walle_seed", "dbl", "hm", "first_fit", "floor_building", "column_building"}
+    assert set(names) == heuristics | {"packman"}
+    assert all(names[n]["available"] for n in heuristics)
     assert names["packman"]["available"] is False
     assert "no PackMan model is registered" in names["packman"]["detail"]
     assert body["models"] == [] and body["default_model"] is None

@@ -22,7 +22,7 @@ def test_create_returns_the_contract_fields_with_defaults(client: TestClient) ->
     body = r.json()
     assert set(body) == SHIPMENT_FIELDS
     assert body["container"] == CONTAINER
-    assert (body["max_containers"], body["policy"], body["support"]) == (16, "walle", "corners")
+    assert (body["max_containers"], body["policy"], body["support"]) == (16, "feature_score", "corners")
     assert body["model"] is None and body["reference"] is None
     assert (body["containers_used"], body["boxes_placed"], body["fill"], body["closed"]) == (0, 0, 0.0, False)
     created = datetime.fromisoformat(body["created_at"])
@@ -30,7 +30,9 @@ def test_create_returns_the_contract_fields_with_defaults(client: TestClient) ->
     assert len(body["id"]) == 32
 
 
-@pytest.mark.parametrize("policy", ["walle", "first_fit", "floor_building", "column_building"])
+@pytest.mark.parametrize(
+    "policy", ["feature_score", "walle", "walle_seed", "dbl", "hm", "first_fit", "floor_building", "column_building"]
+)
 @pytest.mark.parametrize("support", ["corners", "full", "none"])
 def test_create_with_each_policy_and_support(client: TestClient, policy: str, support: str) -> None:
     body = new_shipment(client, policy=policy, support=support, max_containers=3, reference="PO-17 ü")
@@ -43,7 +45,7 @@ def test_create_with_each_policy_and_support(client: TestClient, policy: str, su
         headers=AUTH_A,
     )
     assert r.status_code == 201, r.text
-    if policy == "walle":
+    if policy in ("feature_score", "walle", "walle_seed"):
         assert isinstance(r.json()["score"], float)
     else:
         assert r.json()["score"] is None

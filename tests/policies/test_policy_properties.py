@@ -46,7 +46,7 @@ from service.policies import (
 from service.policies.walle import FREE_ALPHAS
 from tests.checker import GivenBox, replay
 from tests.engine import brute_force as bf
-from tests.engine.helpers import as_row, assert_unchanged, snapshot
+from tests.engine.helpers import as_row, assert_unchanged, search_points, snapshot
 from tests.engine.helpers import given as given_box
 
 POLICIES: dict[str, Callable[[], Policy]] = {
@@ -119,7 +119,9 @@ def oracle_spec(oracle: bf.Oracle) -> ContainerSpec:
     return ContainerSpec(oracle.length, oracle.width, oracle.height)
 
 
-def check_rank(policy: WallE | FeatureScore, state: ShipmentState, box: Box, found: list[bf.Candidate], key: bf.SortKey) -> None:
+def check_rank(
+    policy: WallE | FeatureScore, state: ShipmentState, box: Box, found: list[bf.Candidate], key: bf.SortKey
+) -> None:
     k = 7
     ranked = policy.rank(state, box, k)
     spec = state.container
@@ -176,13 +178,13 @@ def run_shipment(policy: Policy, inst: Instance, support: str) -> None:
         oracle.apply(*as_row(choice))
         rows.append(as_row(choice))
         placed_boxes.append(given_box(box))
-        assert {tuple(int(v) for v in p) for p in state.search_points()} == oracle.points
+        assert {tuple(int(v) for v in p) for p in search_points(state)} == oracle.points
     grids = replay(inst.container, rows, support=support, max_containers=inst.max_containers, boxes=placed_boxes)
     assert state.n_open == oracle.n_open == len(grids)
     for c, grid in enumerate(grids):
         voxel_columns = np.where(grid.any(axis=2), grid.shape[2] - np.argmax(grid[:, :, ::-1], axis=2), 0)
         assert np.array_equal(oracle.cols[c], voxel_columns)
-        assert np.array_equal(state.heightmap(c), oracle.cols[c])
+        assert np.array_equal(state.heights[c], oracle.cols[c])
         assert state.packed_volume[c] == int(grid.sum())
     assert [as_row(p) for p in state.placements] == rows
 

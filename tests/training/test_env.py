@@ -7,12 +7,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from service.engine import Box, ContainerSpec, ShipmentState
-from service.policies import WallESeed
-from service.policies import packman as pm
+from service.policies import WallESeed, features
 from tests.checker import replay
 from tests.engine.helpers import as_row, given
 from training.datasets import Episode, cut_episodes
-from training.env import EVAL_SEED, TRAIN_SEED_MIN, PackingEnv, SeedOverlap, training_episode
+from training.env import PackingEnv
+from training.seeds import EVAL_SEED, TRAIN_SEED_MIN, SeedOverlap, training_episode
 
 SMALL = ContainerSpec(20, 15, 15)
 
@@ -31,7 +31,7 @@ def test_episode_runs_to_the_end_and_is_legal() -> None:
     env = PackingEnv(k=10, reduction="aggregate")
     ep = small_episode()
     obs, info = env.reset(seed=0, options={"episode": ep})
-    assert obs["candidates"].shape == (10, pm.N_FEATURES) and obs["mask"].sum() >= 1
+    assert obs["candidates"].shape == (10, features.N_FEATURES) and obs["mask"].sum() >= 1
     assert info == {
         "fill": 0.0,
         "containers_used": 0,
@@ -69,7 +69,8 @@ def test_masked_action_falls_back_to_walle() -> None:
     _, _, done, _, info = env.step(7)
     assert info["fallback"] and done
     assert info["unplaced"] == 1  # the small box fits nowhere once the single container is full
-    assert env.state is not None and env.state.placements[0] == WallESeed().choose(ShipmentState(SMALL, 1), Box(20, 15, 15))
+    first = WallESeed().choose(ShipmentState(SMALL, 1), Box(20, 15, 15))
+    assert env.state is not None and env.state.placements[0] == first
 
 
 def test_degenerate_episode_terminates_at_first_step() -> None:
