@@ -1,6 +1,8 @@
-"""Tune the feature_score policy's weights (service/policies/feature_score.py) on tuning seeds only.
+"""Tune a scored heuristic's weights on tuning seeds only: feature_score (service/policies/scored.py,
+every kernels.FEATURES term) or walle (scale-free WallE, its five terms).
 
-    python -m training.tune_policy --out training/tuned/feature_score.json     # ~25 min on 2 cores
+    python -m training.tune_policy --out training/tuned/feature_score.json                 # ~15 min, 2 cores
+    python -m training.tune_policy --policy walle --out training/tuned/walle.json
 
 Cross-entropy search over the weights of kernels.FEATURES: each generation samples `population`
 weight vectors around the mean (the mean itself included), scores each on the tuning suites, and
@@ -30,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from service.engine import Support, kernels, warm_up
-from service.policies import FeatureScore, make_policy
+from service.policies import FeatureScore, WallE, make_policy
+from service.policies.walle import FREE_ALPHAS, FREE_TERMS, free_weights
 
 from .datasets import Episode, episodes
 from .evaluate import run_episode
@@ -74,26 +77,37 @@ def tuning_episodes(s: TuningSuite, seed: int) -> list[Episode]:
 _EPISODES: list[list[Episode]] = []
 
 
-def _init(seed: int) -> None:
+def _init(seed: int, quick: bool) -> None:
     warm_up()
-    _EPISODES[:] = [tuning_episodes(s, seed) for s in TUNING_SUITES]
+    _EPISODES[:] = [tuning_episodes(s, seed)[: 1 if quick else None] for s in TUNING_SUITES]
 
 
-def _policy(spec: str | tuple[float, ...]) -> Any:
+Spec = str | tuple[str, tuple[float, ...]]
+"""A reference policy by name, or (tuned policy, one weight per kernels.FEATURES entry)."""
+
+
+def _policy(spec: Spec) -> Any:
     if isinstance(spec, str):
         return make_policy(spec)
-    return FeatureScore(weights=dict(zip(kernels.FEATURES, spec, strict=True)))
+    name, weights = spec
+    if name == "walle":
+        # WallE's alphas carry the signs of S: -a1 G_var + a2 G_high + a3 G_flush - a4 ij - a5 z
+        signed = dict(zip(kernels.FEATURES, weights, strict=True))
+        base = free_weights((1.0, 1.0, 1.0, 1.0, 1.0))
+        alphas = tuple(signed[t] * base[kernels.FEATURES.index(t)] for t in FREE_TERMS)
+        return WallE(alphas=alphas)
+    return FeatureScore(weights=dict(zip(kernels.FEATURES, weights, strict=True)))
 
 
-def _task(args: tuple[str | tuple[float, ...], int, int]) -> tuple[int, float]:
+def _task(args: tuple[Spec, int, int]) -> tuple[int, float]:
     spec, si, ei = args
     result, _ = run_episode(_policy(spec), _EPISODES[si][ei], TUNING_SUITES[si].support)
     return si, result.fill
 
 
-def score(pool: Any, spec: str | tuple[float, ...]) -> dict[str, float]:
+def score(pool: Any, spec: Spec, quick: bool = False) -> dict[str, float]:
     """Mean fill % per tuning suite."""
-    jobs = [(spec, si, ei) for si, s in enumerate(TUNING_SUITES) for ei in range(s.count)]
+    jobs = [(spec, si, ei) for si, s in enumerate(TUNING_SUITES) for ei in range(1 if quick else s.count)]
     fills: dict[int, list[float]] = {}
     for si, fill in pool.imap_unordered(_task, jobs, chunksize=2):
         fills.setdefault(si, []).append(fill)
@@ -108,6 +122,7 @@ def objective(fills: dict[str, float], refs: dict[str, float]) -> float:
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m training.tune_policy", description=__doc__.split("\n\n")[0])
+    p.add_argument("--policy", choices=["feature_score", "walle"], default="feature_score")
     p.add_argument("--seed", type=int, default=TUNING_SEED, help="dataset seed of the tuning suites")
     p.add_argument("--iterations", type=int, default=14, help="generations")
     p.add_argument("--population", type=int, default=14, help="weight vectors per generation (the mean included)")
@@ -115,6 +130,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sigma", type=float, default=0.5, help="initial spread of every weight")
     p.add_argument("--rng", type=int, default=0, help="seed of the search's own sampling")
     p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--quick", action="store_true", help="one episode per suite (a smoke run)")
     p.add_argument("--out", type=Path, default=Path("runs/tune-feature-score.json"))
     return p.parse_args(argv)
 
@@ -126,20 +142,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     started = time.time()
     names = kernels.FEATURES
-    with get_context("spawn").Pool(args.jobs, initializer=_init, initargs=(args.seed,)) as pool:
+    with get_context("spawn").Pool(args.jobs, initializer=_init, initargs=(args.seed, args.quick)) as pool:
         refs: dict[str, float] = {}
         ref_fills = {}
         for ref in REFERENCES:
-            ref_fills[ref] = score(pool, ref)
+            ref_fills[ref] = score(pool, ref, args.quick)
             print(f"reference {ref}: {json.dumps({k: round(v, 2) for k, v in ref_fills[ref].items()})}", flush=True)
             for k, v in ref_fills[ref].items():
                 refs[k] = max(refs.get(k, 0.0), v)
         rng = np.random.default_rng(args.rng)
         mean = np.zeros(len(names))
-        for name, w in (("z", -1.0), ("x", -0.1), ("y", -0.01), ("contact", 0.5)):  # a lowest-level start
-            mean[names.index(name)] = w
-        std = np.full(len(names), args.sigma)
-        std[names.index("ij")] = 0.0  # (c * L + x + y): redundant with x and y when containers fill in order
+        if args.policy == "walle":  # the hand-converted seed weights, over WallE's five terms only
+            mean = free_weights(FREE_ALPHAS)
+            tuned = np.array([n in FREE_TERMS for n in names])
+        else:  # a lowest-level start; ij is redundant with x and y when containers fill in order
+            for name, w in (("z", -1.0), ("x", -0.1), ("y", -0.01), ("contact", 0.5)):
+                mean[names.index(name)] = w
+            tuned = np.array([n != "ij" for n in names])
+        std = np.where(tuned, args.sigma, 0.0)
         best: tuple[float, np.ndarray, dict[str, float]] = (float("-inf"), mean, {})
         history = []
         for it in range(args.iterations):
@@ -147,7 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             scored: list[tuple[float, np.ndarray, dict[str, float]]] = []
             for raw in population:
                 unit = raw / np.linalg.norm(raw)
-                fills = score(pool, tuple(float(x) for x in unit))
+                fills = score(pool, (args.policy, tuple(float(x) for x in unit)), args.quick)
                 j = objective(fills, refs)
                 scored.append((j, unit, fills))
                 if j > best[0]:
@@ -155,13 +175,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             scored.sort(key=lambda t: -t[0])
             elite = np.array([v for _, v, _ in scored[: args.elite]])
             mean = elite.mean(axis=0)
-            std = np.maximum(elite.std(axis=0), 0.03)
-            std[names.index("ij")] = 0.0
+            std = np.where(tuned, np.maximum(elite.std(axis=0), 0.03), 0.0)
             history.append({"iteration": it, "best": scored[0][0], "mean_of_elite": float(np.mean(
                 [j for j, _, _ in scored[: args.elite]])), "fills": scored[0][2]})
             print(f"generation {it}: best {scored[0][0]:.2f} (so far {best[0]:.2f}) "
                   f"{json.dumps({k: round(v, 1) for k, v in scored[0][2].items()})}", flush=True)
-    weights = {n: round(float(x), 4) for n, x in zip(names, best[1], strict=True)}
+    weights = {n: round(float(x), 4) for n, x, t in zip(names, best[1], tuned, strict=True) if t}
     record = {
         "weights": weights, "objective": best[0], "fills": best[2], "references": ref_fills,
         "best_reference": refs, "history": history, "args": {k: str(v) for k, v in vars(args).items()},

@@ -21,8 +21,22 @@ from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
 
 from .base import rank_candidates
 
-DEFAULT_WEIGHTS: dict[str, float] = {"z": -1.0, "x": -0.1, "y": -0.01, "contact": 0.5}
-"""Weight per kernels.FEATURES name (missing names weigh 0)."""
+DEFAULT_WEIGHTS: dict[str, float] = {
+    "g_var": 0.323,
+    "g_high": -0.0207,
+    "g_flush": 0.1361,
+    "z": -0.6285,
+    "top": 0.2013,
+    "x": 0.0037,
+    "y": -0.1372,
+    "void": -0.1702,
+    "contact": 0.463,
+    "support": 0.335,
+    "dz": 0.2585,
+}
+"""Weight per kernels.FEATURES name (missing names weigh 0), as training/tuned/feature_score.json
+records them: low resting levels, side contact with walls and neighbours, a level bottom, little
+trapped void. (g_var weighs positive: with contact in the score, a box sunk into a pit scores well.)"""
 
 
 @dataclass

@@ -47,14 +47,15 @@ DEFAULT_ALPHAS = (0.75, 1.0, 1.0, 0.01, 1.0)
 FREE_ALPHAS = (34.0, 1.0, 1.0, 0.02, 0.75)
 """Weights for the scale-free terms (units="free"); see training/tune_policy.py for how they were chosen."""
 
-_FREE_TERMS = ("g_var", "g_high", "g_flush", "ij", "z")
+FREE_TERMS = ("g_var", "g_high", "g_flush", "ij", "z")
+"""The kernels.FEATURES terms of the scale-free S, in alpha order."""
 _FREE_SIGNS = (-1.0, 1.0, 1.0, -1.0, -1.0)
 
 
 def free_weights(alphas: tuple[float, ...]) -> np.ndarray:
     """The kernels.FEATURES weight vector of a scale-free S with weights a1..a5."""
     w = np.zeros(kernels.N_FEATURES, dtype=np.float64)
-    for term, sign, a in zip(_FREE_TERMS, _FREE_SIGNS, alphas, strict=True):
+    for term, sign, a in zip(FREE_TERMS, _FREE_SIGNS, alphas, strict=True):
         w[kernels.FEATURES.index(term)] = sign * a
     return w
 

@@ -9,6 +9,7 @@ from typing import Any
 
 from fastapi.testclient import TestClient
 
+from service.policies import DEFAULT_POLICY
 from tests.api.helpers import AUTH_A, assert_problem, new_shipment
 
 
@@ -93,8 +94,8 @@ def test_metrics_count_requests_placements_and_rejections(client: TestClient) ->
     r = client.get("/metrics")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")
     text = r.text
-    assert _sample(text, "packing_placements_total", policy="walle") == 1
-    assert _sample(text, "packing_rejections_total", policy="walle", reason="no-feasible-position") == 1
+    assert _sample(text, "packing_placements_total", policy=DEFAULT_POLICY) == 1
+    assert _sample(text, "packing_rejections_total", policy=DEFAULT_POLICY, reason="no-feasible-position") == 1
     route = "/v1/shipments/{shipment_id}/placements"
     assert _sample(text, "packing_http_request_duration_seconds_count", route=route, status="201") == 1
     assert _sample(text, "packing_http_request_duration_seconds_count", route=route, status="422") == 1

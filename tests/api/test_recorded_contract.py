@@ -8,7 +8,8 @@ backends. Per request it holds the status, the content type, the headers a clien
 Normalised, because they differ run to run: shipment ids (numbered in order of appearance, in bodies
 and in messages), created_at timestamps, model checksums, and the store's own error text. Kept out of
 the recording on purpose, because other work changes them without changing this contract: the
-default policy (every shipment here names its policy), and policy names beyond the five that existed
+default policy (every shipment here names its policy; the shipments that place boxes with WallE name
+"walle_seed", the policy "walle" was until the packing-quality issue made "walle" scale-free), and policy names beyond the five that existed
 when it was recorded (in /v1/policies, in the OpenAPI enum and in the 422 message that lists them).
 
     PACKING_RECORD_CONTRACT=1 .venv/bin/python -m pytest tests/api/test_recorded_contract.py -k sqlite
@@ -192,7 +193,7 @@ def script(c: TestClient, down: TestClient, open_mode: TestClient) -> list[dict[
 
     # -- shipments, one per policy kind; every one names its policy
     walle = rec("create walle", c.post("/v1/shipments", headers=AUTH_A, json={
-        "container": CONTAINER, "max_containers": 3, "policy": "walle", "reference": "PO-1 ü"})).json()["id"]
+        "container": CONTAINER, "max_containers": 3, "policy": "walle_seed", "reference": "PO-1 ü"})).json()["id"]
     small = rec("create first_fit full", c.post("/v1/shipments", headers=AUTH_A, json={
         "container": {"length": 10, "width": 10, "height": 10}, "max_containers": 2, "policy": "first_fit",
         "support": "full"})).json()["id"]
@@ -329,7 +330,7 @@ def script(c: TestClient, down: TestClient, open_mode: TestClient) -> list[dict[
     rec("store down get", down.get("/v1/shipments/" + "ab" * 16, headers=AUTH_A))
     rec("store down policies", down.get("/v1/policies", headers=AUTH_A), _policies)
     made = rec("open mode create", open_mode.post("/v1/shipments", json={"container": CONTAINER,
-                                                                          "policy": "walle"})).json()
+                                                                          "policy": "walle_seed"})).json()
     rec("open mode place", open_mode.post(place(made["id"]), json=box("o", (5, 5, 5)),
                                           headers={"Authorization": "Bearer anything"}))
     rec("open mode get", open_mode.get(f"/v1/shipments/{made['id']}"))

@@ -6,12 +6,13 @@ Cases (the issue's "Speed" section):
   (a) cut: 16 containers of 80 x 45 x 45 (the seed's line of containers), boxes of the cut
       dataset (10 containers' worth per episode), `--episodes` episodes;
   (b) br1: one BR container 587 x 233 x 220 with the boxes of thpack1 (BR1), `--problems` problems.
-Policies: walle (the seed's search points), walle:cells, and the three baselines.
+Policies: feature_score (the default), walle (scale-free) and walle_seed, walle:cells, the dbl and hm
+references and the three baselines.
 
 A script, never a timed test: it prints what it measured and asserts nothing. The run goes through
 training.evaluate's core (the same timed span: policy.choose alone, kernels warmed first), support
 rule "corners". Numbers depend on the machine's load: quote medians of several runs.
-Targets on the project's 2-core machine: walle p50 <= 0.3 ms on (a), <= 3 ms on (b).
+Targets on the project's 2-core machine: the default policy's p50 <= 0.5 ms on (a), <= 3 ms on (b).
 """
 
 from __future__ import annotations
@@ -22,12 +23,16 @@ import platform
 import statistics
 from typing import Any
 
+from service.policies import DEFAULT_POLICY
 from training.datasets import cut_episodes, thpack_episodes
 from training.evaluate import evaluate, policy_factories
 
-POLICIES = ("walle", "walle:cells", "first_fit", "floor_building", "column_building")
-TARGET_P50_MS = {"cut": 0.3, "br1": 3.0}
-"""The issue's WallE p50 targets per case, printed next to the walle rows."""
+POLICIES = (
+    "feature_score", "walle", "walle_seed", "walle:cells", "dbl", "hm", "first_fit", "floor_building",
+    "column_building",
+)
+TARGET_P50_MS = {"cut": 0.5, "br1": 3.0}
+"""The default policy's p50 targets per case, printed next to its rows."""
 
 
 def _median(runs: list[list[dict[str, Any]]], policy_index: int, field: str) -> float:
@@ -59,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = [evaluate(factories, eps, "corners").summaries() for _ in range(args.repeat)]
         for i, s in enumerate(runs[0]):
             p50, p99, mean = (_median(runs, i, f) for f in ("decision_ms_p50", "decision_ms_p99", "decision_ms_mean"))
-            target = f"{TARGET_P50_MS[key]:g}" if s["policy"] == "walle" else ""
+            target = f"{TARGET_P50_MS[key]:g}" if s["policy"] == DEFAULT_POLICY else ""
             print(
                 f"| {label} | {s['policy']} | {s['decisions']} | {p50:.3f} | {p99:.3f} | {mean:.3f} | {target} "
                 f"| {100 * s['fill_mean']:.1f} |",

@@ -24,7 +24,9 @@ MAP_A = np.array(
 )
 
 
-def features(hm: np.ndarray, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int, height: int) -> dict[str, float]:
+def features(
+    hm: np.ndarray, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int, height: int
+) -> dict[str, float]:
     out = np.empty(kernels.N_FEATURES, dtype=np.float64)
     kernels.placement_features(hm, c, x, y, z, dx, dy, dz, height, out)
     return dict(zip(kernels.FEATURES, out.tolist(), strict=True))

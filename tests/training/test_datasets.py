@@ -178,3 +178,38 @@ def test_episodes_by_name() -> None:
     assert len(list(episodes("rs", 4))) == 4
     with pytest.raises(ValueError, match="unknown dataset 'nope'"):
         episodes("nope", 1)
+    with pytest.raises(ValueError, match="unknown dataset 'br8'"):
+        episodes("br8", 1)
+    assert [e.name for e in episodes("imm", 2)] == ["thpack9-1", "thpack9-2"]
+
+
+def test_rs_upright_keeps_every_box_on_its_height() -> None:
+    upright = list(episodes("rs-upright", 3))
+    free = list(episodes("rs", 3))
+    for a, b in zip(upright, free, strict=True):
+        assert [(x.length, x.width, x.height) for x in a.boxes] == [(x.length, x.width, x.height) for x in b.boxes]
+        assert all(x.vertical == frozenset({"height"}) for x in a.boxes)
+        assert all(len(x.orientations) <= 2 for x in a.boxes)
+
+
+def test_parcels_are_seeded_in_range_with_an_upright_share() -> None:
+    eps = list(episodes("parcels", 4, seed=7))
+    assert [e.boxes for e in eps] == [e.boxes for e in episodes("parcels", 4, seed=7)]
+    assert eps[0].boxes != next(iter(episodes("parcels", 1, seed=8))).boxes
+    boxes = [b for e in eps for b in e.boxes]
+    assert len(boxes) == 4 * 250
+    assert all(15 <= b.length <= 60 and 10 <= b.width <= 45 and 5 <= b.height <= 40 for b in boxes)
+    upright = sum(b.vertical == frozenset({"height"}) for b in boxes) / len(boxes)
+    assert 0.25 < upright < 0.35
+    assert all(e.max_containers == 16 and (e.container.length, e.container.width) == (120, 80) for e in eps)
+
+
+def test_br_like_is_shaped_like_the_br_files() -> None:
+    eps = list(episodes("br-like", 6, seed=2000))
+    for e in eps:
+        assert (e.container.length, e.container.width, e.container.height) == (587, 233, 220)
+        kinds = {(b.length, b.width, b.height, b.vertical) for b in e.boxes}
+        assert len(kinds) in (3, 5, 8, 10, 12, 15, 20)
+        assert all(30 <= b.length <= 120 and 25 <= b.width <= 100 and 20 <= b.height <= 80 for b in e.boxes)
+        assert all("height" in b.vertical for b in e.boxes)
+        assert 0.85 < e.box_volume / e.container.volume < 1.15

@@ -1,0 +1,63 @@
+"""Heuristic tuning: it never sees reported data or evaluation seeds, its objective is what the
+docstring says, WallE's tuned weights map back to its alphas, and a smoke run writes its record."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from service.engine import kernels
+from service.policies import FeatureScore, WallE
+from service.policies.walle import FREE_TERMS, free_weights
+from training.seeds import TRAIN_SEED_MIN, TUNING_SEED, SeedOverlap
+from training.tune_policy import TUNING_SUITES, TuningSuite, _policy, main, objective, tuning_episodes
+
+
+def test_tuning_refuses_evaluation_seeds_and_reported_data() -> None:
+    assert TUNING_SEED >= TRAIN_SEED_MIN
+    with pytest.raises(SeedOverlap, match="tuning seeds"):
+        tuning_episodes(TUNING_SUITES[0], 0)
+    for dataset in ("br1", "imm", "thpack9"):
+        with pytest.raises(SeedOverlap, match="reported data"):
+            tuning_episodes(TuningSuite("x", dataset, 1, TUNING_SUITES[0].support, 1.0), TUNING_SEED)
+    assert {s.dataset for s in TUNING_SUITES} <= {"cut", "rs", "rs-upright", "parcels", "br-like"}
+
+
+def test_objective_is_the_weighted_mean_less_the_shortfalls() -> None:
+    fills = {s.name: 50.0 for s in TUNING_SUITES}
+    refs = {s.name: 40.0 for s in TUNING_SUITES}
+    assert objective(fills, refs) == pytest.approx(50.0)
+    refs["parcels"] = 53.0  # 3 points short on one suite
+    assert objective(fills, refs) == pytest.approx(47.0)
+    fills["br_like"] = 64.0  # br_like counts twice in the mean: +14 * 2 / 7
+    assert objective(fills, refs) == pytest.approx(47.0 + 28 / 7)
+
+
+def test_tuned_weights_become_policies() -> None:
+    w = tuple(float(i) / 10 for i in range(kernels.N_FEATURES))
+    fs = _policy(("feature_score", w))
+    assert isinstance(fs, FeatureScore) and fs.score_weights == w
+    walle_w = tuple(free_weights((0.5, 0.25, 2.0, 0.125, 4.0)))
+    walle = _policy(("walle", walle_w))
+    assert isinstance(walle, WallE) and walle.alphas == (0.5, 0.25, 2.0, 0.125, 4.0)
+    assert {kernels.FEATURES[i] for i, v in enumerate(walle.score_weights) if v} == set(FREE_TERMS)
+
+
+def test_a_smoke_run_writes_its_record(tmp_path: Path) -> None:
+    out = tmp_path / "tune.json"
+    rc = main(["--quick", "--iterations", "1", "--population", "2", "--elite", "1", "--jobs", "1", "--out", str(out)])
+    assert rc == 0
+    record = json.loads(out.read_text())
+    assert set(record["weights"]) == set(kernels.FEATURES) - {"ij"}
+    assert set(record["references"]) == {"dbl", "hm", "first_fit", "column_building", "walle_seed"}
+    assert record["history"][0]["iteration"] == 0
+    best = record["best_reference"]
+    assert all(best[s.name] == max(r[s.name] for r in record["references"].values()) for s in TUNING_SUITES)
+
+
+def test_the_shipped_weights_are_the_tuned_record() -> None:
+    record = json.loads((Path(__file__).parents[2] / "training/tuned/feature_score.json").read_text())
+    assert {k: v for k, v in record["weights"].items() if v} == FeatureScore().weights
+    assert record["args"]["seed"] == str(TUNING_SEED)
