@@ -44,8 +44,9 @@ from .base import rank_candidates
 DEFAULT_ALPHAS = (0.75, 1.0, 1.0, 0.01, 1.0)
 """The seed's weights, in its literal units (units="seed")."""
 
-FREE_ALPHAS = (34.0, 1.0, 1.0, 0.02, 0.75)
-"""Weights for the scale-free terms (units="free"); see training/tune_policy.py for how they were chosen."""
+FREE_ALPHAS = (0.9593, 0.0555, 0.1577, 0.2056, 0.0976)
+"""Weights for the scale-free terms (units="free"), as training/tuned/walle.json records them: chosen by
+`python -m training.tune_policy --policy walle` on tuning seeds only."""
 
 FREE_TERMS = ("g_var", "g_high", "g_flush", "ij", "z")
 """The kernels.FEATURES terms of the scale-free S, in alpha order."""

@@ -61,3 +61,11 @@ def test_the_shipped_weights_are_the_tuned_record() -> None:
     record = json.loads((Path(__file__).parents[2] / "training/tuned/feature_score.json").read_text())
     assert {k: v for k, v in record["weights"].items() if v} == FeatureScore().weights
     assert record["args"]["seed"] == str(TUNING_SEED)
+
+
+def test_walles_free_alphas_are_the_tuned_record() -> None:
+    record = json.loads((Path(__file__).parents[2] / "training/tuned/walle.json").read_text())
+    assert free_weights(WallE().alphas) == pytest.approx(
+        [record["weights"].get(n, 0.0) for n in kernels.FEATURES], abs=1e-12
+    )
+    assert record["args"]["policy"] == "walle"
