@@ -87,37 +87,41 @@ def rest_level(hm: np.ndarray, x: int, y: int, dx: int, dy: int, dz: int, height
 
 
 @njit(cache=True, nogil=True)
-def score_terms(hm: np.ndarray, x: int, y: int, dx: int, dy: int, top: int) -> tuple[int, int, int]:
-    """(G_var, G_high, G_flush) over the ring of cells bordering the footprint.
+def ring_terms(hm: np.ndarray, x: int, y: int, dx: int, dy: int, z: int, top: int) -> tuple[int, int, int, int, int]:
+    """(ring cells, G_var, G_high, G_flush, side contact) over the ring of cells bordering the footprint.
 
     The ring is the cells sharing an edge with the footprint (the four side strips, no diagonal
-    corner cells), inside the container: walls contribute nothing. `top` is z + dz, the level of
-    the box's top surface after placing.
+    corner cells), inside the container: walls contribute no ring cell. `z` is the box's resting
+    level and `top` = z + dz the level of its top surface after placing. Side contact is the side
+    area touching something: a wall's whole strip (its length x dz), and for each ring cell above z
+    the part of it up to the top.
     """
     length, width = hm.shape
+    ring = 0
     g_var = 0
     g_high = 0
     g_flush = 0
+    contact = 0
     for side in range(4):
         if side == 0:
-            if x == 0:
-                continue
+            at_wall = x == 0
             i0, i1, j0, j1 = x - 1, x, y, y + dy
         elif side == 1:
-            if x + dx >= length:
-                continue
+            at_wall = x + dx >= length
             i0, i1, j0, j1 = x + dx, x + dx + 1, y, y + dy
         elif side == 2:
-            if y == 0:
-                continue
+            at_wall = y == 0
             i0, i1, j0, j1 = x, x + dx, y - 1, y
         else:
-            if y + dy >= width:
-                continue
+            at_wall = y + dy >= width
             i0, i1, j0, j1 = x, x + dx, y + dy, y + dy + 1
+        if at_wall:
+            contact += ((i1 - i0) * (j1 - j0)) * (top - z)
+            continue
         for i in range(i0, i1):
             for j in range(j0, j1):
                 h = hm[i, j]
+                ring += 1
                 if h > top:
                     g_high += 1
                     g_var += h - top
@@ -125,6 +129,16 @@ def score_terms(hm: np.ndarray, x: int, y: int, dx: int, dy: int, top: int) -> t
                     g_flush += 1
                 else:
                     g_var += top - h
+                if h > z:
+                    contact += min(h, top) - z
+    return ring, g_var, g_high, g_flush, contact
+
+
+@njit(cache=True, nogil=True)
+def score_terms(hm: np.ndarray, x: int, y: int, dx: int, dy: int, top: int) -> tuple[int, int, int]:
+    """(G_var, G_high, G_flush) over the ring of cells bordering the footprint (ring_terms); `top`
+    is z + dz, the level of the box's top surface after placing."""
+    _, g_var, g_high, g_flush, _ = ring_terms(hm, x, y, dx, dy, top, top)
     return g_var, g_high, g_flush
 
 
@@ -149,40 +163,7 @@ def placement_features(
     """The FEATURES of a feasible placement (resting at z) into out[:N_FEATURES]."""
     length, width = hm.shape
     top = z + dz
-    ring = 0
-    g_var = 0
-    g_high = 0
-    g_flush = 0
-    contact = 0
-    for side in range(4):
-        if side == 0:
-            at_wall = x == 0
-            i0, i1, j0, j1 = x - 1, x, y, y + dy
-        elif side == 1:
-            at_wall = x + dx >= length
-            i0, i1, j0, j1 = x + dx, x + dx + 1, y, y + dy
-        elif side == 2:
-            at_wall = y == 0
-            i0, i1, j0, j1 = x, x + dx, y - 1, y
-        else:
-            at_wall = y + dy >= width
-            i0, i1, j0, j1 = x, x + dx, y + dy, y + dy + 1
-        if at_wall:
-            contact += ((i1 - i0) * (j1 - j0)) * dz  # a wall touches the whole side
-            continue
-        for i in range(i0, i1):
-            for j in range(j0, j1):
-                h = hm[i, j]
-                ring += 1
-                if h > top:
-                    g_high += 1
-                    g_var += h - top
-                elif h == top:
-                    g_flush += 1
-                else:
-                    g_var += top - h
-                if h > z:
-                    contact += min(h, top) - z
+    ring, g_var, g_high, g_flush, contact = ring_terms(hm, x, y, dx, dy, z, top)
     below = 0
     at_z = 0
     for i in range(x, x + dx):
