@@ -4,10 +4,11 @@ back through others (imports inside functions included), and only the HTTP layer
     service.engine                       nothing of ours
     service.settings                     nothing of ours
     service.policies, service.store      service.engine
-    service.packing                      the three above
+    service.planning                     service.engine, service.policies
+    service.packing                      the four above
     service.api                          all of service but the app factory and the entry point
     service.app, service.__main__        the top
-    training                             service.engine, service.policies
+    training                             service.engine, service.policies, service.planning
 """
 
 from __future__ import annotations
@@ -24,12 +25,14 @@ ALLOWED = {
     "service.settings": (),
     "service.policies": ("service.engine",),
     "service.store": ("service.engine",),
-    "service.packing": ("service.engine", "service.policies", "service.store"),
-    "service.api": ("service.engine", "service.policies", "service.store", "service.packing", "service.settings"),
-    "service.app": ("service.api", "service.engine", "service.packing", "service.policies", "service.settings",
-                    "service.store"),
+    "service.planning": ("service.engine", "service.policies"),
+    "service.packing": ("service.engine", "service.policies", "service.planning", "service.store"),
+    "service.api": ("service.engine", "service.policies", "service.planning", "service.store", "service.packing",
+                    "service.settings"),
+    "service.app": ("service.api", "service.engine", "service.packing", "service.planning", "service.policies",
+                    "service.settings", "service.store"),
     "service.__main__": ("service.app", "service.settings"),
-    "training": ("service.engine", "service.policies"),
+    "training": ("service.engine", "service.policies", "service.planning"),
 }
 WEB = ("fastapi", "starlette")
 WEB_ALLOWED = ("service.api", "service.app")

@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from service import planning
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support, warm_up
 from service.policies import DEFAULT_POLICY, HEURISTICS, Policy, WallE, make_policy
 
@@ -193,39 +194,154 @@ def _check_orientation(box: Box, p: Placement) -> None:
         raise PolicyError(f"extent {extent} is not an orientation of box {box}; allowed: {allowed}")
 
 
+MODE_KINDS = ("online", "lookahead", "buffer", "order-given", "order-free")
+
+
+@dataclass(frozen=True)
+class Mode:
+    """How the boxes reach the policy (service.planning serves the same planners):
+
+    - online: one box at a time, nothing known ahead (`policy.choose`);
+    - lookahead:N: the box in hand and the next N boxes of the episode (`planning.lookahead`);
+    - buffer:K: K boxes within reach; `planning.pick` places one, the next box of the episode refills;
+    - order-given: the whole episode as one order in its own sequence (`planning.plan_given`);
+    - order-free: the whole episode as one order, the sequence chosen by the planner (`planning.plan_free`).
+    """
+
+    kind: str = "online"
+    n: int = 0
+
+    @classmethod
+    def parse(cls, text: str | Mode) -> Mode:
+        if isinstance(text, Mode):
+            return text
+        kind, _, arg = text.strip().partition(":")
+        if kind not in MODE_KINDS:
+            raise ValueError(f"unknown mode {text!r}; known: online, lookahead:N, buffer:K, order-given, order-free")
+        needs_n = kind in ("lookahead", "buffer")
+        if needs_n != bool(arg):
+            what = f"needs a count, e.g. {kind}:5" if needs_n else "takes no count"
+            raise ValueError(f"mode {kind!r} {what}")
+        n = 0
+        if needs_n:
+            if not arg.isdigit() or not 1 <= int(arg) <= 32:
+                raise ValueError(f"mode {text!r}: the count must be an integer 1..32")
+            n = int(arg)
+        return cls(kind, n)
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind}:{self.n}" if self.n else self.kind
+
+
+ONLINE = Mode()
+
+
+def _fits_empty(episode: Episode, box: Box) -> bool:
+    try:
+        box.fitting_extents(episode.container)
+    except InvalidInput:
+        return False
+    return True
+
+
 def run_episode(
-    policy: Policy, episode: Episode, support: Support | str = Support.CORNERS, keep_placements: bool = False
+    policy: Policy,
+    episode: Episode,
+    support: Support | str = Support.CORNERS,
+    keep_placements: bool = False,
+    mode: Mode | str = ONLINE,
 ) -> tuple[EpisodeResult, np.ndarray]:
-    """Run one episode; returns its result and every decision's time (float64 ms, arrival order)."""
+    """Run one episode; returns its result and every decision's time (float64 ms, in decision order).
+
+    Decisions: one per box (online, lookahead), one per pick (buffer), one per whole order (order-*).
+    """
+    mode = Mode.parse(mode)
     state = ShipmentState(episode.container, episode.max_containers, support)
-    times = np.empty(len(episode.boxes), dtype=np.float64)
+    boxes = episode.boxes
+    times: list[float] = []
     offered = unplaced = 0
     placed_indices: list[int] = []
     started = time.perf_counter()
-    for n, box in enumerate(episode.boxes):
-        t0 = time.perf_counter()
+
+    def apply(n: int, p: Placement) -> None:
         try:
-            p = policy.choose(state, box)
-        except InvalidInput:
-            p = None  # larger than the container in every allowed orientation
-        times[n] = (time.perf_counter() - t0) * 1e3
-        offered += 1
-        if p is None:
-            unplaced += 1
-            if episode.stop_at_first_unplaced:
-                break
-            continue
-        try:
-            _check_orientation(box, p)
+            _check_orientation(boxes[n], p)
             state.place(p)
         except (InvalidInput, PolicyError) as exc:
             raise PolicyError(f"policy {policy.name!r}, episode {episode.name}, box #{n}: {exc}") from exc
         placed_indices.append(n)
+
+    if mode.kind in ("online", "lookahead"):
+        for n, box in enumerate(boxes):
+            t0 = time.perf_counter()
+            try:
+                if mode.kind == "online":
+                    p = policy.choose(state, box)
+                else:
+                    p = planning.lookahead(policy, state, box, boxes[n + 1 : n + 1 + mode.n], depth=mode.n)
+            except InvalidInput:
+                p = None  # larger than the container in every allowed orientation
+            times.append((time.perf_counter() - t0) * 1e3)
+            offered += 1
+            if p is None:
+                unplaced += 1
+                if episode.stop_at_first_unplaced:
+                    break
+                continue
+            apply(n, p)
+    elif mode.kind == "buffer":
+        # a box that fits no empty container never enters the buffer: unplaced on arrival
+        arrivals = iter(range(len(boxes)))
+        buffer: list[int] = []
+        stopped = False
+
+        def refill() -> None:
+            nonlocal offered, unplaced
+            while len(buffer) < mode.n:
+                n = next(arrivals, None)
+                if n is None:
+                    return
+                offered += 1
+                if _fits_empty(episode, boxes[n]):
+                    buffer.append(n)
+                else:
+                    unplaced += 1
+
+        refill()
+        while buffer and not stopped:
+            t0 = time.perf_counter()
+            choice = planning.pick(policy, state, [boxes[n] for n in buffer])
+            times.append((time.perf_counter() - t0) * 1e3)
+            if choice is None:
+                if episode.stop_at_first_unplaced:
+                    unplaced += len(buffer)  # none of them fits: the episode ends here
+                    stopped = True
+                    break
+                buffer.pop(0)  # the oldest box is given up, the next one comes
+                unplaced += 1
+            else:
+                apply(buffer.pop(choice.index), choice.placement)
+            refill()
+    else:
+        t0 = time.perf_counter()
+        if mode.kind == "order-given":
+            plan = planning.plan_given(policy, state, boxes)
+        else:
+            plan = planning.plan_free(policy, state, boxes)
+        times.append((time.perf_counter() - t0) * 1e3)
+        steps = plan.steps
+        offered, unplaced = len(boxes), len(plan.unplaced)
+        if mode.kind == "order-given" and episode.stop_at_first_unplaced and plan.unplaced:
+            first = plan.unplaced[0]  # the listed order's protocol: the episode ends at that box
+            steps = tuple(s for s in steps if s[0] < first)
+            offered, unplaced = first + 1, 1
+        for n, p in steps:
+            apply(n, p)
     seconds = time.perf_counter() - started
-    times = times[:offered]
     result = EpisodeResult(
         episode=episode.name,
-        boxes_total=len(episode.boxes),
+        boxes_total=len(boxes),
         boxes_offered=offered,
         boxes_placed=state.boxes_placed,
         boxes_unplaced=unplaced,
@@ -235,13 +351,13 @@ def run_episode(
         placed_volume=int(state.packed_volume.sum()),
         box_volume=episode.box_volume,
         container_volume=episode.container.volume,
-        decision_ms_p50=_percentile(times, 50),
-        decision_ms_p99=_percentile(times, 99),
+        decision_ms_p50=_percentile(np.asarray(times), 50),
+        decision_ms_p99=_percentile(np.asarray(times), 99),
         seconds=seconds,
         placements=tuple(state.placements) if keep_placements else (),
         placed_indices=tuple(placed_indices) if keep_placements else (),
     )
-    return result, times
+    return result, np.asarray(times, dtype=np.float64)
 
 
 def _warm(policy: Policy, episode: Episode, support: Support) -> None:
@@ -261,6 +377,7 @@ def evaluate(
     *,
     keep_placements: bool = False,
     progress: bool = False,
+    mode: Mode | str = ONLINE,
 ) -> EvalResults:
     """Run every policy over every episode (the same episodes, in the same order, for each policy).
 
@@ -287,7 +404,7 @@ def evaluate(
             for ep in episode_list:
                 if bar is not None:
                     bar.set_description(f"{name} {ep.name}")
-                result, t = run_episode(factory(), ep, support, keep_placements)
+                result, t = run_episode(factory(), ep, support, keep_placements, mode)
                 per_episode.append(result)
                 times.append(t)
                 if bar is not None:
@@ -440,11 +557,13 @@ def _suite_cell(results: PolicyResult, metric: str) -> dict[str, Any]:
     return summary
 
 
-def _run_suite_unit(unit: tuple[str, str | None, str, int | None, int]) -> tuple[str, str, dict[str, Any]]:
+def _run_suite_unit(
+    unit: tuple[str, str | None, str, int | None, int, str],
+) -> tuple[str, str, dict[str, Any]]:
     """One policy over one suite (a process-pool task)."""
-    spec, model, suite_name, count, seed = unit
+    spec, model, suite_name, count, seed, mode = unit
     s = suite(suite_name)
-    result = evaluate({spec: policy_factory(spec, model)}, s.episodes(seed, count), s.support)
+    result = evaluate({spec: policy_factory(spec, model)}, s.episodes(seed, count), s.support, mode=mode)
     return spec, suite_name, _suite_cell(result.policies[spec], s.metric)
 
 
@@ -457,13 +576,16 @@ def run_suites(
     seed: int = EVAL_SEED,
     jobs: int = 1,
     progress: bool = False,
+    mode: Mode | str = ONLINE,
 ) -> dict[str, dict[str, dict[str, Any]]]:
     """Every policy over every suite: {policy: {suite: summary with "value"}}. `count` overrides the
     suites' episode counts (smoke runs); `jobs` > 1 runs (policy, suite) pairs in worker processes,
-    each with its own warmed kernels (decision times then share the cores: read them from jobs=1)."""
+    each with its own warmed kernels (decision times then share the cores: read them from jobs=1).
+    `mode` (Mode) says how the boxes reach every policy; the keys stay the policy names."""
+    mode_label = Mode.parse(mode).label
     for spec in specs:
         policy_factory(spec, model)  # refuse an unknown name before any work starts
-    units = [(spec, model, s.name, count, seed) for spec in specs for s in suite_list]
+    units = [(spec, model, s.name, count, seed, mode_label) for spec in specs for s in suite_list]
     cells: dict[str, dict[str, dict[str, Any]]] = {spec: {} for spec in specs}
     bar = None
     if progress:
@@ -496,9 +618,14 @@ def _br_mean(row: Mapping[str, dict[str, Any]]) -> float | None:
     return float(np.mean(values)) if len(values) == 7 else None
 
 
-def format_suite_table(cells: Mapping[str, Mapping[str, dict[str, Any]]], suite_list: Sequence[Suite]) -> str:
+def format_suite_table(
+    cells: Mapping[str, Mapping[str, dict[str, Any]]], suite_list: Sequence[Suite], mode: Mode | str = ONLINE
+) -> str:
     """One markdown row per policy, one column per suite (plus the BR1-7 mean when all seven ran) and
-    the decision-time p50 on cut and BR1 where they ran."""
+    the decision-time p50 on cut and BR1 where they ran (for an order mode: of the whole order). A mode
+    other than online is named after the policy."""
+    label = Mode.parse(mode).label
+    suffix = "" if label == ONLINE.label else f" {label}"
     with_br = all(any(s.name == f"br{n}" for s in suite_list) for n in range(1, 8))
     headers = [s.title for s in suite_list] + (["BR mean %"] if with_br else [])
     timed = [s for s in suite_list if s.name in ("cut", "br1")]
@@ -512,7 +639,7 @@ def format_suite_table(cells: Mapping[str, Mapping[str, dict[str, Any]]], suite_
         if with_br:
             values.append(_fmt(_br_mean(row), ".1f"))
         values += [_fmt(row[s.name]["decision_ms_p50"], ".3f") for s in timed]
-        lines.append(f"| {spec} | " + " | ".join(values) + " |")
+        lines.append(f"| {spec}{suffix} | " + " | ".join(values) + " |")
     return "\n".join(lines)
 
 
@@ -587,6 +714,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/eval-<dataset>-<UTC time>)")
     parser.add_argument("--max-containers", type=int, default=None, help="override the dataset's container limit")
     parser.add_argument("--save-placements", action="store_true", help="also write every placement into the JSON")
+    parser.add_argument("--mode", default="online",
+                        help="how boxes arrive: online | lookahead:N | buffer:K | order-given | order-free")
     parser.add_argument("--jobs", type=int, default=1, help="suites: worker processes (decision times: use 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser.parse_args(argv)
@@ -605,6 +734,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      args.model)
         eps = load_episodes(args.dataset, 20 if args.episodes is None else args.episodes, args.seed,
                             args.max_containers)
+        mode = Mode.parse(args.mode)
     except (ValueError, OSError) as exc:  # InvalidInput is a ValueError
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -614,16 +744,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     progress = not args.no_progress
     support = args.support or "corners"
-    results = evaluate(factories, eps, support, keep_placements=args.save_placements, progress=progress)
+    results = evaluate(factories, eps, support, keep_placements=args.save_placements, progress=progress, mode=mode)
 
-    title = f"{args.dataset}: {len(eps)} episodes, seed {args.seed}, support {support}"
+    title = f"{args.dataset}: {len(eps)} episodes, seed {args.seed}, support {support}, mode {mode.label}"
     print(f"## {title}\n")
     print(format_table(results.summaries()))
     document = {
         "config": {
             "dataset": args.dataset, "episodes": len(eps), "seed": args.seed, "support": support,
             "policies": list(factories), "model": args.model, "max_containers": args.max_containers,
-            "created": stamp,
+            "mode": mode.label, "created": stamp,
         },
         **results.to_json(),
     }
@@ -646,6 +776,7 @@ def _main_suites(args: argparse.Namespace) -> int:
             raise ValueError("--episodes must be >= 1")
         if args.jobs < 1:
             raise ValueError("--jobs must be >= 1")
+        mode = Mode.parse(args.mode)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -653,13 +784,13 @@ def _main_suites(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("runs") / f"eval-suites-{stamp}"
     out.mkdir(parents=True, exist_ok=True)
     cells = run_suites(specs, suite_list, model=args.model, count=args.episodes, seed=args.seed, jobs=args.jobs,
-                       progress=not args.no_progress)
-    print(f"## suites, seed {args.seed}\n")
-    print(format_suite_table(cells, suite_list))
+                       progress=not args.no_progress, mode=mode)
+    print(f"## suites, seed {args.seed}, mode {mode.label}\n")
+    print(format_suite_table(cells, suite_list, mode))
     document = {
         "config": {
             "suites": [s.name for s in suite_list], "episodes": args.episodes, "seed": args.seed,
-            "policies": specs, "model": args.model, "jobs": args.jobs, "created": stamp,
+            "policies": specs, "model": args.model, "jobs": args.jobs, "mode": mode.label, "created": stamp,
         },
         "suites": {s.name: {"title": s.title, "dataset": s.dataset, "count": s.count, "support": s.support.label,
                             "metric": s.metric} for s in suite_list},

@@ -39,6 +39,25 @@ class ShipmentState:
         # skip-and-continue protocol, repeated 422s) then skip the full every-cell search.
         self._unfit_open: set[bytes] = set()
 
+    def copy(self) -> ShipmentState:
+        """An independent copy: placing into it never changes this state (look-ahead roll-outs).
+
+        The heightmaps, search points and volumes are copied arrays; the placements list is a new
+        list of the same (immutable) Placement values.
+        """
+        other = ShipmentState.__new__(ShipmentState)
+        other.container = self.container
+        other.max_containers = self.max_containers
+        other.support = self.support
+        other.n_open = self.n_open
+        other.heights = self.heights.copy()
+        other.points = self.points.copy()
+        other.n_points = self.n_points
+        other.placements = list(self.placements)
+        other.packed_volume = self.packed_volume.copy()
+        other._unfit_open = set(self._unfit_open)
+        return other
+
     # -- reading -----------------------------------------------------------------------------------
 
     @property

@@ -9,8 +9,9 @@ Normalised, because they differ run to run: shipment ids (numbered in order of a
 and in messages), created_at timestamps, model checksums, and the store's own error text. Kept out of
 the recording on purpose, because other work changes them without changing this contract: the
 default policy (every shipment here names its policy; the shipments that place boxes with WallE name
-"walle_seed", the policy "walle" was until the packing-quality issue made "walle" scale-free), and policy names beyond the five that existed
-when it was recorded (in /v1/policies, in the OpenAPI enum and in the 422 message that lists them).
+"walle_seed", the policy "walle" was until the packing-quality issue made "walle" scale-free), and
+policy names beyond the five that existed when it was recorded (in /v1/policies, in the OpenAPI enum
+and in the 422 message that lists them).
 
     PACKING_RECORD_CONTRACT=1 .venv/bin/python -m pytest tests/api/test_recorded_contract.py -k sqlite
 

@@ -162,3 +162,32 @@ def test_fitting_extents_drop_orientations_too_big_for_the_container() -> None:
     # orientations: lwh (1,4,2), wlh (4,1,2), lhw (1,2,4), hlw (2,1,4), whl (4,2,1), hwl (2,4,1)
     assert [tuple(e) for e in ext] == [(4, 1, 2), (4, 2, 1)]
     assert list(idx) == [1, 4]
+
+
+def test_copy_is_independent_and_decides_like_the_original() -> None:
+    from service.policies import FeatureScore
+
+    spec = ContainerSpec(10, 8, 6)
+    state = ShipmentState(spec, 3, "corners")
+    policy = FeatureScore()
+    boxes = [Box(4, 3, 2), Box(5, 5, 3), Box(2, 2, 2), Box(6, 4, 4), Box(3, 3, 5)]
+    for b in boxes[:3]:
+        p = policy.choose(state, b)
+        assert p is not None
+        state.place(p)
+    before = snapshot(state)
+    twin = state.copy()
+    assert_unchanged(twin, before)  # the copy starts equal
+    # placing into the copy (opening containers too) leaves the original as it was
+    for b in boxes[3:] * 4:
+        p = policy.choose(twin, b)
+        if p is not None:
+            twin.place(p)
+    assert twin.boxes_placed > state.boxes_placed and twin.n_open > state.n_open
+    assert_unchanged(state, before)
+    # and the original still decides exactly as a state replayed from its log would
+    fresh = replayed(spec, 3, "corners", state.placements)
+    for b in boxes:
+        assert policy.choose(state, b) == policy.choose(fresh, b)
+    # the copy's placements replay under the independent checker
+    replay((10, 8, 6), [as_row(p) for p in twin.placements], support="corners", max_containers=3)

@@ -1,0 +1,252 @@
+"""The planners. Pure functions: each reads (state, policy, boxes), rolls out on copies, returns a choice.
+
+Criteria, where the issue leaves them open (measured with `python -m training.evaluate --mode ...`):
+- A roll-out places boxes one by one with `policy.choose` on a copy of the state, skipping a box that
+  fits nowhere. Its value is (placed volume, fewer open containers, the sum of the policy's scores of
+  the placements made, 0 where a policy gives none), compared in that order; ties keep the candidate
+  the policy ranked first.
+- Look-ahead: the policy's top LOOKAHEAD_K placements of the box in hand, each followed by a roll-out
+  of at most LOOKAHEAD_DEPTH upcoming boxes. With no upcoming box it is the policy's own choice.
+- Pick: each buffered box's best placement by the policy; preferred: an earlier container, then the
+  lowest resting level z, then the larger box, then the policy's score. The best PICK_ROLLOUTS of
+  those are each followed by a roll-out of the other buffered boxes and the upcoming ones (at most
+  LOOKAHEAD_DEPTH boxes); the best roll-out wins, ties to the preferred one.
+- Order "given": every box in the listed order, each decision a look-ahead over the next boxes of
+  the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own.
+- Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
+  placed greedily with the policy; the best by the roll-out value is kept. The first ordering always
+  runs to the end; a further one only when the time it took so far says it fits the budget
+  (free_budget). The returned steps are in loading order and were applied in that order by the
+  engine, so every box rests only on boxes loaded before it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from service.engine import Box, InvalidInput, Placement, ShipmentState
+from service.policies import Policy
+
+LOOKAHEAD_K = 4
+"""Candidates of the box in hand that are rolled out."""
+LOOKAHEAD_DEPTH = 5
+"""Upcoming boxes a roll-out places at most (the rest of a longer list is ignored)."""
+PICK_ROLLOUTS = 3
+"""Buffered boxes whose placement is rolled out before a pick."""
+ORDER_GIVEN_SECONDS = 8.0
+"""Budget of an order in the given sequence: past it, decisions no longer look ahead."""
+ORDER_FREE_SECONDS = (0.9, 9.0)
+"""Budget of a free order: 0.9 s for up to 400 boxes, rising linearly to 9 s at 5000 (free_budget)."""
+
+Value = tuple[int, int, float]
+
+
+@dataclass(frozen=True)
+class Pick:
+    index: int
+    """Which of the buffered boxes (0-based, in the order given)."""
+    placement: Placement
+
+
+@dataclass(frozen=True)
+class Plan:
+    steps: tuple[tuple[int, Placement], ...]
+    """(index of the box in the order as given, its placement), in loading order."""
+    unplaced: tuple[int, ...]
+    """Indices of the boxes that fit nowhere, ascending."""
+    state: ShipmentState
+    """The state after every step (a copy: the state planned from is unchanged)."""
+    orderings_tried: int = 1
+
+    @property
+    def containers_used(self) -> int:
+        return self.state.n_open
+
+    @property
+    def fill(self) -> float:
+        return self.state.fill
+
+
+def candidates(policy: Policy, state: ShipmentState, box: Box, k: int) -> list[Placement]:
+    """The policy's k best placements, best first: `rank` where it has one, else its single choice.
+
+    Raises InvalidInput when the box fits no container in any allowed orientation.
+    """
+    rank: Callable[[ShipmentState, Box, int], list[Placement]] | None = getattr(policy, "rank", None)
+    if rank is not None and k > 1:
+        return rank(state, box, k)
+    choice = policy.choose(state, box)
+    return [] if choice is None else [choice]
+
+
+def _score(p: Placement) -> float:
+    return 0.0 if p.score is None else float(p.score)
+
+
+def _rollout(policy: Policy, state: ShipmentState, boxes: Sequence[Box], score: float) -> Value:
+    """Place `boxes` in turn on `state` (changed: pass a copy); its value, `score` the first step's."""
+    for box in boxes:
+        try:
+            p = policy.choose(state, box)
+        except InvalidInput:
+            continue
+        if p is None:
+            continue
+        state.place(p)
+        score += _score(p)
+    return int(state.packed_volume.sum()), -state.n_open, score
+
+
+def lookahead(
+    policy: Policy,
+    state: ShipmentState,
+    box: Box,
+    upcoming: Sequence[Box] = (),
+    k: int = LOOKAHEAD_K,
+    depth: int = LOOKAHEAD_DEPTH,
+) -> Placement | None:
+    """Where `box` goes, knowing the boxes that come after it; None when it fits nowhere."""
+    future = list(upcoming[:depth])
+    ranked = candidates(policy, state, box, k if future else 1)
+    if len(ranked) <= 1:
+        return ranked[0] if ranked else None
+    best, best_value = ranked[0], None
+    for p in ranked:
+        trial = state.copy()
+        trial.place(p)
+        value = _rollout(policy, trial, future, _score(p))
+        if best_value is None or value > best_value:
+            best, best_value = p, value
+    return best
+
+
+def _preference(p: Placement) -> tuple[int, int, int, float]:
+    return (-p.container, -p.z, p.volume, _score(p))
+
+
+def pick(
+    policy: Policy,
+    state: ShipmentState,
+    boxes: Sequence[Box],
+    upcoming: Sequence[Box] = (),
+    rollouts: int = PICK_ROLLOUTS,
+    depth: int = LOOKAHEAD_DEPTH,
+) -> Pick | None:
+    """Which buffered box to place now and where; None when none of them fits anywhere.
+
+    Raises InvalidInput when a buffered box fits no container in any allowed orientation.
+    """
+    options: list[tuple[tuple[int, int, int, float], int, Placement]] = []
+    for i, box in enumerate(boxes):
+        ranked = candidates(policy, state, box, 1)
+        if ranked:
+            options.append((_preference(ranked[0]), i, ranked[0]))
+    if not options:
+        return None
+    # best preference first; equal preferences keep the buffer's order
+    options.sort(key=lambda o: (tuple(-v for v in o[0]), o[1]))
+    if rollouts <= 1 or len(boxes) + len(upcoming) <= 1:
+        return Pick(options[0][1], options[0][2])
+    best, best_value = options[0], None
+    for option in options[:rollouts]:
+        _, i, p = option
+        rest = [b for j, b in enumerate(boxes) if j != i] + list(upcoming)
+        trial = state.copy()
+        trial.place(p)
+        value = _rollout(policy, trial, rest[:depth], _score(p))
+        if best_value is None or value > best_value:
+            best, best_value = option, value
+    return Pick(best[1], best[2])
+
+
+def plan_given(
+    policy: Policy,
+    state: ShipmentState,
+    boxes: Sequence[Box],
+    k: int = LOOKAHEAD_K,
+    depth: int = LOOKAHEAD_DEPTH,
+    seconds: float = ORDER_GIVEN_SECONDS,
+) -> Plan:
+    """Every box in the listed order, each decision seeing the next `depth` boxes of the list."""
+    deadline = time.perf_counter() + seconds
+    trial = state.copy()
+    steps: list[tuple[int, Placement]] = []
+    unplaced: list[int] = []
+    for i, box in enumerate(boxes):
+        rest = boxes[i + 1 : i + 1 + depth] if time.perf_counter() < deadline else ()
+        try:
+            p = lookahead(policy, trial, box, rest, k, depth)
+        except InvalidInput:
+            p = None
+        if p is None:
+            unplaced.append(i)
+            continue
+        trial.place(p)
+        steps.append((i, p))
+    return Plan(tuple(steps), tuple(unplaced), trial)
+
+
+def _two_largest(box: Box) -> int:
+    a, b, _ = sorted(box.sides, reverse=True)
+    return a * b
+
+
+FREE_ORDERINGS: tuple[tuple[str, Callable[[Box], tuple[int, ...]]], ...] = (
+    ("volume", lambda b: (b.volume, max(b.sides))),
+    ("longest side", lambda b: (max(b.sides), b.volume)),
+    ("base area", lambda b: (_two_largest(b), b.volume)),
+    ("height", lambda b: (b.height, b.volume)),
+)
+"""The sort keys a free order tries, in turn (each descending)."""
+
+
+def free_budget(n_boxes: int) -> float:
+    """Seconds a free order of n boxes may spend trying orderings (ORDER_FREE_SECONDS)."""
+    low, high = ORDER_FREE_SECONDS
+    if n_boxes <= 400:
+        return low
+    return min(high, low + (n_boxes - 400) * (high - low) / 4600)
+
+
+def _greedy(policy: Policy, state: ShipmentState, boxes: Sequence[Box], order: Sequence[int]) -> Plan:
+    trial = state.copy()
+    steps: list[tuple[int, Placement]] = []
+    unplaced: list[int] = []
+    for i in order:
+        try:
+            p = policy.choose(trial, boxes[i])
+        except InvalidInput:
+            p = None
+        if p is None:
+            unplaced.append(i)
+            continue
+        trial.place(p)
+        steps.append((i, p))
+    return Plan(tuple(steps), tuple(sorted(unplaced)), trial)
+
+
+def _value(plan: Plan) -> tuple[int, int]:
+    return int(plan.state.packed_volume.sum()), -plan.state.n_open
+
+
+def plan_free(
+    policy: Policy, state: ShipmentState, boxes: Sequence[Box], seconds: float | None = None
+) -> Plan:
+    """A whole order in the sequence the planner chooses (see the module docstring)."""
+    budget = free_budget(len(boxes)) if seconds is None else seconds
+    started = time.perf_counter()
+    best: Plan | None = None
+    tried = 0
+    for _, key in FREE_ORDERINGS:
+        elapsed = time.perf_counter() - started
+        if tried and elapsed * (tried + 1) / tried > budget:
+            break
+        order = sorted(range(len(boxes)), key=lambda i: key(boxes[i]), reverse=True)
+        plan = _greedy(policy, state, boxes, order)
+        tried += 1
+        if best is None or _value(plan) > _value(best):
+            best = plan
+    assert best is not None
+    return Plan(best.steps, best.unplaced, best.state, tried)

@@ -1,0 +1,155 @@
+"""The planners (service.planning): every answer is legal under the independent checker, the state
+planned from is never changed, and each planner is at least as good as the policy alone by its own
+criterion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, warm_up
+from service.planning import candidates, lookahead, pick, plan_free, plan_given
+from service.planning.planners import FREE_ORDERINGS, _greedy, _rollout, _value
+from service.policies import FeatureScore, FirstFit, Policy, WallE
+from tests.checker import GivenBox, replay
+from tests.engine.helpers import as_row, assert_unchanged, snapshot
+from training.datasets import cut_episodes
+
+SPEC = ContainerSpec(20, 15, 15)
+POLICIES: dict[str, type[Policy]] = {"feature_score": FeatureScore, "walle": WallE, "first_fit": FirstFit}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm() -> None:
+    warm_up()
+
+
+def boxes(seed: int = 3) -> list[Box]:
+    ep = next(iter(cut_episodes(1, seed=seed, n_containers=2, container=SPEC, max_containers=4, min_side=3,
+                                max_side=8)))
+    return list(ep.boxes)
+
+
+def given(b: Box) -> GivenBox:
+    return GivenBox(b.length, b.width, b.height, frozenset(b.vertical))
+
+
+def started(policy: Policy, bs: list[Box], n: int) -> ShipmentState:
+    state = ShipmentState(SPEC, 4, "corners")
+    for b in bs[:n]:
+        p = policy.choose(state, b)
+        assert p is not None
+        state.place(p)
+    return state
+
+
+def check_legal(state: ShipmentState, placed: list[tuple[Box, Placement]]) -> None:
+    """The state's own placements then `placed`, replayed by the checker with their boxes."""
+    rows = [as_row(p) for p in state.placements] + [as_row(p) for _, p in placed]
+    box_list: list[GivenBox | None] = [None] * len(state.placements) + [given(b) for b, _ in placed]
+    replay((SPEC.length, SPEC.width, SPEC.height), rows, support="corners", max_containers=4, boxes=box_list)
+
+
+def rollout_value(policy: Policy, state: ShipmentState, p: Placement, upcoming: list[Box]) -> tuple[int, int, float]:
+    trial = state.copy()
+    trial.place(p)
+    return _rollout(policy, trial, upcoming, 0.0 if p.score is None else p.score)
+
+
+@pytest.mark.parametrize("name", list(POLICIES))
+def test_lookahead_is_legal_leaves_the_state_and_rolls_out_no_worse(name: str) -> None:
+    policy = POLICIES[name]()
+    bs = boxes()
+    for n in (0, 5, 12):
+        state = started(policy, bs, n)
+        before = snapshot(state)
+        box, upcoming = bs[n], bs[n + 1 : n + 6]
+        p = lookahead(policy, state, box, upcoming)
+        assert_unchanged(state, before)
+        assert p is not None
+        check_legal(state, [(box, p)])
+        assert p in candidates(policy, state, box, 4)
+        # without upcoming boxes it is the policy's own choice
+        assert lookahead(policy, state, box, ()) == policy.choose(state, box)
+        # its roll-out is at least as good as that of the policy's first choice
+        first = policy.choose(state, box)
+        assert first is not None
+
+        assert rollout_value(policy, state, p, upcoming) >= rollout_value(policy, state, first, upcoming)
+
+
+def test_lookahead_refuses_a_box_larger_than_the_container() -> None:
+    state = ShipmentState(SPEC, 4, "corners")
+    with pytest.raises(InvalidInput):
+        lookahead(FeatureScore(), state, Box(30, 30, 30), [Box(2, 2, 2)])
+
+
+@pytest.mark.parametrize("name", list(POLICIES))
+def test_pick_places_one_buffered_box_legally(name: str) -> None:
+    policy = POLICIES[name]()
+    bs = boxes()
+    state = started(policy, bs, 6)
+    before = snapshot(state)
+    buffer = bs[6:16]
+    chosen = pick(policy, state, buffer, bs[16:20])
+    assert_unchanged(state, before)
+    assert chosen is not None and 0 <= chosen.index < len(buffer)
+    check_legal(state, [(buffer[chosen.index], chosen.placement)])
+    # a buffer of one is the policy's own choice
+    one = pick(policy, state, [bs[6]])
+    assert one is not None and (one.index, one.placement) == (0, policy.choose(state, bs[6]))
+
+
+def test_pick_answers_none_when_no_buffered_box_fits() -> None:
+    state = ShipmentState(ContainerSpec(2, 2, 2), 1, "corners")
+    state.place(Placement(0, 0, 0, 0, 2, 2, 2))
+    before = snapshot(state)
+    assert pick(FeatureScore(), state, [Box(1, 1, 1), Box(1, 2, 1)]) is None
+    assert_unchanged(state, before)
+
+
+def test_pick_prefers_the_lower_level() -> None:
+    # a 4 x 4 floor holds a 2 x 4 x 3 block on one half: the 2 x 4 x 1 slab goes onto the free half (z = 0)
+    state = ShipmentState(ContainerSpec(4, 4, 4), 1, "none")
+    state.place(Placement(0, 0, 0, 0, 2, 4, 3))
+    upright = frozenset({"height"})
+    high_only = Box(4, 4, 1, upright)  # fits only on top, at z = 3
+    low = Box(2, 4, 1, upright)
+    chosen = pick(FeatureScore(), state, [high_only, low], rollouts=1)
+    assert chosen is not None and chosen.index == 1 and chosen.placement.z == 0
+
+
+@pytest.mark.parametrize("name", list(POLICIES))
+@pytest.mark.parametrize("planner", ["given", "free"])
+def test_a_whole_order_is_executable_and_accounts_for_every_box(name: str, planner: str) -> None:
+    policy = POLICIES[name]()
+    bs = [*boxes(seed=5), Box(30, 1, 1)]  # the last one fits no container: unplaced
+    state = ShipmentState(SPEC, 4, "corners")
+    before = snapshot(state)
+    plan = plan_given(policy, state, bs) if planner == "given" else plan_free(policy, state, bs)
+    assert_unchanged(state, before)
+    indices = [i for i, _ in plan.steps]
+    assert sorted(indices + list(plan.unplaced)) == list(range(len(bs)))
+    assert len(bs) - 1 in plan.unplaced
+    if planner == "given":
+        assert indices == sorted(indices)  # the listed sequence
+    # the loading order replays: every box rests only on boxes loaded before it
+    check_legal(state, [(bs[i], p) for i, p in plan.steps])
+    assert plan.containers_used == 1 + max(p.container for _, p in plan.steps)
+    volume = sum(bs[i].volume for i, _ in plan.steps)
+    assert plan.fill == pytest.approx(volume / (plan.containers_used * SPEC.volume))
+
+
+def test_a_free_order_is_the_best_of_its_orderings() -> None:
+    policy = FeatureScore()
+    bs = boxes(seed=7)
+    state = ShipmentState(SPEC, 4, "corners")
+    plan = plan_free(policy, state, bs, seconds=60.0)
+    assert plan.orderings_tried == len(FREE_ORDERINGS)
+    for _, key in FREE_ORDERINGS:
+        order = sorted(range(len(bs)), key=lambda i: key(bs[i]), reverse=True)
+        assert _value(plan) >= _value(_greedy(policy, state, bs, order))
+    # with no time at all, one ordering still runs to the end
+    quick = plan_free(policy, state, bs, seconds=0.0)
+    assert quick.orderings_tried == 1 and len(quick.steps) + len(quick.unplaced) == len(bs)
+    assert np.isfinite(quick.fill)
