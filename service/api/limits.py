@@ -7,10 +7,12 @@ no container, and the bound keeps every value far inside int64 for the kernels.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from service.settings import Settings
 
 from .problems import Problem, ProblemType
-from .schemas import ShipmentCreate, Size
+from .schemas import ShipmentCreate, Size, UpcomingBox
 
 
 def _over(size: Size, limit: int) -> list[str]:
@@ -36,7 +38,12 @@ def check_shipment(body: ShipmentCreate, settings: Settings) -> None:
         )
 
 
-def check_box(size: Size, settings: Settings) -> None:
+def check_box(size: Size, settings: Settings, what: str = "box") -> None:
     over = _over(size, settings.max_side)
     if over:
-        raise Problem(ProblemType.INVALID_INPUT, f"box {', '.join(over)} over the limit of {settings.max_side}")
+        raise Problem(ProblemType.INVALID_INPUT, f"{what} {', '.join(over)} over the limit of {settings.max_side}")
+
+
+def check_upcoming(upcoming: Sequence[UpcomingBox], settings: Settings) -> None:
+    for n, box in enumerate(upcoming):
+        check_box(box.size, settings, f"upcoming box #{n}")

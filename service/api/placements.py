@@ -1,4 +1,5 @@
-"""/v1/shipments/{id}/placements: place one box (idempotent on box_id)."""
+"""/v1/shipments/{id}/placements: place one box (idempotent on box_id), optionally looking ahead;
+/v1/shipments/{id}/picks: place the one of the buffered boxes the service chooses."""
 
 from __future__ import annotations
 
@@ -6,8 +7,8 @@ from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
 from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, placement_view, problems
-from .limits import check_box
-from .schemas import PlacementCreate, PlacementOut
+from .limits import check_box, check_upcoming
+from .schemas import PickCreate, PlacementCreate, PlacementOut
 
 router = APIRouter(prefix="/v1/shipments", tags=["placements"])
 
@@ -30,13 +31,53 @@ async def place_box(
     settings: SettingsDep,
 ) -> PlacementOut:
     """Decide where the box goes, commit it to the shipment's log, answer with the placement.
+    `upcoming` (0-32 boxes, not placed) lets the decision look ahead; a retry of a placed box_id
+    answers the stored placement whatever `upcoming` says.
 
     201: placed now. 200: this box_id was placed before with the same size and vertical (the
     stored answer). 409: box_id used with another box, or the shipment is closed. 422 with type
     ending `no-feasible-position`: nothing fits and max_containers is reached (nothing changed).
     """
     check_box(body.size, settings)
-    result = await run_in_threadpool(packer.place, tenant, shipment_id, body.box_id, body.box())
+    check_upcoming(body.upcoming, settings)
+    upcoming = [u.box() for u in body.upcoming]
+    result = await run_in_threadpool(packer.place, tenant, shipment_id, body.box_id, body.box(), upcoming)
+    if not result.created:
+        response.status_code = 200
+    return placement_view(result.row)
+
+
+@router.post(
+    "/{shipment_id}/picks",
+    status_code=201,
+    response_model=PlacementOut,
+    responses={
+        200: {"model": PlacementOut, "description": "A box of the list was already placed with this box: a retry"},
+        **problems(*COMMON, 404, 409),
+    },
+)
+async def pick_box(
+    shipment_id: ShipmentId,
+    body: PickCreate,
+    response: Response,
+    tenant: Tenant,
+    packer: PackerDep,
+    settings: SettingsDep,
+) -> PlacementOut:
+    """Choose which of the buffered boxes to place now and where; commit it; answer its placement
+    (`box_id` says which). The client takes that box out of its buffer.
+
+    201: placed now. 200: a box of the list was already placed in this shipment with the same box
+    (a retry; nothing new placed). 409: a listed box_id was placed with another box, or the shipment
+    is closed. 422 `no-feasible-position`: none of the boxes fits (nothing changed); 422 invalid-input:
+    a box or an upcoming box fits the container in no allowed orientation, a box_id listed twice.
+    """
+    for n, b in enumerate(body.boxes):
+        check_box(b.size, settings, f"box #{n} ({b.box_id!r})")
+    check_upcoming(body.upcoming, settings)
+    boxes = [(b.box_id, b.box()) for b in body.boxes]
+    upcoming = [u.box() for u in body.upcoming]
+    result = await run_in_threadpool(packer.pick, tenant, shipment_id, boxes, upcoming)
     if not result.created:
         response.status_code = 200
     return placement_view(result.row)

@@ -73,10 +73,28 @@ class ShipmentCreate(_Strict):
         return _printable(v, "reference")
 
 
-class PlacementCreate(_Strict):
-    box_id: Annotated[str, Field(min_length=1, max_length=128)]
+MAX_UPCOMING = 32
+"""Upcoming boxes a placement or a pick may describe."""
+MAX_BUFFER = 32
+"""Buffered boxes a pick may choose among."""
+
+
+class UpcomingBox(_Strict):
+    """A box that will come later, in arrival order: information for the decision, not placed."""
+
     size: Size
     vertical: Annotated[list[Dimension], Field(min_length=1, max_length=3)] = list(DIMENSIONS)
+
+    def box(self) -> Box:
+        """The engine's box: validated here, so the layers below take it as it is."""
+        s = self.size
+        return Box(s.length, s.width, s.height, vertical=frozenset(self.vertical))
+
+
+class BoxIn(UpcomingBox):
+    """A box to place, named by the client's box_id (idempotency key)."""
+
+    box_id: Annotated[str, Field(min_length=1, max_length=128)]
 
     @field_validator("box_id")
     @classmethod
@@ -85,10 +103,30 @@ class PlacementCreate(_Strict):
         assert checked is not None
         return checked
 
-    def box(self) -> Box:
-        """The engine's box: validated here, so the layers below take it as it is."""
-        s = self.size
-        return Box(s.length, s.width, s.height, vertical=frozenset(self.vertical))
+
+Upcoming = Annotated[list[UpcomingBox], Field(max_length=MAX_UPCOMING)]
+
+
+class PlacementCreate(BoxIn):
+    upcoming: Upcoming = []
+    """The next boxes in arrival order (0-32), which the decision may look ahead to; not placed."""
+
+
+class PickCreate(_Strict):
+    boxes: Annotated[list[BoxIn], Field(min_length=1, max_length=MAX_BUFFER)]
+    """The buffer: the boxes within reach (1-32, distinct box_ids); the service places one of them."""
+    upcoming: Upcoming = []
+    """The boxes that will join the buffer later, in arrival order; not placed."""
+
+    @field_validator("boxes")
+    @classmethod
+    def _distinct_ids(cls, v: list[BoxIn]) -> list[BoxIn]:
+        seen: set[str] = set()
+        for b in v:
+            if b.box_id in seen:
+                raise ValueError(f"box_id {b.box_id!r} is listed twice")
+            seen.add(b.box_id)
+        return v
 
 
 class Point(BaseModel):

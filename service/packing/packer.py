@@ -36,12 +36,14 @@ import math
 import threading
 import uuid
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any, Protocol
 
+from service import planning
 from service.engine import Box, ContainerSpec, InvalidInput, Placement
+from service.policies import Policy
 from service.policies.models import ModelRegistry
 from service.store import (
     BoxIdConflict,
@@ -177,7 +179,86 @@ class Packer:
 
     # -- placements --------------------------------------------------------------------------------
 
-    def place(self, tenant: str, shipment_id: str, box_id: str, box: Box) -> PlaceResult:
+    def place(
+        self, tenant: str, shipment_id: str, box_id: str, box: Box, upcoming: Sequence[Box] = ()
+    ) -> PlaceResult:
+        """Place one box; `upcoming` (not placed) lets the decision look ahead (planning.lookahead).
+
+        A box_id already placed answers the stored placement, whatever `upcoming` says.
+        """
+
+        def decide(live: LiveShipment) -> tuple[str, Box, Placement]:
+            policy = self._policy(live)
+            try:
+                choice = planning.lookahead(policy, live.state, box, self._upcoming(live, upcoming))
+            except InvalidInput as exc:  # the box fits no container in any allowed orientation
+                self.events.rejected(live.row.policy, "box-too-large")
+                raise BoxTooLarge(str(exc)) from None
+            if choice is None:
+                length, width, height = box.sides
+                raise self._no_fit(live, f"box {box_id!r} ({length}x{width}x{height}) fits")
+            return box_id, box, choice
+
+        return self._commit(tenant, shipment_id, [(box_id, box)], decide)
+
+    def pick(
+        self, tenant: str, shipment_id: str, boxes: Sequence[tuple[str, Box]], upcoming: Sequence[Box] = ()
+    ) -> PlaceResult:
+        """Place the one of the buffered `boxes` (box_id, box) that planning.pick chooses.
+
+        If one of them is already placed (same box), the request is a retry: its placement, nothing
+        new placed (several placed: the latest). The box_ids must be distinct (the API checks).
+        """
+
+        def decide(live: LiveShipment) -> tuple[str, Box, Placement]:
+            for bid, b in boxes:
+                if not _fits_empty(live, b):
+                    self.events.rejected(live.row.policy, "box-too-large")
+                    length, width, height = b.sides
+                    raise BoxTooLarge(
+                        f"buffered box {bid!r} ({length}x{width}x{height}) does not fit the container "
+                        "in any allowed orientation"
+                    )
+            chosen = planning.pick(
+                self._policy(live), live.state, [b for _, b in boxes], self._upcoming(live, upcoming)
+            )
+            if chosen is None:
+                raise self._no_fit(live, f"none of the {len(boxes)} buffered boxes fits")
+            bid, b = boxes[chosen.index]
+            return bid, b, chosen.placement
+
+        return self._commit(tenant, shipment_id, boxes, decide)
+
+    def _policy(self, live: LiveShipment) -> Policy:
+        return self.policies.get(live.row.policy, live.row.model)
+
+    def _upcoming(self, live: LiveShipment, upcoming: Sequence[Box]) -> Sequence[Box]:
+        """The upcoming boxes, each checked to fit the container (they are information: say which not)."""
+        for n, box in enumerate(upcoming):
+            if not _fits_empty(live, box):
+                self.events.rejected(live.row.policy, "box-too-large")
+                length, width, height = box.sides
+                raise BoxTooLarge(
+                    f"upcoming box #{n} ({length}x{width}x{height}, vertical {list(box.vertical_ordered)}) "
+                    "does not fit the container in any allowed orientation"
+                )
+        return upcoming
+
+    def _no_fit(self, live: LiveShipment, what: str) -> NoFeasiblePosition:
+        self.events.rejected(live.row.policy, "no-feasible-position")
+        return NoFeasiblePosition(
+            f"{what} in none of the {live.state.n_open} open containers and "
+            f"max_containers={live.row.max_containers} is reached"
+        )
+
+    def _commit(
+        self,
+        tenant: str,
+        shipment_id: str,
+        boxes: Sequence[tuple[str, Box]],
+        decide: Callable[[LiveShipment], tuple[str, Box, Placement]],
+    ) -> PlaceResult:
+        """The optimistic decide-and-append loop for one new placement chosen among `boxes`."""
         with self._stripe(shipment_id):
             live = self._cache.get(shipment_id)
             verified = False  # whether this request has read the shipment row from the store
@@ -185,17 +266,19 @@ class Packer:
                 live = self._caught_up(self._shipment(tenant, shipment_id))
                 verified = True
             for _ in range(MAX_ATTEMPTS):
-                known = live.by_box.get(box_id)
-                if (known is not None or live.row.closed) and not verified:
+                known = [(live.by_box[bid], b) for bid, b in boxes if bid in live.by_box]
+                if (known or live.row.closed) and not verified:
                     # answers from the cache alone could miss a delete by another process
                     live = self._caught_up(self._shipment(tenant, shipment_id))
                     verified = True
                     continue
-                if known is not None:
-                    return PlaceResult(_same_box(known, box), created=False)
+                if known:
+                    for prow, b in known:
+                        _same_box(prow, b)
+                    return PlaceResult(max((prow for prow, _ in known), key=lambda r: r.seq), created=False)
                 if live.row.closed:
                     raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
-                prow = self._decide(live, box_id, box)
+                prow = self._row(live, *decide(live))
                 try:
                     self.store.append_placement(prow)
                 except (SeqConflict, BoxIdConflict):
@@ -217,22 +300,9 @@ class Packer:
                 return PlaceResult(prow, created=True)
         raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
 
-    def _decide(self, live: LiveShipment, box_id: str, box: Box) -> PlacementRow:
-        """The policy's choice as the next log row (seq = last + 1)."""
+    def _row(self, live: LiveShipment, box_id: str, box: Box, choice: Placement) -> PlacementRow:
+        """The decision as the next log row (seq = last + 1)."""
         row = live.row
-        policy = self.policies.get(row.policy, row.model)
-        try:
-            choice = policy.choose(live.state, box)
-        except InvalidInput as exc:  # the box fits no container in any allowed orientation
-            self.events.rejected(row.policy, "box-too-large")
-            raise BoxTooLarge(str(exc)) from None
-        if choice is None:
-            self.events.rejected(row.policy, "no-feasible-position")
-            length, width, height = box.sides
-            raise NoFeasiblePosition(
-                f"box {box_id!r} ({length}x{width}x{height}) fits in none of the "
-                f"{live.state.n_open} open containers and max_containers={row.max_containers} is reached"
-            )
         return PlacementRow(
             shipment_id=row.id,
             seq=live.last_seq + 1,
@@ -301,6 +371,14 @@ def _same_box(known: PlacementRow, box: Box) -> PlacementRow:
         f"box_id {known.box_id!r} was placed as {known.size[0]}x{known.size[1]}x{known.size[2]} "
         f"(vertical {list(known.vertical)}), not {size[0]}x{size[1]}x{size[2]} (vertical {list(vertical)})"
     )
+
+
+def _fits_empty(live: LiveShipment, box: Box) -> bool:
+    try:
+        live.state.fitting_extents(box)
+    except InvalidInput:
+        return False
+    return True
 
 
 def _finite_score(p: Placement) -> Placement:
