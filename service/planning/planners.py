@@ -29,8 +29,9 @@ from dataclasses import dataclass
 from service.engine import Box, InvalidInput, Placement, ShipmentState
 from service.policies import Policy
 
-LOOKAHEAD_K = 4
-"""Candidates of the box in hand that are rolled out."""
+LOOKAHEAD_K = 3
+"""Candidates of the box in hand that are rolled out (3: about 4 ms p50 at depth 5 on 16 x 80x45x45,
+inside the 5 ms budget; tests/benchmarks/bench_planning.py)."""
 LOOKAHEAD_DEPTH = 5
 """Upcoming boxes a roll-out places at most (the rest of a longer list is ignored)."""
 PICK_ROLLOUTS = 3

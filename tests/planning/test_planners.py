@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, warm_up
-from service.planning import candidates, lookahead, pick, plan_free, plan_given
+from service.planning import LOOKAHEAD_K, candidates, lookahead, pick, plan_free, plan_given
 from service.planning.planners import FREE_ORDERINGS, _greedy, _rollout, _value
 from service.policies import FeatureScore, FirstFit, Policy, WallE
 from tests.checker import GivenBox, replay
@@ -68,7 +68,7 @@ def test_lookahead_is_legal_leaves_the_state_and_rolls_out_no_worse(name: str) -
         assert_unchanged(state, before)
         assert p is not None
         check_legal(state, [(box, p)])
-        assert p in candidates(policy, state, box, 4)
+        assert p in candidates(policy, state, box, LOOKAHEAD_K)
         # without upcoming boxes it is the policy's own choice
         assert lookahead(policy, state, box, ()) == policy.choose(state, box)
         # its roll-out is at least as good as that of the policy's first choice
