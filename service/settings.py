@@ -46,7 +46,9 @@ class Settings(BaseSettings):
     model_threads: int = Field(default=1, ge=1, le=64)
     """ONNX Runtime intra-op threads per model session."""
     max_body_bytes: int = Field(default=64 * 1024, ge=256)
-    """Largest request body accepted (413 above it), bytes."""
+    """Largest request body accepted (413 above it), bytes; POST .../orders has its own limit."""
+    max_order_body_bytes: int = Field(default=2 * 1024 * 1024, ge=256)
+    """Largest body of POST /v1/shipments/{id}/orders (5000 boxes with long box_ids fit), bytes."""
     max_side: int = Field(default=2000, ge=1)
     """Largest container (and box) side, grid cells."""
     max_cells: int = Field(default=4_000_000, ge=1)

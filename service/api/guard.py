@@ -18,6 +18,7 @@ Decisions where the issue is silent:
 from __future__ import annotations
 
 import hmac
+import re
 import time
 from typing import Any
 
@@ -30,6 +31,7 @@ from .metrics import Metrics
 from .problems import ProblemType, problem_response
 
 TENANT_KEY = "packing.tenant"
+_ORDERS = re.compile(r"/v1/shipments/[^/]+/orders")
 """Scope key holding the authenticated tenant."""
 
 
@@ -40,12 +42,14 @@ class BodyTooLarge(StarletteHTTPException):
 
     def __init__(self, limit: int):
         super().__init__(413, f"request body is larger than {limit} bytes")
+        self.limit = limit
 
 
 class Guard:
     def __init__(self, app: ASGIApp, settings: Settings, metrics: Metrics):
         self.app = app
         self.limit = settings.max_body_bytes
+        self.order_limit = settings.max_order_body_bytes
         self.keys = list(settings.tenants_by_key.items())
         self.metrics = metrics
 
@@ -67,11 +71,11 @@ class Guard:
             if refusal is not None:
                 await refusal(scope, receive, send_tracking)
             else:
-                await self.app(scope, self._limited(receive), send_tracking)
-        except BodyTooLarge:
+                await self.app(scope, self._limited(receive, self._limit_for(scope)), send_tracking)
+        except BodyTooLarge as exc:
             if status[1]:
                 raise
-            await self._too_large()(scope, receive, send_tracking)
+            await self._too_large(exc.limit)(scope, receive, send_tracking)
         finally:
             route = scope.get("route")
             template = getattr(route, "path", None) or "unmatched"
@@ -79,14 +83,21 @@ class Guard:
                 time.perf_counter() - started
             )
 
+    def _limit_for(self, scope: Scope) -> int:
+        """POST /v1/shipments/{id}/orders carries up to 5000 boxes: its own limit; every other route: max_body_bytes."""
+        if scope.get("method") == "POST" and _ORDERS.fullmatch(scope["path"]):
+            return self.order_limit
+        return self.limit
+
     def _refusal(self, scope: Scope) -> Any:
         headers = _headers(scope)
         declared = headers.get("content-length")
+        limit = self._limit_for(scope)
         if declared is not None:
             if not declared.isdigit():
                 return problem_response(ProblemType.BAD_REQUEST, "Content-Length must be a non-negative integer")
-            if int(declared) > self.limit:
-                return self._too_large()
+            if int(declared) > limit:
+                return self._too_large(limit)
         path: str = scope["path"]
         if path == "/v1" or path.startswith("/v1/"):
             tenant = self._tenant(headers.get("authorization"))
@@ -121,9 +132,8 @@ class Guard:
                 found = tenant
         return found
 
-    def _limited(self, receive: Receive) -> Receive:
+    def _limited(self, receive: Receive, limit: int) -> Receive:
         seen = 0
-        limit = self.limit
 
         async def receive_limited() -> Message:
             nonlocal seen
@@ -136,8 +146,8 @@ class Guard:
 
         return receive_limited
 
-    def _too_large(self) -> Any:
-        return problem_response(ProblemType.PAYLOAD_TOO_LARGE, f"request body is larger than {self.limit} bytes")
+    def _too_large(self, limit: int) -> Any:
+        return problem_response(ProblemType.PAYLOAD_TOO_LARGE, f"request body is larger than {limit} bytes")
 
 
 def _headers(scope: Scope) -> dict[str, str]:

@@ -1,5 +1,6 @@
 """/v1/shipments/{id}/placements: place one box (idempotent on box_id), optionally looking ahead;
-/v1/shipments/{id}/picks: place the one of the buffered boxes the service chooses."""
+/v1/shipments/{id}/picks: place the one of the buffered boxes the service chooses;
+/v1/shipments/{id}/orders: a whole order, planned and committed in one transaction."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from starlette.concurrency import run_in_threadpool
 
 from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, placement_view, problems
 from .limits import check_box, check_upcoming
-from .schemas import PickCreate, PlacementCreate, PlacementOut
+from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
 router = APIRouter(prefix="/v1/shipments", tags=["placements"])
 
@@ -81,3 +82,42 @@ async def pick_box(
     if not result.created:
         response.status_code = 200
     return placement_view(result.row)
+
+
+@router.post(
+    "/{shipment_id}/orders",
+    status_code=201,
+    response_model=OrderOut,
+    responses={
+        200: {"model": OrderOut, "description": "A retry of a committed order (the same result), or a dry run"},
+        **problems(*COMMON, 404, 409),
+    },
+)
+async def load_order(
+    shipment_id: ShipmentId,
+    body: OrderCreate,
+    response: Response,
+    tenant: Tenant,
+    packer: PackerDep,
+    settings: SettingsDep,
+) -> OrderOut:
+    """Plan a whole order and commit its placements in one transaction (all or none).
+
+    201: planned and committed. 200: a retry of a committed order (same box_ids and boxes: the same
+    result), or `dry_run: true` (the plan; nothing stored). 409: a box_id of the order was placed by
+    another request (or with another box), or the shipment is closed. 422 `no-feasible-position`: no
+    box of the order fits (nothing changed); 422 invalid-input: a box too large for the container, a
+    box_id listed twice, more than 5000 boxes. 413: the body is over the orders limit.
+    """
+    for n, b in enumerate(body.boxes):
+        check_box(b.size, settings, f"box #{n} ({b.box_id!r})")
+    boxes = [(b.box_id, b.box()) for b in body.boxes]
+    result = await run_in_threadpool(packer.order, tenant, shipment_id, boxes, body.sequence, body.dry_run)
+    if not result.created:
+        response.status_code = 200
+    return OrderOut(
+        placements=[placement_view(r) for r in result.rows],
+        unplaced=list(result.unplaced),
+        containers_used=result.containers_used,
+        fill=result.fill,
+    )

@@ -121,12 +121,35 @@ class PickCreate(_Strict):
     @field_validator("boxes")
     @classmethod
     def _distinct_ids(cls, v: list[BoxIn]) -> list[BoxIn]:
-        seen: set[str] = set()
-        for b in v:
-            if b.box_id in seen:
-                raise ValueError(f"box_id {b.box_id!r} is listed twice")
-            seen.add(b.box_id)
-        return v
+        return _distinct(v)
+
+
+MAX_ORDER = 5000
+"""Boxes one order may hold."""
+
+
+def _distinct(v: list[BoxIn]) -> list[BoxIn]:
+    seen: set[str] = set()
+    for b in v:
+        if b.box_id in seen:
+            raise ValueError(f"box_id {b.box_id!r} is listed twice")
+        seen.add(b.box_id)
+    return v
+
+
+class OrderCreate(_Strict):
+    boxes: Annotated[list[BoxIn], Field(min_length=1, max_length=MAX_ORDER)]
+    """The whole order (1-5000 boxes, distinct box_ids)."""
+    sequence: Literal["given", "free"] = "given"
+    """"given": loaded in the listed order, each decision seeing the rest of the list; "free": the
+    service chooses the loading order too."""
+    dry_run: Annotated[bool, Field(strict=True)] = False
+    """True: answer the plan (a quote) and store nothing."""
+
+    @field_validator("boxes")
+    @classmethod
+    def _distinct_ids(cls, v: list[BoxIn]) -> list[BoxIn]:
+        return _distinct(v)
 
 
 class Point(BaseModel):
@@ -149,6 +172,17 @@ class PlacementOut(BaseModel):
     """Which box dimension lies along x, y, z: "wlh" = width along x, length along y, height up."""
     score: float | None
     """The policy's score for this choice (WallE's stability score); null for the baselines."""
+
+
+class OrderOut(BaseModel):
+    placements: list[PlacementOut]
+    """In loading order: every box rests only on boxes listed before it."""
+    unplaced: list[str]
+    """box_ids that fit nowhere (max_containers reached), in the order's listed order."""
+    containers_used: int
+    """Containers the shipment uses once the order is loaded."""
+    fill: float
+    """Packed volume / (containers_used x container volume) once the order is loaded."""
 
 
 class ShipmentOut(BaseModel):

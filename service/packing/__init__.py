@@ -21,16 +21,18 @@ from .errors import (
     ShipmentNotFound,
     StoreUnavailable,
 )
-from .packer import MAX_ATTEMPTS, NoEvents, Packer, PackingEvents, PlaceResult, Snapshot
+from .packer import MAX_ATTEMPTS, SEQUENCES, NoEvents, OrderResult, Packer, PackingEvents, PlaceResult, Snapshot
 
 __all__ = [
     "MAX_ATTEMPTS",
+    "SEQUENCES",
     "BoxIdReused",
     "BoxTooLarge",
     "InvalidRequest",
     "ModelNotServable",
     "NoEvents",
     "NoFeasiblePosition",
+    "OrderResult",
     "Packer",
     "PackingError",
     "PackingEvents",

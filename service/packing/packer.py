@@ -31,6 +31,7 @@ The store's placement log is the truth; the heightmaps here are a cache of its r
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
@@ -58,6 +59,7 @@ from service.store import (
 from .errors import (
     BoxIdReused,
     BoxTooLarge,
+    InvalidRequest,
     NoFeasiblePosition,
     ShipmentBusy,
     ShipmentIsClosed,
@@ -108,6 +110,24 @@ class PlaceResult:
     row: PlacementRow
     created: bool
     """False when the box_id was already placed (idempotent repeat)."""
+
+
+@dataclass(frozen=True)
+class OrderResult:
+    rows: tuple[PlacementRow, ...]
+    """The order's placements in loading order (seq order)."""
+    unplaced: tuple[str, ...]
+    """box_ids that fit nowhere, in the order's listed order."""
+    containers_used: int
+    """Containers open in the shipment once the order is loaded."""
+    fill: float
+    """Packed volume / (containers_used x container volume) once the order is loaded."""
+    created: bool
+    """False for a retry of a committed order (the stored result) and for a dry run."""
+
+
+SEQUENCES = ("given", "free")
+"""How an order's boxes are sequenced: as listed (planning.plan_given) or by the planner (plan_free)."""
 
 
 class Packer:
@@ -228,6 +248,110 @@ class Packer:
             return bid, b, chosen.placement
 
         return self._commit(tenant, shipment_id, boxes, decide)
+
+    def order(
+        self, tenant: str, shipment_id: str, boxes: Sequence[tuple[str, Box]], sequence: str, dry_run: bool = False
+    ) -> OrderResult:
+        """Plan a whole order (distinct box_ids) and commit its placements in ONE store transaction.
+
+        A retry of a committed order answers the stored result, created=False: its placed box_ids are
+        one run of the log holding only boxes of this order, each with the same box, all rows with the
+        one created_at an order stamps, and more than one row unless the order is one box (so an order
+        that placed a single box of several is answered 409 on retry: the price of telling it from a
+        box_id another request placed). A box_id placed otherwise (by another request) -> BoxIdReused.
+        dry_run: the plan, nothing stored. Nothing of
+        the order fits -> NoFeasiblePosition; a box too large for the container -> BoxTooLarge.
+        """
+        if sequence not in SEQUENCES:
+            raise InvalidRequest(f"sequence must be one of {', '.join(SEQUENCES)}, not {sequence!r}")
+        with self._stripe(shipment_id):
+            live = self._cache.get(shipment_id)
+            verified = False
+            if live is None or live.row.tenant != tenant:
+                live = self._caught_up(self._shipment(tenant, shipment_id))
+                verified = True
+            for _ in range(MAX_ATTEMPTS):
+                known = [(live.by_box[bid], b) for bid, b in boxes if bid in live.by_box]
+                if (known or live.row.closed) and not verified:
+                    live = self._caught_up(self._shipment(tenant, shipment_id))
+                    verified = True
+                    continue
+                if known:
+                    return self._order_retry(live, boxes, known)
+                if live.row.closed:
+                    raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
+                rows, unplaced = self._plan_order(live, boxes, sequence)
+                if dry_run:
+                    return _order_result(live, list(live.rows) + rows, rows, unplaced, created=False)
+                try:
+                    self.store.append_placements(rows)
+                except (SeqConflict, BoxIdConflict):
+                    live = self._caught_up(live.row)
+                    continue
+                except ShipmentClosed:
+                    live = self._caught_up(self._shipment(tenant, shipment_id))
+                    verified = True
+                    continue
+                except StoreError as exc:
+                    self._cache.forget(shipment_id)
+                    raise _store_down(exc) from None
+                for prow in rows:
+                    live.apply(prow)
+                    self.events.placed(live.row.policy)
+                self._cache.account(live)
+                return _order_result(live, live.rows, rows, unplaced, created=True)
+        raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
+
+    def _plan_order(
+        self, live: LiveShipment, boxes: Sequence[tuple[str, Box]], sequence: str
+    ) -> tuple[list[PlacementRow], tuple[str, ...]]:
+        for bid, b in boxes:
+            if not _fits_empty(live, b):
+                self.events.rejected(live.row.policy, "box-too-large")
+                length, width, height = b.sides
+                raise BoxTooLarge(
+                    f"box {bid!r} ({length}x{width}x{height}) does not fit the container in any allowed orientation"
+                )
+        policy = self._policy(live)
+        engine_boxes = [b for _, b in boxes]
+        if sequence == "given":
+            plan = planning.plan_given(policy, live.state, engine_boxes)
+        else:
+            plan = planning.plan_free(policy, live.state, engine_boxes)
+        if not plan.steps:
+            raise self._no_fit(live, f"none of the order's {len(boxes)} boxes fits")
+        # one created_at for every row of the order: how a retry tells the order's run of the log apart
+        stamp = datetime.now(UTC)
+        rows = [
+            dataclasses.replace(self._row(live, boxes[i][0], boxes[i][1], p), seq=live.last_seq + 1 + n,
+                                created_at=stamp)
+            for n, (i, p) in enumerate(plan.steps)
+        ]
+        return rows, tuple(boxes[i][0] for i in plan.unplaced)
+
+    def _order_retry(
+        self, live: LiveShipment, boxes: Sequence[tuple[str, Box]], known: list[tuple[PlacementRow, Box]]
+    ) -> OrderResult:
+        for prow, b in known:
+            _same_box(prow, b)
+        ids = {bid for bid, _ in boxes}
+        seqs = sorted(prow.seq for prow, _ in known)
+        run = live.rows[seqs[0] - 1 : seqs[-1]]
+        one_order = (
+            len(run) == len(seqs)
+            and all(r.box_id in ids for r in run)
+            and len({r.created_at for r in run}) == 1
+            # a lone row is some other request's placement unless the order is that one box
+            and (len(run) > 1 or len(boxes) == 1)
+        )
+        if not one_order:
+            placed = min(known, key=lambda k: k[0].seq)[0]
+            raise BoxIdReused(
+                f"box_id {placed.box_id!r} is already placement {placed.seq} of this shipment, placed by another "
+                "request than this order"
+            )
+        unplaced = tuple(bid for bid, _ in boxes if bid not in live.by_box)
+        return _order_result(live, live.rows[: seqs[-1]], run, unplaced, created=False)
 
     def _policy(self, live: LiveShipment) -> Policy:
         return self.policies.get(live.row.policy, live.row.model)
@@ -371,6 +495,20 @@ def _same_box(known: PlacementRow, box: Box) -> PlacementRow:
         f"box_id {known.box_id!r} was placed as {known.size[0]}x{known.size[1]}x{known.size[2]} "
         f"(vertical {list(known.vertical)}), not {size[0]}x{size[1]}x{size[2]} (vertical {list(vertical)})"
     )
+
+
+def _order_result(
+    live: LiveShipment,
+    log: Sequence[PlacementRow],
+    rows: Sequence[PlacementRow],
+    unplaced: tuple[str, ...],
+    created: bool,
+) -> OrderResult:
+    """The result of an order whose rows end `log` (the shipment's log up to the order's last row)."""
+    used = 1 + max(r.placement.container for r in log) if log else 0
+    volume = sum(r.placement.volume for r in log)
+    fill = volume / (used * live.state.container.volume) if used else 0.0
+    return OrderResult(tuple(rows), unplaced, used, fill, created)
 
 
 def _fits_empty(live: LiveShipment, box: Box) -> bool:

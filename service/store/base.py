@@ -21,6 +21,7 @@ from the URL. Semantics shared by both (tests/store/test_store_backends.py runs 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 from .rows import PlacementRow, ShipmentRow
@@ -50,6 +51,13 @@ class Store(Protocol):
         the log (checked first: it is the more specific answer); SeqConflict if row.seq is already taken;
         ValueError if row.seq would leave a gap (seq > last + 1, a caller bug). When this returns, the
         row is committed and survives kill -9 and power loss.
+        """
+        ...
+
+    def append_placements(self, rows: Sequence[PlacementRow]) -> None:
+        """Append several rows of ONE shipment, with consecutive seqs, in one atomic, durable transaction:
+        every row or none. The same refusals as append_placement, for the first row that meets one
+        (then nothing is written). Empty `rows`: nothing happens.
         """
         ...
 

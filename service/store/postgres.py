@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import re
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, NoReturn, TypeVar
@@ -78,7 +78,7 @@ from .columns import (
     shipment_values,
 )
 from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
-from .rows import PlacementRow, ShipmentRow, check_next_seq
+from .rows import PlacementRow, ShipmentRow, check_next_seq, check_run
 
 POOL_TIMEOUT_S = 5.0
 """Default of `pool_timeout`: how long a call waits for a pooled connection before StoreError. It is
@@ -247,6 +247,15 @@ class PostgresStore:
             f"(SELECT seq FROM {q}placements WHERE shipment_id = %(shipment_id)s AND box_id = %(box_id)s), "
             f"(SELECT coalesce(max(seq), 0) FROM {q}placements WHERE shipment_id = %(shipment_id)s)"
         )
+        self._sql_lock_shipment = f"SELECT closed FROM {q}shipments WHERE id = %s FOR UPDATE"
+        self._sql_taken = (
+            f"SELECT box_id, seq FROM {q}placements WHERE shipment_id = %s AND box_id = ANY(%s) ORDER BY seq LIMIT 1"
+        )
+        self._sql_last = f"SELECT coalesce(max(seq), 0) FROM {q}placements WHERE shipment_id = %s"
+        self._sql_placement_insert = (
+            f"INSERT INTO {q}placements ({', '.join(PLACEMENT_COLUMNS)}) "
+            f"VALUES ({', '.join(['%s'] * len(PLACEMENT_COLUMNS))})"
+        )
         self._sql_lock_tenant = f"SELECT 1 FROM {q}shipments WHERE id = %s AND tenant = %s FOR UPDATE"
         self._sql_close = (
             f"UPDATE {q}shipments SET closed = true WHERE id = %s AND tenant = %s "
@@ -337,6 +346,27 @@ class PostgresStore:
                 assert recheck is not None  # a SELECT without FROM returns exactly one row
                 closed, taken, last = recheck
         _refuse(row, closed, taken, last)
+
+    def append_placements(self, rows: Sequence[PlacementRow]) -> None:
+        """One explicit transaction: lock the shipment row, check, insert every row; all or none."""
+        if not rows:
+            return
+        check_run(rows)
+        first = rows[0]
+        sid = first.shipment_id
+        with self._connection() as conn, conn.transaction():
+            locked = conn.execute(self._sql_lock_shipment, (sid,)).fetchone()
+            closed = None if locked is None else bool(locked[0])
+            found = conn.execute(self._sql_taken, (sid, [r.box_id for r in rows])).fetchone()
+            last_row = conn.execute(self._sql_last, (sid,)).fetchone()
+            last = 0 if last_row is None else int(last_row[0])
+            if closed is None or closed:
+                _refuse(first, closed, None, last)
+            if found is not None:
+                raise BoxIdConflict(f"box {found[0]!r} is already placement {found[1]} of shipment {sid}")
+            check_next_seq(first, last)
+            with conn.cursor() as cur:
+                cur.executemany(self._sql_placement_insert, [placement_values(r) for r in rows])
 
     def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         with self._connection() as conn:

@@ -15,6 +15,7 @@ Decisions where the spec is silent:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
@@ -122,3 +123,14 @@ def check_next_seq(row: PlacementRow, last: int) -> None:
         raise SeqConflict(f"seq {row.seq} of shipment {row.shipment_id} is taken (last is {last})")
     if row.seq > last + 1:
         raise ValueError(f"seq {row.seq} of shipment {row.shipment_id} would leave a gap after {last}")
+
+
+def check_run(rows: Sequence[PlacementRow]) -> None:
+    """Rows of one append_placements call: one shipment, consecutive seqs, distinct box_ids (else a caller bug)."""
+    first = rows[0]
+    if any(r.shipment_id != first.shipment_id for r in rows):
+        raise ValueError("append_placements takes the rows of one shipment")
+    if [r.seq for r in rows] != list(range(first.seq, first.seq + len(rows))):
+        raise ValueError("append_placements takes consecutive seqs")
+    if len({r.box_id for r in rows}) != len(rows):
+        raise ValueError("append_placements takes distinct box_ids")

@@ -42,7 +42,7 @@ from .columns import (
 )
 from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
 from .group_commit import GroupCommit, Outcome
-from .rows import PlacementRow, ShipmentRow, check_next_seq
+from .rows import PlacementRow, ShipmentRow, check_next_seq, check_run
 
 BUSY_TIMEOUT_S = 5.0
 """How long a writer waits for another process's write lock (and a thread for a pooled connection)."""
@@ -250,6 +250,17 @@ class SqliteStore:
             return [exc, *(_batch_failed(exc) for _ in batch[1:])]
         return outcomes
 
+    def append_placements(self, rows: Sequence[PlacementRow]) -> None:
+        if not rows:
+            return
+        check_run(rows)
+        values = [_to_db(placement_values(row)) for row in rows]
+        # one BEGIN IMMEDIATE transaction: the first refusal raises and _write rolls everything back
+        with self._write() as conn:
+            _taken(conn, rows)
+            _append_one(conn, rows[0], values[0])
+            conn.executemany(_PLACEMENT_INSERT, values[1:])
+
     def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         with self._write() as conn:
             conn.execute("UPDATE shipments SET closed = 1 WHERE id = ? AND tenant = ?", (shipment_id, tenant))
@@ -292,6 +303,20 @@ def _append_one(conn: sqlite3.Connection, row: PlacementRow, values: tuple[Any, 
     last = conn.execute("SELECT coalesce(max(seq), 0) FROM placements WHERE shipment_id = ?", (sid,))
     check_next_seq(row, last.fetchone()[0])
     conn.execute(_PLACEMENT_INSERT, values)
+
+
+def _taken(conn: sqlite3.Connection, rows: Sequence[PlacementRow]) -> None:
+    """BoxIdConflict if any of the rows' box_ids is already in the log (inside the write transaction)."""
+    sid = rows[0].shipment_id
+    ids = [r.box_id for r in rows]
+    for start in range(0, len(ids), 500):  # SQLite's bound-parameter limit
+        chunk = ids[start : start + 500]
+        found = conn.execute(
+            f"SELECT box_id, seq FROM placements WHERE shipment_id = ? AND box_id IN ({', '.join('?' * len(chunk))})",
+            (sid, *chunk),
+        ).fetchone()
+        if found is not None:
+            raise BoxIdConflict(f"box {found[0]!r} is already placement {found[1]} of shipment {sid}")
 
 
 def _batch_failed(exc: StoreError) -> StoreError:
