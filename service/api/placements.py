@@ -1,4 +1,6 @@
-"""/v1/shipments/{id}/placements: place one box (idempotent on box_id)."""
+"""/v1/shipments/{id}/placements: place one box (idempotent on box_id), optionally looking ahead;
+/v1/shipments/{id}/picks: place the one of the buffered boxes the service chooses;
+/v1/shipments/{id}/orders: a whole order, planned and committed in one transaction."""
 
 from __future__ import annotations
 
@@ -6,8 +8,8 @@ from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
 from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, placement_view, problems
-from .limits import check_box
-from .schemas import PlacementCreate, PlacementOut
+from .limits import check_box, check_upcoming
+from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
 router = APIRouter(prefix="/v1/shipments", tags=["placements"])
 
@@ -30,13 +32,92 @@ async def place_box(
     settings: SettingsDep,
 ) -> PlacementOut:
     """Decide where the box goes, commit it to the shipment's log, answer with the placement.
+    `upcoming` (0-32 boxes, not placed) lets the decision look ahead; a retry of a placed box_id
+    answers the stored placement whatever `upcoming` says.
 
     201: placed now. 200: this box_id was placed before with the same size and vertical (the
     stored answer). 409: box_id used with another box, or the shipment is closed. 422 with type
     ending `no-feasible-position`: nothing fits and max_containers is reached (nothing changed).
     """
     check_box(body.size, settings)
-    result = await run_in_threadpool(packer.place, tenant, shipment_id, body.box_id, body.box())
+    check_upcoming(body.upcoming, settings)
+    upcoming = [u.box() for u in body.upcoming]
+    result = await run_in_threadpool(packer.place, tenant, shipment_id, body.box_id, body.box(), upcoming)
     if not result.created:
         response.status_code = 200
     return placement_view(result.row)
+
+
+@router.post(
+    "/{shipment_id}/picks",
+    status_code=201,
+    response_model=PlacementOut,
+    responses={
+        200: {"model": PlacementOut, "description": "A box of the list was already placed with this box: a retry"},
+        **problems(*COMMON, 404, 409),
+    },
+)
+async def pick_box(
+    shipment_id: ShipmentId,
+    body: PickCreate,
+    response: Response,
+    tenant: Tenant,
+    packer: PackerDep,
+    settings: SettingsDep,
+) -> PlacementOut:
+    """Choose which of the buffered boxes to place now and where; commit it; answer its placement
+    (`box_id` says which). The client takes that box out of its buffer.
+
+    201: placed now. 200: a box of the list was already placed in this shipment with the same box
+    (a retry; nothing new placed). 409: a listed box_id was placed with another box, or the shipment
+    is closed. 422 `no-feasible-position`: none of the boxes fits (nothing changed); 422 invalid-input:
+    a box or an upcoming box fits the container in no allowed orientation, a box_id listed twice.
+    """
+    for n, b in enumerate(body.boxes):
+        check_box(b.size, settings, f"box #{n} ({b.box_id!r})")
+    check_upcoming(body.upcoming, settings)
+    boxes = [(b.box_id, b.box()) for b in body.boxes]
+    upcoming = [u.box() for u in body.upcoming]
+    result = await run_in_threadpool(packer.pick, tenant, shipment_id, boxes, upcoming)
+    if not result.created:
+        response.status_code = 200
+    return placement_view(result.row)
+
+
+@router.post(
+    "/{shipment_id}/orders",
+    status_code=201,
+    response_model=OrderOut,
+    responses={
+        200: {"model": OrderOut, "description": "A retry of a committed order (the same result), or a dry run"},
+        **problems(*COMMON, 404, 409),
+    },
+)
+async def load_order(
+    shipment_id: ShipmentId,
+    body: OrderCreate,
+    response: Response,
+    tenant: Tenant,
+    packer: PackerDep,
+    settings: SettingsDep,
+) -> OrderOut:
+    """Plan a whole order and commit its placements in one transaction (all or none).
+
+    201: planned and committed. 200: a retry of a committed order (same box_ids and boxes: the same
+    result), or `dry_run: true` (the plan; nothing stored). 409: a box_id of the order was placed by
+    another request (or with another box), or the shipment is closed. 422 `no-feasible-position`: no
+    box of the order fits (nothing changed); 422 invalid-input: a box too large for the container, a
+    box_id listed twice, more than 5000 boxes. 413: the body is over the orders limit.
+    """
+    for n, b in enumerate(body.boxes):
+        check_box(b.size, settings, f"box #{n} ({b.box_id!r})")
+    boxes = [(b.box_id, b.box()) for b in body.boxes]
+    result = await run_in_threadpool(packer.order, tenant, shipment_id, boxes, body.sequence, body.dry_run)
+    if not result.created:
+        response.status_code = 200
+    return OrderOut(
+        placements=[placement_view(r) for r in result.rows],
+        unplaced=list(result.unplaced),
+        containers_used=result.containers_used,
+        fill=result.fill,
+    )

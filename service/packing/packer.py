@@ -31,17 +31,20 @@ The store's placement log is the truth; the heightmaps here are a cache of its r
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
 import uuid
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any, Protocol
 
+from service import planning
 from service.engine import Box, ContainerSpec, InvalidInput, Placement
+from service.policies import Policy
 from service.policies.models import ModelRegistry
 from service.store import (
     BoxIdConflict,
@@ -56,6 +59,7 @@ from service.store import (
 from .errors import (
     BoxIdReused,
     BoxTooLarge,
+    InvalidRequest,
     NoFeasiblePosition,
     ShipmentBusy,
     ShipmentIsClosed,
@@ -106,6 +110,24 @@ class PlaceResult:
     row: PlacementRow
     created: bool
     """False when the box_id was already placed (idempotent repeat)."""
+
+
+@dataclass(frozen=True)
+class OrderResult:
+    rows: tuple[PlacementRow, ...]
+    """The order's placements in loading order (seq order)."""
+    unplaced: tuple[str, ...]
+    """box_ids that fit nowhere, in the order's listed order."""
+    containers_used: int
+    """Containers open in the shipment once the order is loaded."""
+    fill: float
+    """Packed volume / (containers_used x container volume) once the order is loaded."""
+    created: bool
+    """False for a retry of a committed order (the stored result) and for a dry run."""
+
+
+SEQUENCES = ("given", "free")
+"""How an order's boxes are sequenced: as listed (planning.plan_given) or by the planner (plan_free)."""
 
 
 class Packer:
@@ -177,7 +199,190 @@ class Packer:
 
     # -- placements --------------------------------------------------------------------------------
 
-    def place(self, tenant: str, shipment_id: str, box_id: str, box: Box) -> PlaceResult:
+    def place(
+        self, tenant: str, shipment_id: str, box_id: str, box: Box, upcoming: Sequence[Box] = ()
+    ) -> PlaceResult:
+        """Place one box; `upcoming` (not placed) lets the decision look ahead (planning.lookahead).
+
+        A box_id already placed answers the stored placement, whatever `upcoming` says.
+        """
+
+        def decide(live: LiveShipment) -> tuple[str, Box, Placement]:
+            policy = self._policy(live)
+            try:
+                choice = planning.lookahead(policy, live.state, box, self._upcoming(live, upcoming))
+            except InvalidInput as exc:  # the box fits no container in any allowed orientation
+                self.events.rejected(live.row.policy, "box-too-large")
+                raise BoxTooLarge(str(exc)) from None
+            if choice is None:
+                length, width, height = box.sides
+                raise self._no_fit(live, f"box {box_id!r} ({length}x{width}x{height}) fits")
+            return box_id, box, choice
+
+        return self._commit(tenant, shipment_id, [(box_id, box)], decide)
+
+    def pick(
+        self, tenant: str, shipment_id: str, boxes: Sequence[tuple[str, Box]], upcoming: Sequence[Box] = ()
+    ) -> PlaceResult:
+        """Place the one of the buffered `boxes` (box_id, box) that planning.pick chooses.
+
+        If one of them is already placed (same box), the request is a retry: its placement, nothing
+        new placed (several placed: the latest). The box_ids must be distinct (the API checks).
+        """
+
+        def decide(live: LiveShipment) -> tuple[str, Box, Placement]:
+            for bid, b in boxes:
+                if not _fits_empty(live, b):
+                    self.events.rejected(live.row.policy, "box-too-large")
+                    length, width, height = b.sides
+                    raise BoxTooLarge(
+                        f"buffered box {bid!r} ({length}x{width}x{height}) does not fit the container "
+                        "in any allowed orientation"
+                    )
+            chosen = planning.pick(
+                self._policy(live), live.state, [b for _, b in boxes], self._upcoming(live, upcoming)
+            )
+            if chosen is None:
+                raise self._no_fit(live, f"none of the {len(boxes)} buffered boxes fits")
+            bid, b = boxes[chosen.index]
+            return bid, b, chosen.placement
+
+        return self._commit(tenant, shipment_id, boxes, decide)
+
+    def order(
+        self, tenant: str, shipment_id: str, boxes: Sequence[tuple[str, Box]], sequence: str, dry_run: bool = False
+    ) -> OrderResult:
+        """Plan a whole order (distinct box_ids) and commit its placements in ONE store transaction.
+
+        A retry of a committed order answers the stored result, created=False: its placed box_ids are
+        one run of the log holding only boxes of this order, each with the same box, all rows with the
+        one created_at an order stamps, and more than one row unless the order is one box (so an order
+        that placed a single box of several is answered 409 on retry: the price of telling it from a
+        box_id another request placed). A box_id placed otherwise (by another request) -> BoxIdReused.
+        dry_run: the plan, nothing stored. Nothing of
+        the order fits -> NoFeasiblePosition; a box too large for the container -> BoxTooLarge.
+        """
+        if sequence not in SEQUENCES:
+            raise InvalidRequest(f"sequence must be one of {', '.join(SEQUENCES)}, not {sequence!r}")
+        with self._stripe(shipment_id):
+            live = self._cache.get(shipment_id)
+            verified = False
+            if live is None or live.row.tenant != tenant:
+                live = self._caught_up(self._shipment(tenant, shipment_id))
+                verified = True
+            for _ in range(MAX_ATTEMPTS):
+                known = [(live.by_box[bid], b) for bid, b in boxes if bid in live.by_box]
+                if (known or live.row.closed) and not verified:
+                    live = self._caught_up(self._shipment(tenant, shipment_id))
+                    verified = True
+                    continue
+                if known:
+                    return self._order_retry(live, boxes, known)
+                if live.row.closed:
+                    raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
+                rows, unplaced = self._plan_order(live, boxes, sequence)
+                if dry_run:
+                    return _order_result(live, list(live.rows) + rows, rows, unplaced, created=False)
+                try:
+                    self.store.append_placements(rows)
+                except (SeqConflict, BoxIdConflict):
+                    live = self._caught_up(live.row)
+                    continue
+                except ShipmentClosed:
+                    live = self._caught_up(self._shipment(tenant, shipment_id))
+                    verified = True
+                    continue
+                except StoreError as exc:
+                    self._cache.forget(shipment_id)
+                    raise _store_down(exc) from None
+                for prow in rows:
+                    live.apply(prow)
+                    self.events.placed(live.row.policy)
+                self._cache.account(live)
+                return _order_result(live, live.rows, rows, unplaced, created=True)
+        raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
+
+    def _plan_order(
+        self, live: LiveShipment, boxes: Sequence[tuple[str, Box]], sequence: str
+    ) -> tuple[list[PlacementRow], tuple[str, ...]]:
+        for bid, b in boxes:
+            if not _fits_empty(live, b):
+                self.events.rejected(live.row.policy, "box-too-large")
+                length, width, height = b.sides
+                raise BoxTooLarge(
+                    f"box {bid!r} ({length}x{width}x{height}) does not fit the container in any allowed orientation"
+                )
+        policy = self._policy(live)
+        engine_boxes = [b for _, b in boxes]
+        if sequence == "given":
+            plan = planning.plan_given(policy, live.state, engine_boxes)
+        else:
+            plan = planning.plan_free(policy, live.state, engine_boxes)
+        if not plan.steps:
+            raise self._no_fit(live, f"none of the order's {len(boxes)} boxes fits")
+        # one created_at for every row of the order: how a retry tells the order's run of the log apart
+        stamp = datetime.now(UTC)
+        rows = [
+            dataclasses.replace(self._row(live, boxes[i][0], boxes[i][1], p), seq=live.last_seq + 1 + n,
+                                created_at=stamp)
+            for n, (i, p) in enumerate(plan.steps)
+        ]
+        return rows, tuple(boxes[i][0] for i in plan.unplaced)
+
+    def _order_retry(
+        self, live: LiveShipment, boxes: Sequence[tuple[str, Box]], known: list[tuple[PlacementRow, Box]]
+    ) -> OrderResult:
+        for prow, b in known:
+            _same_box(prow, b)
+        ids = {bid for bid, _ in boxes}
+        seqs = sorted(prow.seq for prow, _ in known)
+        run = live.rows[seqs[0] - 1 : seqs[-1]]
+        one_order = (
+            len(run) == len(seqs)
+            and all(r.box_id in ids for r in run)
+            and len({r.created_at for r in run}) == 1
+            # a lone row is some other request's placement unless the order is that one box
+            and (len(run) > 1 or len(boxes) == 1)
+        )
+        if not one_order:
+            placed = min(known, key=lambda k: k[0].seq)[0]
+            raise BoxIdReused(
+                f"box_id {placed.box_id!r} is already placement {placed.seq} of this shipment, placed by another "
+                "request than this order"
+            )
+        unplaced = tuple(bid for bid, _ in boxes if bid not in live.by_box)
+        return _order_result(live, live.rows[: seqs[-1]], run, unplaced, created=False)
+
+    def _policy(self, live: LiveShipment) -> Policy:
+        return self.policies.get(live.row.policy, live.row.model)
+
+    def _upcoming(self, live: LiveShipment, upcoming: Sequence[Box]) -> Sequence[Box]:
+        """The upcoming boxes, each checked to fit the container (they are information: say which not)."""
+        for n, box in enumerate(upcoming):
+            if not _fits_empty(live, box):
+                self.events.rejected(live.row.policy, "box-too-large")
+                length, width, height = box.sides
+                raise BoxTooLarge(
+                    f"upcoming box #{n} ({length}x{width}x{height}, vertical {list(box.vertical_ordered)}) "
+                    "does not fit the container in any allowed orientation"
+                )
+        return upcoming
+
+    def _no_fit(self, live: LiveShipment, what: str) -> NoFeasiblePosition:
+        self.events.rejected(live.row.policy, "no-feasible-position")
+        return NoFeasiblePosition(
+            f"{what} in none of the {live.state.n_open} open containers and "
+            f"max_containers={live.row.max_containers} is reached"
+        )
+
+    def _commit(
+        self,
+        tenant: str,
+        shipment_id: str,
+        boxes: Sequence[tuple[str, Box]],
+        decide: Callable[[LiveShipment], tuple[str, Box, Placement]],
+    ) -> PlaceResult:
+        """The optimistic decide-and-append loop for one new placement chosen among `boxes`."""
         with self._stripe(shipment_id):
             live = self._cache.get(shipment_id)
             verified = False  # whether this request has read the shipment row from the store
@@ -185,17 +390,19 @@ class Packer:
                 live = self._caught_up(self._shipment(tenant, shipment_id))
                 verified = True
             for _ in range(MAX_ATTEMPTS):
-                known = live.by_box.get(box_id)
-                if (known is not None or live.row.closed) and not verified:
+                known = [(live.by_box[bid], b) for bid, b in boxes if bid in live.by_box]
+                if (known or live.row.closed) and not verified:
                     # answers from the cache alone could miss a delete by another process
                     live = self._caught_up(self._shipment(tenant, shipment_id))
                     verified = True
                     continue
-                if known is not None:
-                    return PlaceResult(_same_box(known, box), created=False)
+                if known:
+                    for prow, b in known:
+                        _same_box(prow, b)
+                    return PlaceResult(max((prow for prow, _ in known), key=lambda r: r.seq), created=False)
                 if live.row.closed:
                     raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
-                prow = self._decide(live, box_id, box)
+                prow = self._row(live, *decide(live))
                 try:
                     self.store.append_placement(prow)
                 except (SeqConflict, BoxIdConflict):
@@ -217,22 +424,9 @@ class Packer:
                 return PlaceResult(prow, created=True)
         raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
 
-    def _decide(self, live: LiveShipment, box_id: str, box: Box) -> PlacementRow:
-        """The policy's choice as the next log row (seq = last + 1)."""
+    def _row(self, live: LiveShipment, box_id: str, box: Box, choice: Placement) -> PlacementRow:
+        """The decision as the next log row (seq = last + 1)."""
         row = live.row
-        policy = self.policies.get(row.policy, row.model)
-        try:
-            choice = policy.choose(live.state, box)
-        except InvalidInput as exc:  # the box fits no container in any allowed orientation
-            self.events.rejected(row.policy, "box-too-large")
-            raise BoxTooLarge(str(exc)) from None
-        if choice is None:
-            self.events.rejected(row.policy, "no-feasible-position")
-            length, width, height = box.sides
-            raise NoFeasiblePosition(
-                f"box {box_id!r} ({length}x{width}x{height}) fits in none of the "
-                f"{live.state.n_open} open containers and max_containers={row.max_containers} is reached"
-            )
         return PlacementRow(
             shipment_id=row.id,
             seq=live.last_seq + 1,
@@ -301,6 +495,28 @@ def _same_box(known: PlacementRow, box: Box) -> PlacementRow:
         f"box_id {known.box_id!r} was placed as {known.size[0]}x{known.size[1]}x{known.size[2]} "
         f"(vertical {list(known.vertical)}), not {size[0]}x{size[1]}x{size[2]} (vertical {list(vertical)})"
     )
+
+
+def _order_result(
+    live: LiveShipment,
+    log: Sequence[PlacementRow],
+    rows: Sequence[PlacementRow],
+    unplaced: tuple[str, ...],
+    created: bool,
+) -> OrderResult:
+    """The result of an order whose rows end `log` (the shipment's log up to the order's last row)."""
+    used = 1 + max(r.placement.container for r in log) if log else 0
+    volume = sum(r.placement.volume for r in log)
+    fill = volume / (used * live.state.container.volume) if used else 0.0
+    return OrderResult(tuple(rows), unplaced, used, fill, created)
+
+
+def _fits_empty(live: LiveShipment, box: Box) -> bool:
+    try:
+        live.state.fitting_extents(box)
+    except InvalidInput:
+        return False
+    return True
 
 
 def _finite_score(p: Placement) -> Placement:
