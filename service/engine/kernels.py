@@ -479,16 +479,20 @@ def scan(
     best_y = 0
     best_o = 0
     best_d = 0
-    length, width = heights.shape[1], heights.shape[2]
-    sat = np.zeros((length + 1, width + 1), dtype=np.int64)
+    # HM's footprint sums: one summed-area table per container, built once for every orientation;
+    # the other modes need none (a placeholder keeps the variable typed)
+    n_sat = c_hi - c_lo if mode == MODE_HM else 0
+    shape = (heights.shape[1] + 1, heights.shape[2] + 1) if mode == MODE_HM else (1, 1)
+    sats = np.zeros((max(n_sat, 1), shape[0], shape[1]), dtype=np.int64)
+    for t in range(n_sat):
+        _summed_area(heights[c_lo + t], sats[t])
     for o in range(ext.shape[0]):
         dx = ext[o, 0]
         dy = ext[o, 1]
         dz = ext[o, 2]
         for c in range(c_lo, c_hi):
             levels = level_map(heights[c], dx, dy, dz, height, support)
-            if mode == MODE_HM:
-                _summed_area(heights[c], sat)
+            sat = sats[c - c_lo] if mode == MODE_HM else sats[0]
             for y in range(levels.shape[1]):
                 for x in range(levels.shape[0]):
                     z = levels[x, y]
