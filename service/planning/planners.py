@@ -172,21 +172,12 @@ def plan_given(
 ) -> Plan:
     """Every box in the listed order, each decision seeing the next `depth` boxes of the list."""
     deadline = time.perf_counter() + seconds
-    trial = state.copy()
-    steps: list[tuple[int, Placement]] = []
-    unplaced: list[int] = []
-    for i, box in enumerate(boxes):
+
+    def decide(trial: ShipmentState, i: int) -> Placement | None:
         rest = boxes[i + 1 : i + 1 + depth] if time.perf_counter() < deadline else ()
-        try:
-            p = lookahead(policy, trial, box, rest, k, depth)
-        except InvalidInput:
-            p = None
-        if p is None:
-            unplaced.append(i)
-            continue
-        trial.place(p)
-        steps.append((i, p))
-    return Plan(tuple(steps), tuple(unplaced), trial)
+        return lookahead(policy, trial, boxes[i], rest, k, depth)
+
+    return _place_in_order(state, boxes, range(len(boxes)), decide)
 
 
 def _two_largest(box: Box) -> int:
@@ -211,13 +202,20 @@ def free_budget(n_boxes: int) -> float:
     return min(high, low + (n_boxes - 400) * (high - low) / 4600)
 
 
-def _greedy(policy: Policy, state: ShipmentState, boxes: Sequence[Box], order: Sequence[int]) -> Plan:
+def _place_in_order(
+    state: ShipmentState,
+    boxes: Sequence[Box],
+    order: Sequence[int],
+    decide: Callable[[ShipmentState, int], Placement | None],
+) -> Plan:
+    """Place boxes[i] for i in `order` on a copy of `state`, each where decide(copy, i) says; a box it
+    answers None for (or that fits no empty container) is unplaced."""
     trial = state.copy()
     steps: list[tuple[int, Placement]] = []
     unplaced: list[int] = []
     for i in order:
         try:
-            p = policy.choose(trial, boxes[i])
+            p = decide(trial, i)
         except InvalidInput:
             p = None
         if p is None:
@@ -226,6 +224,10 @@ def _greedy(policy: Policy, state: ShipmentState, boxes: Sequence[Box], order: S
         trial.place(p)
         steps.append((i, p))
     return Plan(tuple(steps), tuple(sorted(unplaced)), trial)
+
+
+def _greedy(policy: Policy, state: ShipmentState, boxes: Sequence[Box], order: Sequence[int]) -> Plan:
+    return _place_in_order(state, boxes, order, lambda trial, i: policy.choose(trial, boxes[i]))
 
 
 def _value(plan: Plan) -> tuple[int, int]:
