@@ -9,10 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from service.engine import Box
 from service.settings import Settings
 
 from .problems import Problem, ProblemType
-from .schemas import ShipmentCreate, Size, UpcomingBox
+from .schemas import BoxIn, ShipmentCreate, Size, UpcomingBox
 
 
 def _over(size: Size, limit: int) -> list[str]:
@@ -42,6 +43,13 @@ def check_box(size: Size, settings: Settings, what: str = "box") -> None:
     over = _over(size, settings.max_side)
     if over:
         raise Problem(ProblemType.INVALID_INPUT, f"{what} {', '.join(over)} over the limit of {settings.max_side}")
+
+
+def checked_boxes(boxes: Sequence[BoxIn], settings: Settings) -> list[tuple[str, Box]]:
+    """A pick's or an order's listed boxes as (box_id, Box), each checked against the side limit."""
+    for n, b in enumerate(boxes):
+        check_box(b.size, settings, f"box #{n} ({b.box_id!r})")
+    return [(b.box_id, b.box()) for b in boxes]
 
 
 def check_upcoming(upcoming: Sequence[UpcomingBox], settings: Settings) -> None:

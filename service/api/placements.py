@@ -8,7 +8,7 @@ from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
 from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, placement_view, problems
-from .limits import check_box, check_upcoming
+from .limits import check_box, check_upcoming, checked_boxes
 from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
 router = APIRouter(prefix="/v1/shipments", tags=["placements"])
@@ -73,10 +73,8 @@ async def pick_box(
     is closed. 422 `no-feasible-position`: none of the boxes fits (nothing changed); 422 invalid-input:
     a box or an upcoming box fits the container in no allowed orientation, a box_id listed twice.
     """
-    for n, b in enumerate(body.boxes):
-        check_box(b.size, settings, f"box #{n} ({b.box_id!r})")
+    boxes = checked_boxes(body.boxes, settings)
     check_upcoming(body.upcoming, settings)
-    boxes = [(b.box_id, b.box()) for b in body.boxes]
     upcoming = [u.box() for u in body.upcoming]
     result = await run_in_threadpool(packer.pick, tenant, shipment_id, boxes, upcoming)
     if not result.created:
@@ -109,9 +107,7 @@ async def load_order(
     box of the order fits (nothing changed); 422 invalid-input: a box too large for the container, a
     box_id listed twice, more than 5000 boxes. 413: the body is over the orders limit.
     """
-    for n, b in enumerate(body.boxes):
-        check_box(b.size, settings, f"box #{n} ({b.box_id!r})")
-    boxes = [(b.box_id, b.box()) for b in body.boxes]
+    boxes = checked_boxes(body.boxes, settings)
     result = await run_in_threadpool(packer.order, tenant, shipment_id, boxes, body.sequence, body.dry_run)
     if not result.created:
         response.status_code = 200
