@@ -60,6 +60,7 @@ from service import planning
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support, warm_up
 from service.policies import DEFAULT_POLICY, HEURISTICS, Policy, WallE, make_policy
 
+from . import plots
 from .datasets import DATASETS, Episode, episodes
 from .seeds import EVAL_SEED
 from .suites import SUITE_NAMES, SUITES, Suite, suite
@@ -493,51 +494,6 @@ def format_table(summaries: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def write_chart(results: EvalResults, path: Path, title: str) -> None:
-    """Three bar panels per policy: fill (mean +- std), containers used (boxes unplaced when the
-    episodes have a single container), decision ms p50 / p99."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.ticker
-
-    summaries = results.summaries()
-    names = [s["policy"] for s in summaries]
-    xs = np.arange(len(names))
-    fig, axes = plt.subplots(1, 3, figsize=(4 + 1.6 * len(names) * 1.5, 4.2))
-    fill_ax, count_ax, time_ax = axes
-    fill_ax.bar(xs, [100 * (s["fill_mean"] or 0) for s in summaries],
-                yerr=[100 * (s["fill_std"] or 0) for s in summaries], capsize=3, color="tab:blue")
-    fill_ax.set_ylabel("fill % (mean ± std over episodes)")
-    episodes = [e for p in results.policies.values() for e in p.episodes]
-    if any(e.max_containers > 1 for e in episodes):
-        count_ax.bar(xs, [s["containers_used_mean"] or 0 for s in summaries], color="tab:orange")
-        count_ax.set_ylabel("containers used (mean)")
-        optima = {e.optimum for e in episodes if e.optimum is not None}
-        if len(optima) == 1:
-            count_ax.axhline(optima.pop(), color="black", linestyle="--", linewidth=1, label="optimum")
-            count_ax.legend(loc="lower right")
-    else:  # single container: the count is always 1, what fit is the story
-        count_ax.bar(xs, [s["boxes_unplaced_mean"] or 0 for s in summaries], color="tab:orange")
-        count_ax.set_ylabel("boxes unplaced (mean)")
-    width = 0.4
-    time_ax.bar(xs - width / 2, [s["decision_ms_p50"] or 0 for s in summaries], width, label="p50")
-    time_ax.bar(xs + width / 2, [s["decision_ms_p99"] or 0 for s in summaries], width, label="p99")
-    time_ax.set_yscale("log")
-    time_ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
-    time_ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))  # 0.2, not 2 x 10^-1
-    time_ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    time_ax.set_ylabel("decision time, ms")
-    time_ax.legend()
-    for ax in axes:
-        ax.set_xticks(xs, names, rotation=30, ha="right")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 # -- suites -------------------------------------------------------------------------------------------
 
 
@@ -643,38 +599,6 @@ def format_suite_table(
     return "\n".join(lines)
 
 
-def write_suite_chart(
-    cells: Mapping[str, Mapping[str, dict[str, Any]]], suite_list: Sequence[Suite], path: Path
-) -> None:
-    """One bar panel per suite, a bar per policy (ratio and container totals: lower is better)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(cells)
-    cols = 4
-    rows = (len(suite_list) + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
-    xs = np.arange(len(names))
-    colours = plt.get_cmap("tab10")(np.arange(len(names)) % 10)
-    for ax, s in zip(axes.flat, suite_list, strict=False):
-        values = [cells[n][s.name]["value"] or 0 for n in names]
-        ax.bar(xs, values, color=colours)
-        lower = s.metric != "fill"
-        ax.set_title(s.title + (" (lower is better)" if lower else ""), fontsize=9)
-        finite = [v for v in values if v]
-        if finite:
-            lo, hi = min(finite), max(finite)
-            ax.set_ylim(max(0.0, lo - 0.15 * (hi - lo + 1e-9) - 0.02 * hi), hi + 0.1 * (hi - lo + 1e-9) + 0.01 * hi)
-        ax.set_xticks(xs, names, rotation=40, ha="right", fontsize=7)
-    for ax in list(axes.flat)[len(suite_list) :]:
-        ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
 # -- command line ---------------------------------------------------------------------------------------
 
 
@@ -758,7 +682,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         **results.to_json(),
     }
     (out / "results.json").write_text(json.dumps(document, indent=1))
-    write_chart(results, out / "chart.png", title)
+    episodes_run = [e for p in results.policies.values() for e in p.episodes]
+    plots.policy_chart(results.summaries(), episodes_run, out / "chart.png", title)
     print(f"\nwrote {out / 'results.json'} and {out / 'chart.png'}")
     return 0
 
@@ -797,7 +722,7 @@ def _main_suites(args: argparse.Namespace) -> int:
         "results": cells,
     }
     (out / "results.json").write_text(json.dumps(document, indent=1))
-    write_suite_chart(cells, suite_list, out / "chart.png")
+    plots.suite_chart(cells, suite_list, out / "chart.png")
     print(f"\nwrote {out / 'results.json'} and {out / 'chart.png'}")
     return 0
 
