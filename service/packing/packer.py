@@ -40,7 +40,7 @@ import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from typing import Any, Protocol
+from typing import Any, Generic, Protocol, TypeVar
 
 from service import planning
 from service.engine import Box, ContainerSpec, InvalidInput, Placement
@@ -103,6 +103,19 @@ class Snapshot:
     boxes_placed: int
     fill: float
     placements: tuple[PlacementRow, ...]
+
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class _Planned(Generic[T]):
+    """What one attempt decided: the rows to append in one transaction and the answer once they are in."""
+
+    rows: list[PlacementRow]
+    result: Callable[[], T]
+    store: bool = True
+    """False: a dry run, answered without storing anything."""
 
 
 @dataclass(frozen=True)
@@ -264,43 +277,18 @@ class Packer:
         """
         if sequence not in SEQUENCES:
             raise InvalidRequest(f"sequence must be one of {', '.join(SEQUENCES)}, not {sequence!r}")
-        with self._stripe(shipment_id):
-            live = self._cache.get(shipment_id)
-            verified = False
-            if live is None or live.row.tenant != tenant:
-                live = self._caught_up(self._shipment(tenant, shipment_id))
-                verified = True
-            for _ in range(MAX_ATTEMPTS):
-                known = [(live.by_box[bid], b) for bid, b in boxes if bid in live.by_box]
-                if (known or live.row.closed) and not verified:
-                    live = self._caught_up(self._shipment(tenant, shipment_id))
-                    verified = True
-                    continue
-                if known:
-                    return self._order_retry(live, boxes, known)
-                if live.row.closed:
-                    raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
-                rows, unplaced = self._plan_order(live, boxes, sequence)
-                if dry_run:
-                    return _order_result(live, list(live.rows) + rows, rows, unplaced, created=False)
-                try:
-                    self.store.append_placements(rows)
-                except (SeqConflict, BoxIdConflict):
-                    live = self._caught_up(live.row)
-                    continue
-                except ShipmentClosed:
-                    live = self._caught_up(self._shipment(tenant, shipment_id))
-                    verified = True
-                    continue
-                except StoreError as exc:
-                    self._cache.forget(shipment_id)
-                    raise _store_down(exc) from None
-                for prow in rows:
-                    live.apply(prow)
-                    self.events.placed(live.row.policy)
-                self._cache.account(live)
-                return _order_result(live, live.rows, rows, unplaced, created=True)
-        raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
+
+        def plan(live: LiveShipment) -> _Planned[OrderResult]:
+            rows, unplaced = self._plan_order(live, boxes, sequence)
+            if dry_run:
+                result = _order_result(live, list(live.rows) + rows, rows, unplaced, created=False)
+                return _Planned(rows, lambda: result, store=False)
+            return _Planned(rows, lambda: _order_result(live, live.rows, rows, unplaced, created=True))
+
+        return self._optimistic(
+            tenant, shipment_id, boxes, lambda live, known: self._order_retry(live, boxes, known), plan,
+            self.store.append_placements,
+        )
 
     def _plan_order(
         self, live: LiveShipment, boxes: Sequence[tuple[str, Box]], sequence: str
@@ -383,6 +371,33 @@ class Packer:
         decide: Callable[[LiveShipment], tuple[str, Box, Placement]],
     ) -> PlaceResult:
         """The optimistic decide-and-append loop for one new placement chosen among `boxes`."""
+
+        def repeat(live: LiveShipment, known: list[tuple[PlacementRow, Box]]) -> PlaceResult:
+            for prow, b in known:
+                _same_box(prow, b)
+            return PlaceResult(max((prow for prow, _ in known), key=lambda r: r.seq), created=False)
+
+        def plan(live: LiveShipment) -> _Planned[PlaceResult]:
+            prow = self._row(live, *decide(live))
+            return _Planned([prow], lambda: PlaceResult(prow, created=True))
+
+        def append(rows: list[PlacementRow]) -> None:
+            self.store.append_placement(rows[0])  # one row: the single append (group-committed on SQLite)
+
+        return self._optimistic(tenant, shipment_id, boxes, repeat, plan, append)
+
+    def _optimistic(
+        self,
+        tenant: str,
+        shipment_id: str,
+        boxes: Sequence[tuple[str, Box]],
+        repeat: Callable[[LiveShipment, list[tuple[PlacementRow, Box]]], T],
+        plan: Callable[[LiveShipment], _Planned[T]],
+        append: Callable[[list[PlacementRow]], None],
+    ) -> T:
+        """Decide and append under the shipment's lock, optimistically: on a lost race catch up from the
+        log and decide again (MAX_ATTEMPTS). `repeat` answers when some of `boxes` are placed already
+        (a retry); `plan` decides the new rows, which `append` stores in one transaction."""
         with self._stripe(shipment_id):
             live = self._cache.get(shipment_id)
             verified = False  # whether this request has read the shipment row from the store
@@ -397,14 +412,14 @@ class Packer:
                     verified = True
                     continue
                 if known:
-                    for prow, b in known:
-                        _same_box(prow, b)
-                    return PlaceResult(max((prow for prow, _ in known), key=lambda r: r.seq), created=False)
+                    return repeat(live, known)
                 if live.row.closed:
                     raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
-                prow = self._row(live, *decide(live))
+                planned = plan(live)
+                if not planned.store:
+                    return planned.result()
                 try:
-                    self.store.append_placement(prow)
+                    append(planned.rows)
                 except (SeqConflict, BoxIdConflict):
                     # another process appended first (maybe this very box): catch up, decide again
                     live = self._caught_up(live.row)
@@ -418,10 +433,11 @@ class Packer:
                     # the commit may or may not have happened: rebuild from the log next time
                     self._cache.forget(shipment_id)
                     raise _store_down(exc) from None
-                live.apply(prow)
+                for prow in planned.rows:
+                    live.apply(prow)
+                    self.events.placed(live.row.policy)
                 self._cache.account(live)
-                self.events.placed(live.row.policy)
-                return PlaceResult(prow, created=True)
+                return planned.result()
         raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
 
     def _row(self, live: LiveShipment, box_id: str, box: Box, choice: Placement) -> PlacementRow:
