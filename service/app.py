@@ -42,7 +42,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.open_mode:
             log.warning("PACKING_API_KEYS is not set: open single-tenant mode, every request is accepted")
-        store = open_store(settings.database_url, pool_size=settings.db_pool_size)
+        store = open_store(
+            settings.database_url,
+            pool_size=settings.db_pool_size,
+            pool_timeout_s=settings.db_pool_timeout_s,
+            connect_timeout_s=settings.db_connect_timeout_s,
+        )
         registry = ModelRegistry.load(settings.models_dir, threads=settings.model_threads)
         packer = Packer(store, registry, cache_bytes=settings.state_cache_mb * 1024 * 1024, events=metrics)
         metrics.bind_cache(packer.cache_info)

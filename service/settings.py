@@ -39,6 +39,12 @@ class Settings(BaseSettings):
     """`sqlite:///path.db` or `postgresql://user@host:port/db` (see service/store)."""
     db_pool_size: int = Field(default=8, ge=1, le=256)
     """PostgreSQL connection pool size per process."""
+    db_pool_timeout_s: float = Field(default=0.5, gt=0, le=60)
+    """PostgreSQL: the longest a request waits for a pooled connection; while the server is down every
+    store call fails (503 with Retry-After) within this. A URL's `pool_timeout` overrides it."""
+    db_connect_timeout_s: int = Field(default=2, ge=1, le=60)
+    """PostgreSQL: libpq connect_timeout of the pool's background (re)connects (requests never wait on
+    a connect of their own, only up to db_pool_timeout_s for the pool). A URL's `connect_timeout` wins."""
     api_keys: str | None = None
     """"key1:tenant-a,key2:tenant-b"; unset or empty: open single-tenant mode."""
     models_dir: Path | None = None

@@ -25,7 +25,7 @@ import logging
 
 from .base import Store
 from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
-from .postgres import PostgresStore, postgres_target
+from .postgres import CONNECT_TIMEOUT_S, POOL_TIMEOUT_S, PostgresStore, postgres_target
 from .rows import PlacementRow, ShipmentRow
 from .sqlite import SqliteStore, sqlite_path
 
@@ -46,8 +46,14 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
-def open_store(url: str, pool_size: int = 8) -> Store:
-    """The store behind `url`, with at most pool_size connections. ValueError for a bad URL."""
+def open_store(
+    url: str, pool_size: int = 8, pool_timeout_s: float = POOL_TIMEOUT_S, connect_timeout_s: int = CONNECT_TIMEOUT_S
+) -> Store:
+    """The store behind `url`, with at most pool_size connections. ValueError for a bad URL.
+
+    PostgreSQL: a call waits at most pool_timeout_s for a connection (the URL's `pool_timeout` wins),
+    so while the server is down every call fails within that; connect_timeout_s bounds each background
+    connect (the URL's libpq `connect_timeout` wins)."""
     if not isinstance(url, str):
         raise ValueError(f"store URL must be a string, got {url!r}")
     store: SqliteStore | PostgresStore
@@ -55,7 +61,13 @@ def open_store(url: str, pool_size: int = 8) -> Store:
         store = SqliteStore(sqlite_path(url), pool_size=pool_size)
     elif url.startswith(("postgresql:", "postgres:")):
         target = postgres_target(url)
-        store = PostgresStore(target.conninfo, target.schema, pool_size=pool_size, pool_timeout_s=target.pool_timeout_s)
+        store = PostgresStore(
+            target.conninfo,
+            target.schema,
+            pool_size=pool_size,
+            pool_timeout_s=pool_timeout_s if target.pool_timeout_s is None else target.pool_timeout_s,
+            connect_timeout_s=connect_timeout_s,
+        )
     else:
         raise ValueError(f"store URL must start with sqlite:/// or postgresql://, got {url!r}")
     try:

@@ -46,8 +46,9 @@ two of ours, removed before the URL goes to libpq:
   with it; NAME must match [a-z_][a-z0-9_]* (at most 63 characters). Without it the table names are
   unqualified and follow the connection's search_path, so the libpq form
   `?options=-csearch_path%3DNAME` works too (that schema must then exist already). Tests use `schema`.
-- `pool_timeout=SECONDS` (default 5): how long a call waits for a free connection, which is also how
-  long a call takes to fail while the server is down.
+- `pool_timeout=SECONDS` (default: open_store's pool_timeout_s, PACKING_DB_POOL_TIMEOUT_S, 0.5 s): how
+  long a call waits for a free connection, which is also how long a call takes to fail while the server
+  is down (the pool reconnects in the background; callers never wait on a connect of their own).
 Schema creation runs in one transaction under a transaction-level advisory lock, so two processes
 starting at once do not race on CREATE ... IF NOT EXISTS (which is not concurrency-safe by itself).
 """
@@ -80,13 +81,14 @@ from .columns import (
 from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
 from .rows import PlacementRow, ShipmentRow, check_next_seq, check_run
 
-POOL_TIMEOUT_S = 5.0
+POOL_TIMEOUT_S = 0.5
 """Default of `pool_timeout`: how long a call waits for a pooled connection before StoreError. It is
-also how long a call takes to fail while the server is down, so it is kept short."""
+also how long a call takes to fail while the server is down, so it is kept short (an answer within 1 s)."""
 PING_TIMEOUT_S = 2.0
 """ping() waits at most this (or pool_timeout if shorter): readiness probes should answer quickly."""
-CONNECT_TIMEOUT_S = 5
-"""libpq connect_timeout, unless the URL sets its own."""
+CONNECT_TIMEOUT_S = 2
+"""libpq connect_timeout of the pool's background connects, unless the URL sets its own (psycopg treats
+anything under 2 s as 2 s)."""
 
 _SCHEMA_NAME = re.compile(r"[a-z_][a-z0-9_]{0,62}")
 _SEQ_CONSTRAINT, _BOX_CONSTRAINT = (key.name for key in PLACEMENTS.keys)
@@ -100,7 +102,7 @@ class PostgresTarget:
 
     conninfo: str  # the URL without `schema` and `pool_timeout`
     schema: str | None
-    pool_timeout_s: float
+    pool_timeout_s: float | None  # None: not in the URL (the caller's default applies)
 
 
 _OUR_PARAMETERS = ("schema", "pool_timeout")
@@ -125,12 +127,14 @@ def postgres_target(url: str) -> PostgresTarget:
     schema = ours.get("schema")
     if schema is not None and not _SCHEMA_NAME.fullmatch(schema):
         raise ValueError(f"schema must match [a-z_][a-z0-9_]* (at most 63 characters), got {schema!r}")
-    try:
-        pool_timeout_s = float(ours.get("pool_timeout", POOL_TIMEOUT_S))
-    except ValueError:
-        raise ValueError(f"pool_timeout must be a number of seconds, got {ours['pool_timeout']!r}") from None
-    if not 0 < pool_timeout_s < 3600:
-        raise ValueError(f"pool_timeout must be > 0 and < 3600 seconds, got {pool_timeout_s}")
+    pool_timeout_s: float | None = None
+    if "pool_timeout" in ours:
+        try:
+            pool_timeout_s = float(ours["pool_timeout"])
+        except ValueError:
+            raise ValueError(f"pool_timeout must be a number of seconds, got {ours['pool_timeout']!r}") from None
+        if not 0 < pool_timeout_s < 3600:
+            raise ValueError(f"pool_timeout must be > 0 and < 3600 seconds, got {pool_timeout_s}")
     rest = [(k, v) for k, v in query if k not in _OUR_PARAMETERS]
     conninfo = urlunsplit(parts._replace(query=urlencode(rest)))
     try:
@@ -226,7 +230,12 @@ class PostgresStore:
     """The Store protocol on PostgreSQL. See the module docstring for the locking design."""
 
     def __init__(
-        self, conninfo: str, schema: str | None = None, pool_size: int = 8, pool_timeout_s: float = POOL_TIMEOUT_S
+        self,
+        conninfo: str,
+        schema: str | None = None,
+        pool_size: int = 8,
+        pool_timeout_s: float = POOL_TIMEOUT_S,
+        connect_timeout_s: int = CONNECT_TIMEOUT_S,
     ):
         if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 1:
             raise ValueError(f"pool_size must be an integer >= 1, got {pool_size!r}")
@@ -267,7 +276,7 @@ class PostgresStore:
         params = psycopg.conninfo.conninfo_to_dict(conninfo)
         kwargs: dict[str, Any] = {"autocommit": True}
         if "connect_timeout" not in params:
-            kwargs["connect_timeout"] = CONNECT_TIMEOUT_S
+            kwargs["connect_timeout"] = connect_timeout_s
         if "application_name" not in params:
             kwargs["application_name"] = "packing-service"
         self._pool = ConnectionPool(

@@ -1,0 +1,72 @@
+"""PostgreSQL made unreachable under a real server process: every store call answers 503 problem+json
+with Retry-After within 1 s, /livez stays up, and placing resumes without loss once it is back."""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Callable
+from urllib.parse import urlsplit
+
+import httpx
+import pytest
+
+from tests.api.conftest import PG_BASE, _drop_schema
+from tests.api.helpers import AUTH_A, CONTAINER, Server, assert_problem
+from tests.api.proxy import TcpProxy
+
+BOX = {"size": {"length": 10, "width": 10, "height": 10}}
+
+
+def _timed(call: Callable[[], httpx.Response]) -> tuple[httpx.Response, float]:
+    started = time.perf_counter()
+    r = call()
+    return r, time.perf_counter() - started
+
+
+def test_postgres_down_answers_503_within_a_second(
+    pg_problem: str | None, start_server: Callable[..., Server]
+) -> None:
+    if pg_problem is not None:
+        pytest.skip(pg_problem)
+    target = urlsplit(PG_BASE)
+    proxy = TcpProxy(target.port or 5432)
+    schema = f"api_{uuid.uuid4().hex[:12]}"
+    url = f"postgresql://{target.username}@127.0.0.1:{proxy.port}{target.path}?schema={schema}"
+    try:
+        server = start_server(url)
+        with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=30) as c:
+            sid = c.post("/v1/shipments", json={"container": CONTAINER}).json()["id"]
+            placed = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "a", **BOX})
+            assert placed.status_code == 201
+            proxy.down()
+            calls: dict[str, Callable[[], httpx.Response]] = {
+                "create": lambda: c.post("/v1/shipments", json={"container": CONTAINER}),
+                "place": lambda: c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "b", **BOX}),
+                "read": lambda: c.get(f"/v1/shipments/{sid}"),
+                "close": lambda: c.post(f"/v1/shipments/{sid}/close"),
+            }
+            for _ in range(3):  # the first calls meet dead pooled connections, later ones an empty pool
+                for name, call in calls.items():
+                    r, took = _timed(call)
+                    assert_problem(r, 503, "store-unavailable")
+                    assert r.headers["retry-after"] == "1", name
+                    assert took < 1.0, (name, took)
+            r, took = _timed(lambda: c.get("/readyz"))
+            assert_problem(r, 503, "not-ready")
+            assert took < 1.0
+            assert c.get("/livez").status_code == 200
+            proxy.up()
+            deadline = time.monotonic() + 30
+            while c.get("/readyz").status_code != 200:
+                assert time.monotonic() < deadline, "the store did not come back"
+                time.sleep(0.1)
+            again = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "a", **BOX})
+            assert again.status_code == 200 and again.json() == placed.json()
+            assert c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "b", **BOX}).status_code == 201
+            detail = c.get(f"/v1/shipments/{sid}").json()
+            assert [p["box_id"] for p in detail["placements"]] == ["a", "b"]
+            assert detail["closed"] is False
+    finally:
+        proxy.down()
+        _drop_schema(schema)
