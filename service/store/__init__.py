@@ -5,7 +5,8 @@ replaying the log (placements(shipment_id) in seq order), so the log holds every
 A row is written once and never updated; closing a shipment flips one flag on the shipment row;
 deleting a shipment removes it and its log.
 
-- rows.py: ShipmentRow, PlacementRow (validated on construction), check_next_seq.
+- rows.py: ShipmentRow, PlacementRow (validated on construction), check_next_seq; IdempotencyKey
+  (a creation's key and request fingerprint), ShipmentPage (the filters and cursor of a listing).
 - errors.py: StoreError and the ConflictError family.
 - base.py: the Store protocol and the semantics both backends share.
 - sqlite.py / postgres.py: the backends; columns.py: the tables they share, described once.
@@ -24,18 +25,30 @@ from __future__ import annotations
 import logging
 
 from .base import Store
-from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
+from .errors import (
+    BoxIdConflict,
+    ConflictError,
+    IdempotencyKeyConflict,
+    QuotaReached,
+    SeqConflict,
+    ShipmentClosed,
+    StoreError,
+)
 from .postgres import CONNECT_TIMEOUT_S, POOL_TIMEOUT_S, PostgresStore, postgres_target
-from .rows import PlacementRow, ShipmentRow
+from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow
 from .sqlite import SqliteStore, sqlite_path
 
 __all__ = [
     "BoxIdConflict",
     "ConflictError",
+    "IdempotencyKey",
+    "IdempotencyKeyConflict",
     "PlacementRow",
     "PostgresStore",
+    "QuotaReached",
     "SeqConflict",
     "ShipmentClosed",
+    "ShipmentPage",
     "ShipmentRow",
     "SqliteStore",
     "Store",

@@ -22,14 +22,41 @@ from the URL. Semantics shared by both (tests/store/test_store_backends.py runs 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from datetime import datetime
 from typing import Protocol
 
-from .rows import PlacementRow, ShipmentRow
+from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow
 
 
 class Store(Protocol):
-    def create_shipment(self, row: ShipmentRow) -> None:
-        """Insert a new shipment. ConflictError if the id exists."""
+    def create_shipment(
+        self, row: ShipmentRow, key: IdempotencyKey | None = None, max_open: int | None = None
+    ) -> ShipmentRow:
+        """Insert a new shipment and return it. ConflictError if the id exists.
+
+        key: the tenant's idempotency key. If that key is stored (and not expired) the earlier shipment
+        is returned, nothing inserted, when the fingerprints match, else IdempotencyKeyConflict; if not,
+        the key is stored with the new shipment in the same transaction. Concurrent calls with one key
+        create exactly one shipment. max_open: QuotaReached (nothing inserted) when the tenant already
+        has that many open shipments, counted under a per-tenant lock across processes.
+        """
+        ...
+
+    def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
+        """The tenant's shipments matching the filters, newest first (created_at, then id, descending),
+        starting after page.after, at most page.limit."""
+        ...
+
+    def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
+        """Delete every closed shipment created before closed_before whose log has no entry since
+        then (with its log and keys), and every idempotency key stored before keys_before.
+        Returns (shipments deleted, keys deleted). Open shipments are never deleted."""
+        ...
+
+    def take_tokens(self, tenant: str, n: int, rate: float, burst: float) -> float:
+        """The tenant's token bucket (rate per second, at most burst, full at first): take n tokens if
+        min(n, burst) are there (the balance may go below zero for n > burst) and return 0.0; else take
+        nothing and return the seconds until min(n, burst) will be there. Atomic across processes."""
         ...
 
     def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:

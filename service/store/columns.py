@@ -1,6 +1,8 @@
-"""The two tables, described once, and the row <-> tuple codecs shared by both backends.
+"""The tables, described once, and the row <-> tuple codecs shared by both backends.
 
-SHIPMENTS and PLACEMENTS list every column with its kind, nullability and checks, and the keys;
+SHIPMENTS and PLACEMENTS list every column with its kind, nullability and checks, the keys and the
+indexes; IDEMPOTENCY_KEYS (POST /v1/shipments retries) and RATE_BUCKETS (the per-tenant placement
+token buckets) likewise;
 each backend's Dialect turns them into its DDL (and PostgreSQL its parameter casts), so a column
 is added or changed here and nowhere else. Every field is its own column (no pickles, no JSON
 blobs). Both backends use the same column names and order; only the representation of created_at
@@ -42,10 +44,19 @@ class Key:
 
 
 @dataclass(frozen=True)
+class Index:
+    """A secondary index; `columns` may carry " DESC"."""
+
+    name: str
+    columns: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Table:
     name: str
     columns: tuple[Column, ...]
     keys: tuple[Key, ...] = ()
+    indexes: tuple[Index, ...] = ()
 
     @property
     def column_names(self) -> tuple[str, ...]:
@@ -75,6 +86,11 @@ SHIPMENTS = Table(
         Column("closed", "bool"),
         Column("created_at", "time"),
     ),
+    indexes=(
+        # GET /v1/shipments: a tenant's shipments newest first, with or without a reference
+        Index("shipments_tenant_created", ("tenant", "created_at DESC", "id DESC")),
+        Index("shipments_tenant_reference", ("tenant", "reference", "created_at DESC", "id DESC")),
+    ),
 )
 
 PLACEMENTS = Table(
@@ -103,6 +119,35 @@ PLACEMENTS = Table(
         Key("placements_box_key", "UNIQUE", ("shipment_id", "box_id")),
     ),
 )
+
+IDEMPOTENCY_KEYS = Table(
+    "idempotency_keys",
+    (
+        Column("tenant", "text"),
+        Column("idempotency_key", "text"),
+        # sha256 of the request as understood (see service/api/shipments.py)
+        Column("fingerprint", "text"),
+        Column("shipment_id", "text", references="shipments (id)"),
+        Column("created_at", "time"),
+    ),
+    keys=(Key("idempotency_keys_pkey", "PRIMARY KEY", ("tenant", "idempotency_key")),),
+    indexes=(Index("idempotency_keys_shipment", ("shipment_id",)),),  # the cascade of a shipment's delete
+)
+"""Idempotency-Key of POST /v1/shipments -> the shipment it created; a key goes with its shipment."""
+
+RATE_BUCKETS = Table(
+    "rate_buckets",
+    (
+        Column("tenant", "text", primary_key=True),
+        Column("tokens", "float"),
+        # seconds since the epoch of the last grant (PostgreSQL: the server clock)
+        Column("updated", "float"),
+    ),
+)
+"""One token bucket of placements per tenant, shared by every worker and replica of the store."""
+
+TABLES = (SHIPMENTS, PLACEMENTS, IDEMPOTENCY_KEYS, RATE_BUCKETS)
+"""In creation order (a table after those it references)."""
 
 SHIPMENT_COLUMNS = SHIPMENTS.column_names
 PLACEMENT_COLUMNS = PLACEMENTS.column_names
@@ -144,9 +189,14 @@ class Dialect:
         body = ",\n".join(f"    {line}" for line in lines)
         return f"CREATE TABLE IF NOT EXISTS {qualifier}{table.name} (\n{body}\n){' ' + options if options else ''};"
 
+    def create_index(self, table: Table, index: Index, qualifier: str = "") -> str:
+        return f"CREATE INDEX IF NOT EXISTS {index.name} ON {qualifier}{table.name} ({', '.join(index.columns)});"
+
     def create_schema(self, qualifier: str = "") -> str:
-        """Both tables, shipments first (placements references it)."""
-        return "\n".join(self.create_table(t, qualifier) for t in (SHIPMENTS, PLACEMENTS))
+        """Every table (TABLES order: shipments first, the others reference it), then the indexes."""
+        statements = [self.create_table(t, qualifier) for t in TABLES]
+        statements += [self.create_index(t, i, qualifier) for t in TABLES for i in t.indexes]
+        return "\n".join(statements)
 
 
 def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:

@@ -28,3 +28,12 @@ class BoxIdConflict(ConflictError):
 
 class ShipmentClosed(ConflictError):
     """The shipment is closed, deleted or absent at commit time."""
+
+
+class IdempotencyKeyConflict(ConflictError):
+    """create_shipment: the tenant's idempotency key is already used, for a request with another
+    fingerprint (and not yet expired)."""
+
+
+class QuotaReached(ConflictError):
+    """create_shipment: the tenant already has max_open open shipments."""

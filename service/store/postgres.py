@@ -60,6 +60,7 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any, NoReturn, TypeVar
 from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
 
@@ -78,8 +79,8 @@ from .columns import (
     shipment_from,
     shipment_values,
 )
-from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
-from .rows import PlacementRow, ShipmentRow, check_next_seq, check_run
+from .errors import BoxIdConflict, ConflictError, QuotaReached, SeqConflict, ShipmentClosed, StoreError
+from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow, check_next_seq, check_run
 
 POOL_TIMEOUT_S = 0.5
 """Default of `pool_timeout`: how long a call waits for a pooled connection before StoreError. It is
@@ -226,6 +227,10 @@ def _translated() -> Iterator[None]:
         raise StoreError(f"PostgreSQL error: {exc}") from exc
 
 
+class _KeyRace(Exception):
+    """A concurrent creation stored the same idempotency key first: roll back and read its answer."""
+
+
 class PostgresStore:
     """The Store protocol on PostgreSQL. See the module docstring for the locking design."""
 
@@ -272,6 +277,46 @@ class PostgresStore:
         )
         self._sql_delete_log = f"DELETE FROM {q}placements WHERE shipment_id = %s"
         self._sql_delete_shipment = f"DELETE FROM {q}shipments WHERE id = %s"
+        self._sql_key_find = (
+            f"SELECT k.fingerprint, {', '.join('s.' + c for c in SHIPMENT_COLUMNS)} FROM {q}idempotency_keys k "
+            f"JOIN {q}shipments s ON s.id = k.shipment_id "
+            "WHERE k.tenant = %s AND k.idempotency_key = %s AND k.created_at >= %s"
+        )
+        # an expired key is taken over; a live one (maybe committed by a concurrent call this
+        # statement waited for) returns no row
+        self._sql_key_store = (
+            f"INSERT INTO {q}idempotency_keys AS k (tenant, idempotency_key, fingerprint, shipment_id, created_at) "
+            "VALUES (%s, %s, %s, %s, %s) ON CONFLICT (tenant, idempotency_key) DO UPDATE SET "
+            "fingerprint = EXCLUDED.fingerprint, shipment_id = EXCLUDED.shipment_id, created_at = EXCLUDED.created_at "
+            "WHERE k.created_at < %s RETURNING 1"
+        )
+        self._open_lock_prefix = f"packing-open-shipments:{schema or ''}:"
+        self._sql_open_count = f"SELECT count(*) FROM {q}shipments WHERE tenant = %s AND NOT closed"
+        self._sql_purgeable = (
+            f"SELECT id FROM {q}shipments s WHERE closed AND created_at < %(cutoff)s AND NOT EXISTS "
+            f"(SELECT 1 FROM {q}placements p WHERE p.shipment_id = s.id AND p.created_at >= %(cutoff)s) "
+            "LIMIT 500 FOR UPDATE SKIP LOCKED"
+        )
+        self._sql_purge = (
+            f"DELETE FROM {q}placements WHERE shipment_id = ANY(%(ids)s)",
+            f"DELETE FROM {q}idempotency_keys WHERE shipment_id = ANY(%(ids)s)",
+            f"DELETE FROM {q}shipments WHERE id = ANY(%(ids)s)",
+        )
+        self._sql_purge_keys = f"DELETE FROM {q}idempotency_keys WHERE created_at < %s"
+        available = (
+            "least(%(burst)s, b.tokens + %(rate)s * greatest(0, EXCLUDED.updated - b.updated))"
+        )
+        # ONE statement: refill by the server's clock, take n if min(n, burst) are there (else no row)
+        self._sql_take = (
+            f"INSERT INTO {q}rate_buckets AS b (tenant, tokens, updated) "
+            "VALUES (%(tenant)s, %(burst)s - %(n)s, extract(epoch FROM clock_timestamp())) "
+            f"ON CONFLICT (tenant) DO UPDATE SET tokens = {available} - %(n)s, updated = EXCLUDED.updated "
+            f"WHERE {available} >= least(%(n)s, %(burst)s) RETURNING tokens"
+        )
+        self._sql_bucket = (
+            "SELECT least(%(burst)s, tokens + %(rate)s * greatest(0, extract(epoch FROM clock_timestamp()) - updated)) "
+            f"FROM {q}rate_buckets WHERE tenant = %(tenant)s"
+        )
 
         params = psycopg.conninfo.conninfo_to_dict(conninfo)
         kwargs: dict[str, Any] = {"autocommit": True}
@@ -288,7 +333,7 @@ class PostgresStore:
             name="packing-store",
             # one empty query per checkout (~0.03 ms on loopback) finds connections a server restart
             # or an idle timeout killed, and the pool replaces them before the call uses one
-            check=ConnectionPool.check_connection,
+            check=self._check_connection,
             open=False,
         )
         self._pool.open(wait=False)
@@ -296,6 +341,17 @@ class PostgresStore:
         self._schema_ready = False
 
     # -- connections -------------------------------------------------------------------------------
+
+    def _check_connection(self, conn: psycopg.Connection[Any]) -> None:
+        """The pool's checkout check. When a connection is found dead, the server has likely dropped
+        them all (a restart, a failover): test every idle one now, so that the pool replaces them at once.
+        Else the checkout would meet them one by one and back off between them (the pool's first
+        back-off is 1 s), far past the bounded pool wait."""
+        try:
+            ConnectionPool.check_connection(conn)
+        except Exception:
+            self._pool.check()
+            raise
 
     @contextmanager
     def _connection(self, timeout: float | None = None) -> Iterator[psycopg.Connection[Any]]:
@@ -320,9 +376,82 @@ class PostgresStore:
 
     # -- the Store protocol ------------------------------------------------------------------------
 
-    def create_shipment(self, row: ShipmentRow) -> None:
-        with self._connection() as conn:
+    def create_shipment(
+        self, row: ShipmentRow, key: IdempotencyKey | None = None, max_open: int | None = None
+    ) -> ShipmentRow:
+        if key is None and max_open is None:
+            with self._connection() as conn:
+                conn.execute(self._sql_shipment_insert, shipment_values(row))
+            return row
+        for _ in range(3):
+            try:
+                return self._create_checked(row, key, max_open)
+            except _KeyRace:
+                continue  # the key's holder committed meanwhile: the next attempt finds its shipment
+        raise ConflictError(f"idempotency key of shipment {row.id} kept changing; retry")
+
+    def _create_checked(self, row: ShipmentRow, key: IdempotencyKey | None, max_open: int | None) -> ShipmentRow:
+        """One transaction: (quota lock), key lookup, (open count), insert shipment, store key."""
+        with self._connection() as conn, conn.transaction():
+            if max_open is not None:
+                # one creation at a time per tenant (across processes) while counting its open shipments
+                conn.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (self._open_lock_prefix + row.tenant,))
+            if key is not None:
+                found = conn.execute(self._sql_key_find, (row.tenant, key.key, key.not_before)).fetchone()
+                if found is not None:
+                    return key.answer(found[0], shipment_from(found[1:]))
+            if max_open is not None:
+                counted = conn.execute(self._sql_open_count, (row.tenant,)).fetchone()
+                open_now = 0 if counted is None else int(counted[0])
+                if open_now >= max_open:
+                    raise QuotaReached(f"tenant {row.tenant} has {open_now} open shipments (quota {max_open})")
             conn.execute(self._sql_shipment_insert, shipment_values(row))
+            if key is not None:
+                stored = conn.execute(
+                    self._sql_key_store, (row.tenant, key.key, key.fingerprint, row.id, row.created_at, key.not_before)
+                ).fetchone()
+                if stored is None:
+                    raise _KeyRace()  # rolls this transaction (and its shipment) back
+        return row
+
+    def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
+        where = ["tenant = %s"]
+        params: list[Any] = [page.tenant]
+        if page.reference is not None:
+            where.append("reference = %s")
+            params.append(page.reference)
+        if page.closed is not None:
+            where.append("closed = %s")
+            params.append(page.closed)
+        if page.after is not None:
+            where.append("(created_at, id) < (%s, %s)")
+            params += [page.after[0], page.after[1]]
+        sql = f"{self._sql_shipment_select} WHERE {' AND '.join(where)} ORDER BY created_at DESC, id DESC LIMIT %s"
+        rows = self._read(lambda conn: conn.execute(sql, (*params, page.limit)).fetchall())
+        return [shipment_from(r) for r in rows]
+
+    def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
+        shipments = 0
+        while True:  # batches of 500, each its own transaction
+            with self._connection() as conn, conn.transaction():
+                ids = [r[0] for r in conn.execute(self._sql_purgeable, {"cutoff": closed_before}).fetchall()]
+                for sql in self._sql_purge if ids else ():
+                    conn.execute(sql, {"ids": ids})
+            if not ids:
+                break
+            shipments += len(ids)
+        with self._connection() as conn:
+            keys = conn.execute(self._sql_purge_keys, (keys_before,)).rowcount
+        return shipments, keys
+
+    def take_tokens(self, tenant: str, n: int, rate: float, burst: float) -> float:
+        params = {"tenant": tenant, "n": float(n), "rate": float(rate), "burst": float(burst)}
+        with self._connection() as conn:
+            if conn.execute(self._sql_take, params).fetchone() is not None:
+                return 0.0
+            found = conn.execute(self._sql_bucket, params).fetchone()
+        available = float(burst) if found is None else float(found[0])
+        return max(0.0, min(float(n), burst) - available) / rate
 
     def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         sql = f"{self._sql_shipment_select} WHERE id = %s AND tenant = %s"

@@ -21,7 +21,7 @@ from datetime import UTC, datetime
 
 from service.engine import DIMENSIONS, SUPPORT_NAMES, ContainerSpec, Placement, ordered_dimensions
 
-from .errors import SeqConflict
+from .errors import IdempotencyKeyConflict, SeqConflict
 
 
 def _utc(name: str, value: datetime) -> datetime:
@@ -134,3 +134,37 @@ def check_run(rows: Sequence[PlacementRow]) -> None:
         raise ValueError("append_placements takes consecutive seqs")
     if len({r.box_id for r in rows}) != len(rows):
         raise ValueError("append_placements takes distinct box_ids")
+
+
+@dataclass(frozen=True)
+class IdempotencyKey:
+    """An Idempotency-Key of a shipment creation, with the fingerprint of the request it came with."""
+
+    key: str
+    fingerprint: str
+    not_before: datetime
+    """Keys stored before this have expired: they are replaced, as if absent."""
+
+    def __post_init__(self) -> None:
+        _non_empty_str("idempotency key", self.key)
+        _non_empty_str("fingerprint", self.fingerprint)
+        object.__setattr__(self, "not_before", _utc("not_before", self.not_before))
+
+    def answer(self, stored_fingerprint: str, earlier: ShipmentRow) -> ShipmentRow:
+        """The shipment this key already created, if the request is the same one (else the conflict)."""
+        if stored_fingerprint != self.fingerprint:
+            raise IdempotencyKeyConflict(f"idempotency key {self.key!r} was already used for another request")
+        return earlier
+
+
+@dataclass(frozen=True)
+class ShipmentPage:
+    """A page of list_shipments: the filters and where the previous page ended."""
+
+    tenant: str
+    reference: str | None = None
+    closed: bool | None = None
+    """None: open and closed."""
+    limit: int = 50
+    after: tuple[datetime, str] | None = None
+    """(created_at, id) of the last shipment of the previous page: this page starts after it."""

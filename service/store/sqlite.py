@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import sqlite3
 import threading
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Any
 
 from .columns import (
@@ -40,9 +41,16 @@ from .columns import (
     shipment_from,
     shipment_values,
 )
-from .errors import BoxIdConflict, ConflictError, SeqConflict, ShipmentClosed, StoreError
+from .errors import (
+    BoxIdConflict,
+    ConflictError,
+    QuotaReached,
+    SeqConflict,
+    ShipmentClosed,
+    StoreError,
+)
 from .group_commit import GroupCommit, Outcome
-from .rows import PlacementRow, ShipmentRow, check_next_seq, check_run
+from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow, check_next_seq, check_run
 
 BUSY_TIMEOUT_S = 5.0
 """How long a writer waits for another process's write lock (and a thread for a pooled connection)."""
@@ -52,7 +60,12 @@ URL_PREFIX = "sqlite:///"
 SQLITE = Dialect(
     types={"text": "TEXT", "int": "INTEGER", "float": "REAL", "bool": "INTEGER", "time": "TEXT"},
     checks={"bool": "IN (0, 1)"},
-    table_options={"shipments": "STRICT", "placements": "STRICT, WITHOUT ROWID"},
+    table_options={
+        "shipments": "STRICT",
+        "placements": "STRICT, WITHOUT ROWID",
+        "idempotency_keys": "STRICT, WITHOUT ROWID",
+        "rate_buckets": "STRICT",
+    },
 )
 """closed is 0/1, created_at ISO-8601 text (see _to_db); STRICT tables refuse values of another type."""
 SCHEMA = SQLITE.create_schema()
@@ -61,6 +74,18 @@ _SHIPMENT_SELECT = f"SELECT {', '.join(SHIPMENT_COLUMNS)} FROM shipments"
 _PLACEMENT_SELECT = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM placements"
 _SHIPMENT_INSERT = (
     f"INSERT INTO shipments ({', '.join(SHIPMENT_COLUMNS)}) VALUES ({', '.join('?' * len(SHIPMENT_COLUMNS))})"
+)
+_KEY_FIND = (
+    f"SELECT k.fingerprint, {', '.join('s.' + c for c in SHIPMENT_COLUMNS)} FROM idempotency_keys k "
+    "JOIN shipments s ON s.id = k.shipment_id WHERE k.tenant = ? AND k.idempotency_key = ? AND k.created_at >= ?"
+)
+_KEY_STORE = (
+    "INSERT OR REPLACE INTO idempotency_keys (tenant, idempotency_key, fingerprint, shipment_id, created_at) "
+    "VALUES (?, ?, ?, ?, ?)"
+)
+_PURGEABLE = (
+    "SELECT id FROM shipments WHERE closed = 1 AND created_at < ? AND NOT EXISTS "
+    "(SELECT 1 FROM placements p WHERE p.shipment_id = shipments.id AND p.created_at >= ?) LIMIT 500"
 )
 _PLACEMENT_INSERT = (
     f"INSERT INTO placements ({', '.join(PLACEMENT_COLUMNS)}) VALUES ({', '.join('?' * len(PLACEMENT_COLUMNS))})"
@@ -82,12 +107,16 @@ def sqlite_path(url: str) -> str:
 # created_at is the last column of both tables (see columns.py): stored as ISO-8601 text in UTC,
 # always with microseconds, so that text order is time order.
 def _to_db(values: tuple[Any, ...]) -> tuple[Any, ...]:
-    created_at: datetime = values[-1]
-    return (*values[:-1], created_at.isoformat(timespec="microseconds"))
+    return (*values[:-1], _iso(values[-1]))
 
 
 def _from_db(values: Sequence[Any]) -> tuple[Any, ...]:
     return (*values[:-1], datetime.fromisoformat(values[-1]))
+
+
+def _iso(moment: datetime) -> str:
+    """A datetime as stored (see _to_db): UTC ISO-8601 with microseconds, so text order is time order."""
+    return moment.astimezone(UTC).isoformat(timespec="microseconds")
 
 
 def _integrity_error(exc: sqlite3.IntegrityError) -> ConflictError:
@@ -189,12 +218,17 @@ class SqliteStore:
                 self._schema_ready = True
 
     @contextmanager
-    def _write(self) -> Iterator[sqlite3.Connection]:
-        """One BEGIN IMMEDIATE transaction, committed on success, rolled back on any exception."""
+    def _write(self, durable: bool = True) -> Iterator[sqlite3.Connection]:
+        """One BEGIN IMMEDIATE transaction, committed on success, rolled back on any exception.
+
+        durable=False: the commit is not synced (synchronous=OFF for this transaction only; the next
+        durable commit syncs it with its own), for state whose loss at a power cut does no harm."""
         with self._connection() as conn:
             if not self._write_lock.acquire(timeout=BUSY_TIMEOUT_S):
                 raise StoreError(f"SQLite writer lock not free within {BUSY_TIMEOUT_S} s")
             try:
+                if not durable:
+                    conn.execute("PRAGMA synchronous = OFF")
                 conn.execute("BEGIN IMMEDIATE")
                 try:
                     yield conn
@@ -204,6 +238,8 @@ class SqliteStore:
                         conn.rollback()
                     raise
             finally:
+                if not durable:
+                    conn.execute("PRAGMA synchronous = FULL")
                 self._write_lock.release()
 
     def _query(self, sql: str, params: Sequence[Any]) -> list[Any]:
@@ -212,10 +248,72 @@ class SqliteStore:
 
     # -- the Store protocol ------------------------------------------------------------------------
 
-    def create_shipment(self, row: ShipmentRow) -> None:
+    def create_shipment(
+        self, row: ShipmentRow, key: IdempotencyKey | None = None, max_open: int | None = None
+    ) -> ShipmentRow:
         values = _to_db(shipment_values(row))
+        # BEGIN IMMEDIATE: the key lookup, the open count and the inserts see no concurrent writer
         with self._write() as conn:
+            if key is not None:
+                found = conn.execute(_KEY_FIND, (row.tenant, key.key, _iso(key.not_before))).fetchone()
+                if found is not None:
+                    return key.answer(found[0], shipment_from(_from_db(found[1:])))
+            if max_open is not None:
+                count = conn.execute("SELECT count(*) FROM shipments WHERE tenant = ? AND closed = 0", (row.tenant,))
+                if (open_now := count.fetchone()[0]) >= max_open:
+                    raise QuotaReached(f"tenant {row.tenant} has {open_now} open shipments (quota {max_open})")
             conn.execute(_SHIPMENT_INSERT, values)
+            if key is not None:
+                conn.execute(_KEY_STORE, (row.tenant, key.key, key.fingerprint, row.id, values[-1]))
+        return row
+
+    def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
+        where = ["tenant = ?"]
+        params: list[Any] = [page.tenant]
+        if page.reference is not None:
+            where.append("reference = ?")
+            params.append(page.reference)
+        if page.closed is not None:
+            where.append("closed = ?")
+            params.append(int(page.closed))
+        if page.after is not None:
+            where.append("(created_at, id) < (?, ?)")
+            params += [_iso(page.after[0]), page.after[1]]
+        sql = f"{_SHIPMENT_SELECT} WHERE {' AND '.join(where)} ORDER BY created_at DESC, id DESC LIMIT ?"
+        return [shipment_from(_from_db(r)) for r in self._query(sql, (*params, page.limit))]
+
+    def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
+        cutoff = _iso(closed_before)
+        shipments = 0
+        while True:  # batches of 500: the write lock is held briefly each time
+            with self._write() as conn:
+                ids = [r[0] for r in conn.execute(_PURGEABLE, (cutoff, cutoff)).fetchall()]
+                if not ids:
+                    break
+                marks = ", ".join("?" * len(ids))
+                conn.execute(f"DELETE FROM placements WHERE shipment_id IN ({marks})", ids)
+                conn.execute(f"DELETE FROM idempotency_keys WHERE shipment_id IN ({marks})", ids)
+                conn.execute(f"DELETE FROM shipments WHERE id IN ({marks})", ids)
+            shipments += len(ids)
+        with self._write() as conn:
+            keys = conn.execute("DELETE FROM idempotency_keys WHERE created_at < ?", (_iso(keys_before),)).rowcount
+        return shipments, keys
+
+    def take_tokens(self, tenant: str, n: int, rate: float, burst: float) -> float:
+        # not durable: a bucket lost at a power cut refills, and syncing it would double the fsyncs
+        with self._write(durable=False) as conn:
+            now = time.time()
+            found = conn.execute("SELECT tokens, updated FROM rate_buckets WHERE tenant = ?", (tenant,)).fetchone()
+            tokens, updated = found if found is not None else (burst, now)
+            available = min(burst, tokens + rate * max(0.0, now - updated))
+            need = min(float(n), burst)
+            if available < need:
+                return (need - available) / rate
+            conn.execute(
+                "INSERT OR REPLACE INTO rate_buckets (tenant, tokens, updated) VALUES (?, ?, ?)",
+                (tenant, available - n, now),
+            )
+        return 0.0
 
     def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         rows = self._query(f"{_SHIPMENT_SELECT} WHERE id = ? AND tenant = ?", (shipment_id, tenant))
