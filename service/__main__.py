@@ -3,6 +3,10 @@
 PACKING_WORKERS=1 (default) runs the app in this process; more starts uvicorn's supervisor with
 that many worker processes, each building its app through `service.app:app_from_env`.
 Bad settings (e.g. a malformed PACKING_API_KEYS) print the reason and exit with status 2.
+
+`python -m service purge` (cron-able): delete the closed shipments older than PACKING_RETENTION_DAYS
+(created and last placed before then; open shipments never) and the expired idempotency keys, print
+how many, exit 0; 1 if the store is unreachable, 2 for bad settings or PACKING_RETENTION_DAYS unset.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from pydantic import ValidationError
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
+    if args and args[0] == "purge":
+        return purge()
     if args and args[0] in ("-h", "--help"):
         print(__doc__)
         print("Settings (environment): PACKING_HOST, PACKING_PORT, PACKING_WORKERS, PACKING_DATABASE_URL,")
@@ -44,6 +50,21 @@ def main(argv: list[str] | None = None) -> int:
 
         uvicorn.run(create_app(settings), **common)  # type: ignore[arg-type]
     return 0
+
+
+def purge() -> int:
+    """The `purge` command: one pass of the retention purge."""
+    from service.settings import Settings, configure_logging
+
+    try:
+        settings = Settings()
+    except ValidationError as exc:
+        print(f"packing-service purge: bad settings:\n{exc}", file=sys.stderr)
+        return 2
+    configure_logging("warning")
+    from service.app import purge_command
+
+    return purge_command(settings)
 
 
 if __name__ == "__main__":

@@ -4,15 +4,19 @@ the application layer (service/packing).
 At start (lifespan): open the store (an unreachable database does not stop the start: /readyz
 says so), load the model registry (one ONNX Runtime session per model), warm the numba kernels in
 a background thread (/readyz is 503 until done; requests before that compile on demand), and
-warn when no API keys are configured. At stop: close the store.
+warn when no API keys are configured, and start the background purge when PACKING_PURGE_INTERVAL_S
+and PACKING_RETENTION_DAYS are both set. At stop: stop the purge, close the store.
 """
 
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from datetime import timedelta
+from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI
@@ -23,7 +27,7 @@ from service.api.guard import Guard
 from service.api.metrics import Metrics
 from service.api.problems import install_handlers
 from service.engine import warm_up
-from service.packing import Packer
+from service.packing import Packer, Quotas, StoreUnavailable
 from service.policies import features
 from service.policies.models import ModelRegistry
 from service.settings import Settings, configure_logging
@@ -49,14 +53,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             connect_timeout_s=settings.db_connect_timeout_s,
         )
         registry = ModelRegistry.load(settings.models_dir, threads=settings.model_threads)
-        packer = Packer(store, registry, cache_bytes=settings.state_cache_mb * 1024 * 1024, events=metrics)
+        packer = Packer(
+            store,
+            registry,
+            cache_bytes=settings.state_cache_mb * 1024 * 1024,
+            events=metrics,
+            quotas=quotas_of(settings),
+            key_ttl=timedelta(hours=settings.idempotency_key_hours),
+        )
         metrics.bind_cache(packer.cache_info)
         app.state.packer = packer
         _start_warm_up(app, with_packman=any(m.ok for m in registry.statuses()))
+        stop_purge = _start_purge(packer, settings)
         log.info("packing service ready to accept requests (store %s)", _redacted(settings.database_url))
         try:
             yield
         finally:
+            stop_purge.set()
             store.close()
 
     app = FastAPI(
@@ -82,6 +95,62 @@ def app_from_env() -> FastAPI:
     settings = Settings()
     configure_logging(settings.log_level)
     return create_app(settings)
+
+
+def quotas_of(settings: Settings) -> Quotas:
+    return Quotas(
+        open_shipments=settings.quota_open_shipments,
+        placements_per_s=settings.quota_placements_per_s,
+        burst=settings.quota_placement_burst,
+        boxes_per_order=settings.quota_boxes_per_order,
+    )
+
+
+def purge_command(settings: Settings) -> int:
+    """`python -m service purge`: one pass of the retention purge; prints how many; the exit status."""
+    if settings.retention_days is None:
+        print("packing-service purge: PACKING_RETENTION_DAYS is not set: nothing is ever purged", file=sys.stderr)
+        return 2
+    store = open_store(
+        settings.database_url,
+        pool_size=1,
+        pool_timeout_s=max(settings.db_pool_timeout_s, 5.0),  # a command, not a request: it may wait
+        connect_timeout_s=settings.db_connect_timeout_s,
+    )
+    try:
+        no_models = ModelRegistry(settings.models_dir or Path("models"), None, {}, {})  # the purge decides nothing
+        packer = Packer(store, no_models, cache_bytes=1, key_ttl=timedelta(hours=settings.idempotency_key_hours))
+        shipments, keys = packer.purge(timedelta(days=settings.retention_days))
+    except StoreUnavailable as exc:
+        print(f"packing-service purge: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        store.close()
+    print(
+        f"purged {shipments} closed shipments older than {settings.retention_days:g} days "
+        f"and {keys} expired idempotency keys"
+    )
+    return 0
+
+
+def _start_purge(packer: Packer, settings: Settings) -> threading.Event:
+    """Every purge_interval_s, purge closed shipments past retention_days (a thread; set the event to stop)."""
+    stop = threading.Event()
+    interval, days = settings.purge_interval_s, settings.retention_days
+    if interval is None or days is None:
+        return stop
+
+    def run() -> None:
+        while not stop.wait(interval):
+            try:
+                shipments, keys = packer.purge(timedelta(days=days))
+                if shipments or keys:
+                    log.info("purged %d closed shipments and %d expired idempotency keys", shipments, keys)
+            except Exception:  # the store is down, say: try again next time
+                log.exception("background purge failed")
+
+    threading.Thread(target=run, name="purge", daemon=True).start()
+    return stop
 
 
 def _start_warm_up(app: FastAPI, with_packman: bool) -> None:
@@ -126,10 +195,20 @@ def _document_limits(app: FastAPI, settings: Settings) -> None:
                 f"sides <= {settings.max_side}, length x width <= {settings.max_cells} cells"
             )
         _problem_422(schema)
+        if settings.open_mode:
+            _optional_auth(schema)
         app.openapi_schema = schema
         return schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _optional_auth(schema: dict[str, Any]) -> None:
+    """Open mode (no PACKING_API_KEYS): the bearer scheme stays documented but no operation needs it."""
+    for operations in schema.get("paths", {}).values():
+        for operation in operations.values():
+            if "security" in operation:
+                operation["security"] = [*operation["security"], {}]
 
 
 def _problem_422(schema: dict[str, Any]) -> None:

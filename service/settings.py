@@ -63,6 +63,22 @@ class Settings(BaseSettings):
     """Largest max_containers a shipment may ask for."""
     state_cache_mb: int = Field(default=512, ge=1)
     """Budget of the live-state cache, MiB of heightmaps."""
+    idempotency_key_hours: float = Field(default=24.0, ge=1)
+    """How long an Idempotency-Key of POST /v1/shipments answers its shipment (kept in the store)."""
+    retention_days: float | None = Field(default=None, gt=0)
+    """Closed shipments older than this (created and last placed before) are purged by
+    `python -m service purge` or the background purge; unset: kept forever."""
+    purge_interval_s: float | None = Field(default=None, gt=0)
+    """Run the purge in every service process this often (needs retention_days); unset: only the command."""
+    quota_open_shipments: int | None = Field(default=None, ge=1)
+    """Most open shipments per tenant (409 open-shipments-quota above it); unset: no limit."""
+    quota_placements_per_s: float | None = Field(default=None, gt=0)
+    """Placements per second per tenant, a token bucket in the store (429 rate-limited with
+    Retry-After); an order takes one per box. Unset: no limit."""
+    quota_placement_burst: float | None = Field(default=None, ge=1)
+    """The bucket's size; unset: max(1, quota_placements_per_s)."""
+    quota_boxes_per_order: int | None = Field(default=None, ge=1)
+    """Most boxes per POST .../orders (422 order-quota above it); unset: only the 5000 of the contract."""
     access_log: bool = False
     """uvicorn access log (off by default: one line per placement is a lot of I/O)."""
     log_level: str = "info"

@@ -12,7 +12,7 @@ Mapping of the framework's own errors (decided here):
 - JSON that does not parse, an empty body where one is required, or a body that cannot be
   decoded -> 400 malformed-json; a well-formed body with wrong values -> 422 validation-error.
 - Starlette/FastAPI HTTP errors keep their status (404 unknown route, 405 wrong method with
-  its Allow header, ...) and get the matching problem type.
+  an Allow header naming every method served on the path, ...) and get the matching problem type.
 - Anything unexpected -> 500 internal-error with a generic detail (the traceback goes to the
   log, never to the client). No input is known to reach it; tests assert it never happens.
 """
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -47,12 +48,16 @@ class ProblemType(enum.Enum):
     METHOD_NOT_ALLOWED = (405, "Method not allowed", "method-not-allowed")
     SHIPMENT_CLOSED = (409, "Shipment is closed", "shipment-closed")
     BOX_ID_CONFLICT = (409, "box_id already used with another box", "box-id-conflict")
+    OPEN_SHIPMENTS_QUOTA = (409, "Open shipments quota reached", "open-shipments-quota")
     PAYLOAD_TOO_LARGE = (413, "Request body too large", "payload-too-large")
     UNSUPPORTED_MEDIA_TYPE = (415, "Unsupported media type", "unsupported-media-type")
     VALIDATION_ERROR = (422, "Invalid request", "validation-error")
     INVALID_INPUT = (422, "Invalid values", "invalid-input")
     MODEL_UNAVAILABLE = (422, "Model unavailable", "model-unavailable")
     NO_FEASIBLE_POSITION = (422, "No feasible position", "no-feasible-position")
+    IDEMPOTENCY_KEY_REUSED = (422, "Idempotency-Key already used for a different payload", "idempotency-key-reused")
+    ORDER_QUOTA = (422, "Order over the boxes-per-order quota", "order-quota")
+    RATE_LIMITED = (429, "Too many placements", "rate-limited")
     NOT_READY = (503, "Not ready", "not-ready")
     STORE_UNAVAILABLE = (503, "State store unavailable", "store-unavailable")
     BUSY = (503, "Shipment busy", "busy")
@@ -94,6 +99,10 @@ DOMAIN_PROBLEMS: dict[type[domain.PackingError], tuple[ProblemType, Mapping[str,
     domain.ModelNotServable: (ProblemType.MODEL_UNAVAILABLE, {}),
     domain.StoreUnavailable: (ProblemType.STORE_UNAVAILABLE, RETRY_AFTER),
     domain.ShipmentBusy: (ProblemType.BUSY, RETRY_AFTER),
+    domain.IdempotencyKeyReused: (ProblemType.IDEMPOTENCY_KEY_REUSED, {}),
+    domain.OpenShipmentsQuota: (ProblemType.OPEN_SHIPMENTS_QUOTA, {}),
+    domain.OrderQuota: (ProblemType.ORDER_QUOTA, {}),
+    domain.RateLimited: (ProblemType.RATE_LIMITED, {}),  # Retry-After: the error's own (_domain_handler)
 }
 """Each refusal of the application layer (service.packing) -> its problem type and response headers."""
 
@@ -186,7 +195,24 @@ async def _http_handler(request: Request, exc: Exception) -> Response:
         detail = f"no route {request.url.path}" if detail == "Not Found" else detail
     elif exc.status_code == 405:
         detail = f"method {request.method} is not allowed on {request.url.path}"
+        headers["Allow"] = _allowed(request, headers.get("Allow", ""))
     return problem_response(kind, detail, headers)
+
+
+_METHOD_ORDER = ("get", "head", "post", "put", "patch", "delete")
+
+
+def _allowed(request: Request, named: str) -> str:
+    """Every method the API serves on this path, from its OpenAPI paths (the router's 405 names only
+    the first route's methods); `named` (the router's) for a path the schema does not list."""
+    methods: set[str] = set()
+    for template, operations in request.app.openapi().get("paths", {}).items():
+        pattern = re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template))
+        if re.fullmatch(pattern, request.url.path):
+            methods |= {m for m in operations if m in _METHOD_ORDER}
+    if not methods:
+        return named
+    return ", ".join(m.upper() for m in sorted(methods, key=_METHOD_ORDER.index))
 
 
 async def _problem_handler(request: Request, exc: Exception) -> Response:
@@ -197,6 +223,8 @@ async def _problem_handler(request: Request, exc: Exception) -> Response:
 async def _domain_handler(request: Request, exc: Exception) -> Response:
     assert isinstance(exc, domain.PackingError)
     kind, headers = DOMAIN_PROBLEMS[type(exc)]
+    if isinstance(exc, domain.RateLimited):
+        headers = {**headers, "Retry-After": str(exc.retry_after_s)}
     return problem_response(kind, str(exc), headers)
 
 

@@ -1,10 +1,13 @@
 """Request and response bodies of the v1 contract (issue 3). Sizes in integer grid units.
 
 Decisions where the contract is silent:
-- Integers are strict: "5", 5.0 and true are refused (422), so a client's unit bug is not guessed at.
+- Integers: a JSON integer, or a number with no fractional part (839.0, as JSON Schema counts it an
+  integer and as a warehouse system computing sizes in floating point sends it), taken as that integer;
+  839.5, "839" and true are refused (422), so a client's unit bug is not guessed at.
 - Unknown fields are refused (422): a typo such as "vertcal" must not silently mean "all three".
-- `box_id` and `reference` are Unicode strings of printable characters (str.isprintable: no
-  control, format, surrogate or unassigned code points); box_id 1-128 characters, reference up to 256.
+- `box_id`, `reference` and `model` are Unicode text without control characters (C0, DEL, C1: the
+  schema's `pattern`, PRINTABLE) and without lone surrogates (not text at all); box_id 1-128
+  characters, reference up to 256. (Before: str.isprintable, which no schema pattern can state.)
 - `vertical` lists 1-3 dimension names; repeats collapse; the stored order is canonical
   (length, width, height), so ["height", "length"] and ["length", "height"] are the same box.
 - The names a field may take are spelled once, where they are defined: policies in
@@ -17,15 +20,29 @@ Decisions where the contract is silent:
 
 from __future__ import annotations
 
+import re
 from datetime import datetime
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 from service.engine import DIMENSIONS, SUPPORT_NAMES, Box, Support
 from service.policies import DEFAULT_POLICY, POLICY_NAMES
 
-StrictPositive = Annotated[int, Field(strict=True, ge=1)]
+
+def _integral(value: object) -> object:
+    """839.0 -> 839: a float with no fractional part is that integer (JSON Schema's `integer`)."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+StrictPositive = Annotated[int, BeforeValidator(_integral), Field(strict=True, ge=1)]
+
+PRINTABLE = r"^[^\x00-\x1f\x7f-\x9f]*$"
+"""The schema's pattern of box_id, reference and model: no control characters."""
+_REFUSED = re.compile(r"[\x00-\x1f\x7f-\x9f\ud800-\udfff]")
+"""What the validators refuse: PRINTABLE's control characters, and lone surrogates (not text)."""
 if TYPE_CHECKING:  # the values are the tuples below; to a type checker each is a str
     PolicyName = str
     SupportName = str
@@ -37,8 +54,8 @@ else:
 
 
 def _printable(value: str | None, what: str) -> str | None:
-    if value is not None and not value.isprintable():
-        raise ValueError(f"{what} must consist of printable characters")
+    if value is not None and _REFUSED.search(value):
+        raise ValueError(f"{what} must not hold control characters")
     return value
 
 
@@ -59,8 +76,8 @@ class ShipmentCreate(_Strict):
     max_containers: StrictPositive = 16
     policy: PolicyName = DEFAULT_POLICY
     support: SupportName = Support.CORNERS.label
-    model: Annotated[str, Field(min_length=1, max_length=128)] | None = None
-    reference: Annotated[str, Field(max_length=256)] | None = None
+    model: Annotated[str, Field(min_length=1, max_length=128, json_schema_extra={"pattern": PRINTABLE})] | None = None
+    reference: Annotated[str, Field(max_length=256, json_schema_extra={"pattern": PRINTABLE})] | None = None
 
     @field_validator("model")
     @classmethod
@@ -94,7 +111,7 @@ class UpcomingBox(_Strict):
 class BoxIn(UpcomingBox):
     """A box to place, named by the client's box_id (idempotency key)."""
 
-    box_id: Annotated[str, Field(min_length=1, max_length=128)]
+    box_id: Annotated[str, Field(min_length=1, max_length=128, json_schema_extra={"pattern": PRINTABLE})]
 
     @field_validator("box_id")
     @classmethod
@@ -203,6 +220,27 @@ class ShipmentOut(BaseModel):
 
 class ShipmentDetail(ShipmentOut):
     placements: list[PlacementOut]
+
+
+class ShipmentSummary(BaseModel):
+    """A shipment as listed: what it is, not its counts (GET /v1/shipments/{id} has those)."""
+
+    id: str
+    reference: str | None
+    container: Size
+    max_containers: int
+    policy: str
+    model: str | None
+    support: str
+    closed: bool
+    created_at: datetime
+
+
+class ShipmentList(BaseModel):
+    shipments: list[ShipmentSummary]
+    """Newest first."""
+    next_cursor: str | None
+    """Pass as `cursor` for the next page; null on the last page."""
 
 
 class ModelInfo(BaseModel):

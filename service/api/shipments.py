@@ -1,31 +1,126 @@
-"""/v1/shipments: create, read (with the placement log), close, delete."""
+"""/v1/shipments: create (idempotent with an Idempotency-Key), list (cursor pages), read (with the
+placement log), close, delete.
+
+Decisions where the issue is silent:
+- Idempotency-Key (IETF httpapi draft): a Structured Field string ("..."), or the same characters
+  unquoted; 1-255 printable ASCII characters. The fingerprint of a request is the sha256 of its body
+  as validated, defaults filled in, keys sorted: so {"container": C} and {"container": C,
+  "max_containers": 16} are the same request, and a key is never compared with another tenant's.
+  A repeat within PACKING_IDEMPOTENCY_KEY_HOURS answers 200 with the shipment as it is now; another
+  body with the key answers 422 idempotency-key-reused. Deleting (or purging) a shipment frees its key.
+- Listing: newest first by (created_at, id); the cursor is opaque (base64url of the last shipment's
+  created_at and id), so a page never repeats or skips a shipment when newer ones are created
+  meanwhile (they come before the first page). The cursor does not carry the filters: the client
+  sends the same ones again. limit 1-100 (default 50); a cursor not issued here -> 400 bad-request.
+"""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response
+import base64
+import binascii
+import hashlib
+import json
+import re
+from datetime import datetime
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Header, Query, Response
 from starlette.concurrency import run_in_threadpool
 
 from service.engine import ContainerSpec
+from service.store import ShipmentPage, ShipmentRow
 
 from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, problems, shipment_detail, shipment_view
 from .limits import check_shipment
-from .schemas import ShipmentCreate, ShipmentDetail, ShipmentOut
+from .problems import Problem, ProblemType
+from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, ShipmentOut, ShipmentSummary, Size
 
 router = APIRouter(prefix="/v1/shipments", tags=["shipments"])
 
+MAX_PAGE = 100
+_KEY = re.compile(r'"?([\x20-\x7e]{1,255}?)"?')
+_CURSOR_ID = re.compile(r"[0-9a-f]{32}")
 
-@router.post("", status_code=201, response_model=ShipmentOut, responses=problems(*COMMON))
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias="Idempotency-Key",
+        min_length=1,
+        max_length=257,
+        pattern=r'^[\x20-\x7e]+$',
+        description="Makes a retry of this request answer the shipment it created (200) instead of a new "
+        "one; 1-255 printable ASCII characters, optionally a quoted Structured Field string.",
+    ),
+]
+
+
+@router.post(
+    "",
+    status_code=201,
+    response_model=ShipmentOut,
+    responses={
+        200: {"model": ShipmentOut, "description": "A repeat of an Idempotency-Key: the shipment it created"},
+        **problems(*COMMON, 409),
+    },
+)
 async def create_shipment(
-    body: ShipmentCreate, tenant: Tenant, packer: PackerDep, settings: SettingsDep
+    body: ShipmentCreate,
+    response: Response,
+    tenant: Tenant,
+    packer: PackerDep,
+    settings: SettingsDep,
+    idempotency_key: IdempotencyKey = None,
 ) -> ShipmentOut:
-    """Open a shipment: a container type, how many containers it may use, and the policy that decides."""
+    """Open a shipment: a container type, how many containers it may use, and the policy that decides.
+
+    201: created. 200: the Idempotency-Key was used before with the same body (that shipment, now).
+    422 idempotency-key-reused: the key was used with another body. 409 open-shipments-quota: the
+    tenant has as many open shipments as its quota.
+    """
     check_shipment(body, settings)
     c = body.container
     container = ContainerSpec(c.length, c.width, c.height)
+    keyed = None if idempotency_key is None else (_idempotency_key(idempotency_key), _fingerprint(body))
     snap = await run_in_threadpool(
-        packer.create, tenant, container, body.max_containers, body.policy, body.model, body.support, body.reference
+        packer.create,
+        tenant,
+        container,
+        body.max_containers,
+        body.policy,
+        body.model,
+        body.support,
+        body.reference,
+        keyed,
     )
+    if not snap.created:
+        response.status_code = 200
     return shipment_view(snap)
+
+
+@router.get("", response_model=ShipmentList, responses=problems(400, 401, 422, 503))
+async def list_shipments(
+    tenant: Tenant,
+    packer: PackerDep,
+    reference: Annotated[str | None, Query(max_length=256, pattern=PRINTABLE)] = None,
+    status: Literal["open", "closed"] | None = None,
+    limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
+    cursor: Annotated[str | None, Query(max_length=200)] = None,
+) -> ShipmentList:
+    """This tenant's shipments, newest first, `limit` per page; pass `next_cursor` back as `cursor`
+    (with the same filters) for the next page."""
+    page = ShipmentPage(
+        tenant,
+        reference=reference,
+        closed=None if status is None else status == "closed",
+        limit=limit + 1,  # one more tells whether a next page exists
+        after=None if cursor is None else _decode_cursor(cursor),
+    )
+    rows = await run_in_threadpool(packer.list_shipments, page)
+    shown = rows[:limit]
+    more = len(rows) > limit
+    return ShipmentList(
+        shipments=[_summary(r) for r in shown], next_cursor=_encode_cursor(shown[-1]) if more else None
+    )
 
 
 @router.get("/{shipment_id}", response_model=ShipmentDetail, responses=problems(401, 404, 503))
@@ -47,3 +142,48 @@ async def delete_shipment(shipment_id: ShipmentId, tenant: Tenant, packer: Packe
     """Delete the shipment and its placement log."""
     await run_in_threadpool(packer.delete, tenant, shipment_id)
     return Response(status_code=204)
+
+
+def _idempotency_key(value: str) -> str:
+    found = _KEY.fullmatch(value.strip())
+    if found is None or not found.group(1).strip('"'):
+        raise Problem(ProblemType.BAD_REQUEST, "Idempotency-Key must be 1-255 printable ASCII characters")
+    return found.group(1)
+
+
+def _fingerprint(body: ShipmentCreate) -> str:
+    canonical = json.dumps(body.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def _summary(row: ShipmentRow) -> ShipmentSummary:
+    c = row.container
+    return ShipmentSummary(
+        id=row.id,
+        reference=row.reference,
+        container=Size(length=c.length, width=c.width, height=c.height),
+        max_containers=row.max_containers,
+        policy=row.policy,
+        model=row.model,
+        support=row.support,
+        closed=row.closed,
+        created_at=row.created_at,
+    )
+
+
+def _encode_cursor(row: ShipmentRow) -> str:
+    raw = f"{row.created_at.isoformat(timespec='microseconds')}|{row.id}".encode()
+    return base64.urlsafe_b64encode(raw).decode().rstrip("=")
+
+
+def _decode_cursor(cursor: str) -> tuple[datetime, str]:
+    try:
+        raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
+        moment, _, shipment_id = raw.partition("|")
+        created_at = datetime.fromisoformat(moment)
+        if created_at.tzinfo is None or not _CURSOR_ID.fullmatch(shipment_id):
+            raise ValueError(raw)
+    except (binascii.Error, UnicodeDecodeError, ValueError):
+        detail = "cursor is not one this service issued (pass next_cursor back as it is)"
+        raise Problem(ProblemType.BAD_REQUEST, detail) from None
+    return created_at, shipment_id

@@ -42,3 +42,23 @@ class StoreUnavailable(PackingError):
 
 class ShipmentBusy(PackingError):
     """The shipment kept changing under every attempt (other processes appending); retry."""
+
+
+class IdempotencyKeyReused(PackingError):
+    """The Idempotency-Key was already used (within its lifetime) for a request with another body."""
+
+
+class OpenShipmentsQuota(PackingError):
+    """The tenant has as many open shipments as its quota allows: close one first."""
+
+
+class OrderQuota(PackingError):
+    """The order holds more boxes than the tenant's quota allows."""
+
+
+class RateLimited(PackingError):
+    """The tenant's placements-per-second bucket is empty; retry after retry_after_s seconds."""
+
+    def __init__(self, message: str, retry_after_s: int):
+        super().__init__(message)
+        self.retry_after_s = retry_after_s

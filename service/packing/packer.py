@@ -27,6 +27,14 @@ The store's placement log is the truth; the heightmaps here are a cache of its r
   so a client retrying an acknowledged placement after the shipment was closed still gets its answer.
 - If anything unexpected happens between deciding and applying (a StoreError whose commit may or
   may not have happened), the entry is dropped: the next request rebuilds it from the log.
+- Creation may carry an idempotency key (the client's key and the fingerprint of its request): the
+  store keeps it with the shipment for key_ttl, and a repeat answers the first shipment (created=False)
+  or IdempotencyKeyReused for another request.
+- Quotas (all off by default), every one kept in the store so that it holds across worker processes
+  and replicas: open shipments per tenant (counted in the creation's transaction), placements per
+  second per tenant (a token bucket row; a placement or pick takes 1, an order one per box, a dry
+  run none; a retry of a placed box takes its token too, the check coming before the log is read),
+  boxes per order (checked on the request alone).
 """
 
 from __future__ import annotations
@@ -39,7 +47,7 @@ import uuid
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from typing import Any, Generic, Protocol, TypeVar
 
 from service import planning
@@ -48,9 +56,13 @@ from service.policies import Policy
 from service.policies.models import ModelRegistry
 from service.store import (
     BoxIdConflict,
+    IdempotencyKey,
+    IdempotencyKeyConflict,
     PlacementRow,
+    QuotaReached,
     SeqConflict,
     ShipmentClosed,
+    ShipmentPage,
     ShipmentRow,
     Store,
     StoreError,
@@ -59,8 +71,12 @@ from service.store import (
 from .errors import (
     BoxIdReused,
     BoxTooLarge,
+    IdempotencyKeyReused,
     InvalidRequest,
     NoFeasiblePosition,
+    OpenShipmentsQuota,
+    OrderQuota,
+    RateLimited,
     ShipmentBusy,
     ShipmentIsClosed,
     ShipmentNotFound,
@@ -103,6 +119,19 @@ class Snapshot:
     boxes_placed: int
     fill: float
     placements: tuple[PlacementRow, ...]
+    created: bool = True
+    """False when an idempotency key answered an earlier creation."""
+
+
+@dataclass(frozen=True)
+class Quotas:
+    """Per-tenant limits (None: no limit), the same for every tenant."""
+
+    open_shipments: int | None = None
+    placements_per_s: float | None = None
+    burst: float | None = None
+    """Bucket size of placements_per_s; None: max(1, placements_per_s)."""
+    boxes_per_order: int | None = None
 
 
 T = TypeVar("T")
@@ -145,9 +174,17 @@ SEQUENCES = ("given", "free")
 
 class Packer:
     def __init__(
-        self, store: Store, registry: ModelRegistry, cache_bytes: int, events: PackingEvents | None = None
+        self,
+        store: Store,
+        registry: ModelRegistry,
+        cache_bytes: int,
+        events: PackingEvents | None = None,
+        quotas: Quotas | None = None,
+        key_ttl: timedelta = timedelta(hours=24),
     ):
         self.store = store
+        self.quotas = quotas or Quotas()
+        self.key_ttl = key_ttl
         self.registry = registry
         self.policies = PolicySet(registry)
         self.events: PackingEvents = events or NoEvents()
@@ -169,8 +206,13 @@ class Packer:
         model: str | None,
         support: str,
         reference: str | None,
+        idempotency: tuple[str, str] | None = None,
     ) -> Snapshot:
+        """A new shipment. idempotency: (the client's key, the fingerprint of its request); a key seen
+        within key_ttl answers the shipment it created (created=False), or IdempotencyKeyReused."""
         model_id = self.policies.resolve_model(policy, model)
+        now = datetime.now(UTC)
+        key = None if idempotency is None else IdempotencyKey(*idempotency, not_before=now - self.key_ttl)
         row = ShipmentRow(
             id=uuid.uuid4().hex,
             tenant=tenant,
@@ -181,9 +223,20 @@ class Packer:
             model=model_id,
             support=support,
             closed=False,
-            created_at=datetime.now(UTC),
+            created_at=now,
         )
-        self._store_call(self.store.create_shipment, row)
+        try:
+            stored: ShipmentRow = self._store_call(self.store.create_shipment, row, key, self.quotas.open_shipments)
+        except IdempotencyKeyConflict:
+            raise IdempotencyKeyReused(
+                "this Idempotency-Key is already used for a different payload (another request body)"
+            ) from None
+        except QuotaReached:
+            raise OpenShipmentsQuota(
+                f"this tenant has {self.quotas.open_shipments} open shipments, its quota: close one first"
+            ) from None
+        if stored.id != row.id:  # the key's earlier shipment, as it is now
+            return dataclasses.replace(self.get(tenant, stored.id, with_placements=False), created=False)
         live = LiveShipment.empty(row)
         with self._stripe(row.id):
             self._cache.remember(live)
@@ -203,6 +256,18 @@ class Packer:
             live = self._caught_up(row)
             return _snapshot(live, with_placements=False)
 
+    def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
+        """The tenant's shipments, newest first (see Store.list_shipments)."""
+        rows: list[ShipmentRow] = self._store_call(self.store.list_shipments, page)
+        return rows
+
+    def purge(self, retention: timedelta) -> tuple[int, int]:
+        """Delete closed shipments older than `retention` (and idle that long) and expired idempotency
+        keys; (shipments, keys) deleted. An open shipment is never deleted."""
+        now = datetime.now(UTC)
+        purged: tuple[int, int] = self._store_call(self.store.purge, now - retention, now - self.key_ttl)
+        return purged
+
     def delete(self, tenant: str, shipment_id: str) -> None:
         with self._stripe(shipment_id):
             deleted = self._store_call(self.store.delete_shipment, tenant, shipment_id)
@@ -219,6 +284,7 @@ class Packer:
 
         A box_id already placed answers the stored placement, whatever `upcoming` says.
         """
+        self._throttle(tenant, 1)
 
         def decide(live: LiveShipment) -> tuple[str, Box, Placement]:
             policy = self._policy(live)
@@ -242,6 +308,7 @@ class Packer:
         If one of them is already placed (same box), the request is a retry: its placement, nothing
         new placed (several placed: the latest). The box_ids must be distinct (the API checks).
         """
+        self._throttle(tenant, 1)
 
         def decide(live: LiveShipment) -> tuple[str, Box, Placement]:
             for bid, b in boxes:
@@ -277,6 +344,11 @@ class Packer:
         """
         if sequence not in SEQUENCES:
             raise InvalidRequest(f"sequence must be one of {', '.join(SEQUENCES)}, not {sequence!r}")
+        most = self.quotas.boxes_per_order
+        if most is not None and len(boxes) > most:
+            raise OrderQuota(f"the order holds {len(boxes)} boxes; this tenant's quota is {most} boxes per order")
+        if not dry_run:
+            self._throttle(tenant, len(boxes))
 
         def plan(live: LiveShipment) -> _Planned[OrderResult]:
             rows, unplaced = self._plan_order(live, boxes, sequence)
@@ -340,6 +412,19 @@ class Packer:
             )
         unplaced = tuple(bid for bid, _ in boxes if bid not in live.by_box)
         return _order_result(live, live.rows[: seqs[-1]], run, unplaced, created=False)
+
+    def _throttle(self, tenant: str, n: int) -> None:
+        """Take n placements from the tenant's bucket, or RateLimited (nothing taken)."""
+        rate = self.quotas.placements_per_s
+        if rate is None:
+            return
+        burst = self.quotas.burst if self.quotas.burst is not None else max(1.0, rate)
+        wait: float = self._store_call(self.store.take_tokens, tenant, n, rate, burst)
+        if wait > 0:
+            raise RateLimited(
+                f"this tenant may place {rate:g} boxes per second (bursts of {burst:g}); retry in {wait:.2f} s",
+                retry_after_s=max(1, math.ceil(wait)),
+            )
 
     def _policy(self, live: LiveShipment) -> Policy:
         return self.policies.get(live.row.policy, live.row.model)
@@ -487,7 +572,7 @@ class Packer:
     def _store_call(self, fn: Callable[..., Any], *args: Any) -> Any:
         try:
             return fn(*args)
-        except ShipmentClosed:
+        except (ShipmentClosed, IdempotencyKeyConflict, QuotaReached):  # answers, not failures
             raise
         except StoreError as exc:
             raise _store_down(exc) from None

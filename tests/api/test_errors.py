@@ -106,13 +106,26 @@ def test_json_with_charset_and_plus_json_are_accepted(client: TestClient) -> Non
         assert client.post("/v1/shipments", content=raw, headers={**AUTH_A, "Content-Type": ct}).status_code == 201
 
 
+def test_integral_floats_are_the_integers_they_spell(client: TestClient) -> None:
+    # JSON Schema counts 839.0 as an integer, and so does the service (839.5 stays a 422, above)
+    body = {"container": {"length": 80.0, "width": 45, "height": 4.5e1}, "max_containers": 2.0}
+    r = client.post("/v1/shipments", json=body, headers=AUTH_A)
+    assert r.status_code == 201, r.text
+    assert r.json()["container"] == {"length": 80, "width": 45, "height": 45} and r.json()["max_containers"] == 2
+    box = {"box_id": "f", "size": {"length": 839.0 / 20, "width": 10.0, "height": 10}}
+    placed = client.post(f"/v1/shipments/{r.json()['id']}/placements", json=box, headers=AUTH_A)
+    assert_problem(placed, 422, "validation-error")  # 41.95
+    box["size"]["length"] = 20.0
+    placed = client.post(f"/v1/shipments/{r.json()['id']}/placements", json=box, headers=AUTH_A)
+    assert placed.status_code == 201 and placed.json()["extent"]["z"] in (10, 20)
+
+
 @pytest.mark.parametrize(
     "body",
     [
         {},
         {"container": {"length": 80, "width": 45}},
         {"container": {"length": "80", "width": 45, "height": 45}},
-        {"container": {"length": 80.0, "width": 45, "height": 45}},
         {"container": {"length": 80.5, "width": 45, "height": 45}},
         {"container": {"length": True, "width": 45, "height": 45}},
         {"container": {"length": 0, "width": 45, "height": 45}},

@@ -44,6 +44,7 @@ def test_postgres_down_answers_503_within_a_second(
                 "create": lambda: c.post("/v1/shipments", json={"container": CONTAINER}),
                 "place": lambda: c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "b", **BOX}),
                 "read": lambda: c.get(f"/v1/shipments/{sid}"),
+                "list": lambda: c.get("/v1/shipments"),
                 "close": lambda: c.post(f"/v1/shipments/{sid}/close"),
             }
             for _ in range(3):  # the first calls meet dead pooled connections, later ones an empty pool
