@@ -195,12 +195,31 @@ def _document_limits(app: FastAPI, settings: Settings) -> None:
                 f"sides <= {settings.max_side}, length x width <= {settings.max_cells} cells"
             )
         _problem_422(schema)
+        _links(schema)
         if settings.open_mode:
             _optional_auth(schema)
         app.openapi_schema = schema
         return schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _links(schema: dict[str, Any]) -> None:
+    """OpenAPI links from a created shipment (201 and the idempotent 200) to every operation on it."""
+    paths = schema.get("paths", {})
+    create = paths.get("/v1/shipments", {}).get("post")
+    if create is None:
+        return
+    links = {}
+    for path, operations in paths.items():
+        if not path.startswith("/v1/shipments/{shipment_id}"):
+            continue
+        for operation in operations.values():
+            name = operation["operationId"]
+            links[name] = {"operationId": name, "parameters": {"shipment_id": "$response.body#/id"}}
+    for status in ("200", "201"):
+        if status in create.get("responses", {}):
+            create["responses"][status]["links"] = links
 
 
 def _optional_auth(schema: dict[str, Any]) -> None:

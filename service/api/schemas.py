@@ -37,7 +37,7 @@ def _integral(value: object) -> object:
     return value
 
 
-StrictPositive = Annotated[int, BeforeValidator(_integral), Field(strict=True, ge=1)]
+StrictPositive = Annotated[int, Field(strict=True, ge=1), BeforeValidator(_integral)]
 
 PRINTABLE = r"^[^\x00-\x1f\x7f-\x9f]*$"
 """The schema's pattern of box_id, reference and model: no control characters."""

@@ -3,9 +3,10 @@ placement log), close, delete.
 
 Decisions where the issue is silent:
 - Idempotency-Key (IETF httpapi draft): a Structured Field string ("..."), or the same characters
-  unquoted; 1-255 printable ASCII characters. The fingerprint of a request is the sha256 of its body
-  as validated, defaults filled in, keys sorted: so {"container": C} and {"container": C,
-  "max_containers": 16} are the same request, and a key is never compared with another tenant's.
+  unquoted; 1-255 visible ASCII characters (no spaces), its `pattern` in the schema; else 422.
+  The fingerprint of a request is the sha256 of its body as validated, defaults filled in, keys
+  sorted: so {"container": C} and {"container": C, "max_containers": 16} are the same request,
+  and a key is never compared with another tenant's.
   A repeat within PACKING_IDEMPOTENCY_KEY_HOURS answers 200 with the shipment as it is now; another
   body with the key answers 422 idempotency-key-reused. Deleting (or purging) a shipment frees its key.
 - Listing: newest first by (created_at, id); the cursor is opaque (base64url of the last shipment's
@@ -38,18 +39,15 @@ from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, Sh
 router = APIRouter(prefix="/v1/shipments", tags=["shipments"])
 
 MAX_PAGE = 100
-_KEY = re.compile(r'"?([\x20-\x7e]{1,255}?)"?')
 _CURSOR_ID = re.compile(r"[0-9a-f]{32}")
 
 IdempotencyKey = Annotated[
     str | None,
     Header(
         alias="Idempotency-Key",
-        min_length=1,
-        max_length=257,
-        pattern=r'^[\x20-\x7e]+$',
+        pattern=r'^(?:"[\x21-\x7e]{1,255}"|[\x21-\x7e]{1,255})$',
         description="Makes a retry of this request answer the shipment it created (200) instead of a new "
-        "one; 1-255 printable ASCII characters, optionally a quoted Structured Field string.",
+        "one; 1-255 visible ASCII characters, optionally a quoted Structured Field string.",
     ),
 ]
 
@@ -145,10 +143,8 @@ async def delete_shipment(shipment_id: ShipmentId, tenant: Tenant, packer: Packe
 
 
 def _idempotency_key(value: str) -> str:
-    found = _KEY.fullmatch(value.strip())
-    if found is None or not found.group(1).strip('"'):
-        raise Problem(ProblemType.BAD_REQUEST, "Idempotency-Key must be 1-255 printable ASCII characters")
-    return found.group(1)
+    """The key itself: a Structured Field string loses its quotes."""
+    return value[1:-1] if len(value) >= 3 and value[0] == value[-1] == '"' else value
 
 
 def _fingerprint(body: ShipmentCreate) -> str:

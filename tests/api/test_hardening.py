@@ -53,9 +53,8 @@ def test_a_repeated_key_answers_the_same_shipment(client: TestClient) -> None:
 
 
 def test_a_malformed_key_is_refused_and_creates_nothing(client: TestClient) -> None:
-    for bad in ['""', "x" * 300, "caf\u00e9".encode("latin-1")]:
-        r = create(client, bad)
-        assert 400 <= r.status_code < 500 and r.headers["content-type"].startswith("application/problem+json")
+    for bad in ["x" * 256, '"' + "x" * 256 + '"', "two words", "caf\u00e9".encode("latin-1")]:
+        assert_problem(create(client, bad), 422, "validation-error")
     assert client.get("/v1/shipments", headers=AUTH_A).json()["shipments"] == []
 
 
