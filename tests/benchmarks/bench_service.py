@@ -250,7 +250,9 @@ def main() -> None:
                     print(
                         f"{backend:8s} clients={clients:3d} placed={level.placed:6d} "
                         f"rate={level.placed / level.wall:7.1f}/s p50={percentile(level.latencies, 0.5) * 1e3:6.2f}ms "
-                        f"p99={percentile(level.latencies, 0.99) * 1e3:6.2f}ms shipments={level.shipments} "
+                        f"p99={percentile(level.latencies, 0.99) * 1e3:6.2f}ms "
+                        f"p99.9={percentile(level.latencies, 0.999) * 1e3:6.2f}ms "
+                        f"max={max(level.latencies, default=float('nan')) * 1e3:6.2f}ms shipments={level.shipments} "
                         f"server_cpu/placement={level.server_cpu / max(level.placed, 1) * 1e3:.2f}ms "
                         f"errors={level.errors or 0}",
                         flush=True,
@@ -266,13 +268,15 @@ def main() -> None:
     print()
     mode = f"open loop at {args.rate:g} placements/s offered" if args.rate else "closed loop"
     print(f"workers={args.workers} policy={args.policy} seconds/level={args.seconds} {mode}")
-    print("| backend | clients | placements/s | p50 ms | p99 ms | mean ms | server CPU ms/placement |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+    print("| backend | clients | placements/s | p50 ms | p99 ms | p99.9 ms | max ms | mean ms "
+          "| server CPU ms/placement |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for backend, clients, level in rows:
         mean = statistics.fmean(level.latencies) * 1e3 if level.latencies else float("nan")
         print(
             f"| {backend} | {clients} | {level.placed / level.wall:.0f} | {percentile(level.latencies, 0.5) * 1e3:.2f} "
-            f"| {percentile(level.latencies, 0.99) * 1e3:.2f} | {mean:.2f} "
+            f"| {percentile(level.latencies, 0.99) * 1e3:.2f} | {percentile(level.latencies, 0.999) * 1e3:.2f} "
+            f"| {max(level.latencies, default=float('nan')) * 1e3:.2f} | {mean:.2f} "
             f"| {level.server_cpu / max(level.placed, 1) * 1e3:.2f} |"
         )
 
