@@ -23,6 +23,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 from service.api import health, placements, policies, shipments
+from service.api.deps import BEARER_SCHEME
 from service.api.guard import Guard
 from service.api.metrics import Metrics
 from service.api.problems import install_handlers
@@ -195,6 +196,7 @@ def _document_limits(app: FastAPI, settings: Settings) -> None:
                 f"sides <= {settings.max_side}, length x width <= {settings.max_cells} cells"
             )
         _problem_422(schema)
+        _bearer_auth(schema)
         _links(schema)
         if settings.open_mode:
             _optional_auth(schema)
@@ -202,6 +204,15 @@ def _document_limits(app: FastAPI, settings: Settings) -> None:
         return schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _bearer_auth(schema: dict[str, Any]) -> None:
+    """Every /v1 operation needs a bearer API key (the Guard middleware checks it): the HTTPBearer scheme."""
+    schema.setdefault("components", {}).setdefault("securitySchemes", {})["HTTPBearer"] = dict(BEARER_SCHEME)
+    for path, operations in schema.get("paths", {}).items():
+        if path.startswith("/v1/"):
+            for operation in operations.values():
+                operation["security"] = [{"HTTPBearer": []}]
 
 
 def _links(schema: dict[str, Any]) -> None:

@@ -1,16 +1,20 @@
-"""Dependencies shared by the routers: the tenant, the Packer, path ids, and response views.
+"""What the routers share: the request's context (tenant, Packer, settings), path ids, response views.
 
-The dependencies are `async def` although they do not await: FastAPI runs a plain `def`
-dependency in the thread pool, and four thread hops per request cost more than the request's work.
+No FastAPI dependencies on purpose: FastAPI 0.16x resolves each dependency per request through a
+cache key built with inspect.unwrap, which cost more CPU than a placement's decision (profiled with
+py-spy under load: solve_dependencies ~18 % of the server's Python time, for four dependencies).
+Routes take the Request and read their context from it (the Guard middleware has authenticated
+the tenant); the bearer security scheme the HTTPBearer dependency used to document is stated in
+the OpenAPI document by service.app instead.
 """
 
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from typing import Annotated, Any
 
-from fastapi import Depends, Path, Request
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi import Path, Request
 from pydantic import BaseModel
 
 from service.packing import Packer, Snapshot
@@ -21,37 +25,36 @@ from .guard import TENANT_KEY
 from .problems import Problem, ProblemType
 from .schemas import PlacementOut, Point, ShipmentDetail, ShipmentOut, Size
 
-_bearer = HTTPBearer(auto_error=False, description="An API key from PACKING_API_KEYS (unneeded in open mode)")
+BEARER_SCHEME = {
+    "type": "http",
+    "description": "An API key from PACKING_API_KEYS (unneeded in open mode)",
+    "scheme": "bearer",
+}
+"""components.securitySchemes.HTTPBearer of the OpenAPI document (every /v1 operation names it)."""
 _SHIPMENT_ID = re.compile(r"[0-9a-f]{32}")
 
 
-async def tenant(request: Request, _: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> str:
-    """The tenant the Guard middleware authenticated (the HTTPBearer dependency only documents it)."""
-    value: str = request.scope[TENANT_KEY]
-    return value
+@dataclass(frozen=True)
+class Context:
+    tenant: str
+    """The tenant the Guard middleware authenticated."""
+    packer: Packer
+    settings: Settings
 
 
-async def packer(request: Request) -> Packer:
-    value: Packer = request.app.state.packer
-    return value
+def context(request: Request) -> Context:
+    state = request.app.state
+    return Context(request.scope[TENANT_KEY], state.packer, state.settings)
 
 
-async def settings(request: Request) -> Settings:
-    value: Settings = request.app.state.settings
-    return value
+ShipmentPath = Annotated[str, Path(description="Shipment id (32 hex digits)")]
 
 
-async def shipment_id(shipment_id: Annotated[str, Path(description="Shipment id (32 hex digits)")]) -> str:
+def checked_id(shipment_id: str) -> str:
     """Ids are uuid4 hex; anything else cannot exist, so it is a 404 without touching the store."""
     if not _SHIPMENT_ID.fullmatch(shipment_id):
         raise Problem(ProblemType.NOT_FOUND, "no such shipment: ids are 32 lowercase hex digits")
     return shipment_id
-
-
-Tenant = Annotated[str, Depends(tenant)]
-PackerDep = Annotated[Packer, Depends(packer)]
-SettingsDep = Annotated[Settings, Depends(settings)]
-ShipmentId = Annotated[str, Depends(shipment_id)]
 
 
 class ProblemOut(BaseModel):

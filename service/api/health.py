@@ -16,7 +16,7 @@ from starlette.concurrency import run_in_threadpool
 
 from service.store import StoreError
 
-from .deps import PackerDep, problems
+from .deps import problems
 from .problems import Problem, ProblemType
 from .schemas import Health, ModelInfo
 
@@ -51,8 +51,9 @@ async def livez() -> Health:
 
 
 @router.get("/readyz", response_model=Health, responses=problems(503))
-async def readyz(request: Request, packer: PackerDep) -> Health:
+async def readyz(request: Request) -> Health:
     """Store reachable, kernels warm, models loaded."""
+    packer = request.app.state.packer
     reasons: dict[str, str] = {}
     try:
         await run_in_threadpool(packer.store.ping)

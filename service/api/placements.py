@@ -4,10 +4,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, placement_view, problems
+from .deps import COMMON, ShipmentPath, checked_id, context, placement_view, problems
 from .limits import check_box, check_upcoming, checked_boxes
 from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
@@ -24,12 +24,10 @@ router = APIRouter(prefix="/v1/shipments", tags=["placements"])
     },
 )
 async def place_box(
-    shipment_id: ShipmentId,
+    shipment_id: ShipmentPath,
     body: PlacementCreate,
+    request: Request,
     response: Response,
-    tenant: Tenant,
-    packer: PackerDep,
-    settings: SettingsDep,
 ) -> PlacementOut:
     """Decide where the box goes, commit it to the shipment's log, answer with the placement.
     `upcoming` (0-32 boxes, not placed) lets the decision look ahead; a retry of a placed box_id
@@ -39,10 +37,12 @@ async def place_box(
     stored answer). 409: box_id used with another box, or the shipment is closed. 422 with type
     ending `no-feasible-position`: nothing fits and max_containers is reached (nothing changed).
     """
-    check_box(body.size, settings)
-    check_upcoming(body.upcoming, settings)
+    ctx = context(request)
+    sid = checked_id(shipment_id)
+    check_box(body.size, ctx.settings)
+    check_upcoming(body.upcoming, ctx.settings)
     upcoming = [u.box() for u in body.upcoming]
-    result = await run_in_threadpool(packer.place, tenant, shipment_id, body.box_id, body.box(), upcoming)
+    result = await run_in_threadpool(ctx.packer.place, ctx.tenant, sid, body.box_id, body.box(), upcoming)
     if not result.created:
         response.status_code = 200
     return placement_view(result.row)
@@ -58,12 +58,10 @@ async def place_box(
     },
 )
 async def pick_box(
-    shipment_id: ShipmentId,
+    shipment_id: ShipmentPath,
     body: PickCreate,
+    request: Request,
     response: Response,
-    tenant: Tenant,
-    packer: PackerDep,
-    settings: SettingsDep,
 ) -> PlacementOut:
     """Choose which of the buffered boxes to place now and where; commit it; answer its placement
     (`box_id` says which). The client takes that box out of its buffer.
@@ -73,10 +71,12 @@ async def pick_box(
     is closed. 422 `no-feasible-position`: none of the boxes fits (nothing changed); 422 invalid-input:
     a box or an upcoming box fits the container in no allowed orientation, a box_id listed twice.
     """
-    boxes = checked_boxes(body.boxes, settings)
-    check_upcoming(body.upcoming, settings)
+    ctx = context(request)
+    sid = checked_id(shipment_id)
+    boxes = checked_boxes(body.boxes, ctx.settings)
+    check_upcoming(body.upcoming, ctx.settings)
     upcoming = [u.box() for u in body.upcoming]
-    result = await run_in_threadpool(packer.pick, tenant, shipment_id, boxes, upcoming)
+    result = await run_in_threadpool(ctx.packer.pick, ctx.tenant, sid, boxes, upcoming)
     if not result.created:
         response.status_code = 200
     return placement_view(result.row)
@@ -92,12 +92,10 @@ async def pick_box(
     },
 )
 async def load_order(
-    shipment_id: ShipmentId,
+    shipment_id: ShipmentPath,
     body: OrderCreate,
+    request: Request,
     response: Response,
-    tenant: Tenant,
-    packer: PackerDep,
-    settings: SettingsDep,
 ) -> OrderOut:
     """Plan a whole order and commit its placements in one transaction (all or none).
 
@@ -107,8 +105,10 @@ async def load_order(
     box of the order fits (nothing changed); 422 invalid-input: a box too large for the container, a
     box_id listed twice, more than 5000 boxes. 413: the body is over the orders limit.
     """
-    boxes = checked_boxes(body.boxes, settings)
-    result = await run_in_threadpool(packer.order, tenant, shipment_id, boxes, body.sequence, body.dry_run)
+    ctx = context(request)
+    sid = checked_id(shipment_id)
+    boxes = checked_boxes(body.boxes, ctx.settings)
+    result = await run_in_threadpool(ctx.packer.order, ctx.tenant, sid, boxes, body.sequence, body.dry_run)
     if not result.created:
         response.status_code = 200
     return OrderOut(

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 
-from .deps import PackerDep, Tenant, problems
+from .deps import context, problems
 from .health import model_infos
 from .schemas import PoliciesOut, PolicyInfo
 
@@ -13,8 +13,9 @@ router = APIRouter(prefix="/v1", tags=["policies"])
 
 
 @router.get("/policies", response_model=PoliciesOut, responses=problems(401))
-async def list_policies(tenant: Tenant, packer: PackerDep) -> PoliciesOut:
+async def list_policies(request: Request) -> PoliciesOut:
     """Every policy name with whether it can serve now; model versions with their load status."""
+    packer = context(request).packer
     statuses = await run_in_threadpool(packer.policies.statuses)
     return PoliciesOut(
         policies=[PolicyInfo(name=name, available=ok, detail=why) for name, ok, why in statuses],

@@ -25,13 +25,13 @@ import re
 from datetime import datetime
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Header, Query, Response
+from fastapi import APIRouter, Header, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from service.engine import ContainerSpec
 from service.store import ShipmentPage, ShipmentRow
 
-from .deps import COMMON, PackerDep, SettingsDep, ShipmentId, Tenant, problems, shipment_detail, shipment_view
+from .deps import COMMON, ShipmentPath, checked_id, context, problems, shipment_detail, shipment_view
 from .limits import check_shipment
 from .problems import Problem, ProblemType
 from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, ShipmentOut, ShipmentSummary, Size
@@ -63,10 +63,8 @@ IdempotencyKey = Annotated[
 )
 async def create_shipment(
     body: ShipmentCreate,
+    request: Request,
     response: Response,
-    tenant: Tenant,
-    packer: PackerDep,
-    settings: SettingsDep,
     idempotency_key: IdempotencyKey = None,
 ) -> ShipmentOut:
     """Open a shipment: a container type, how many containers it may use, and the policy that decides.
@@ -75,13 +73,14 @@ async def create_shipment(
     422 idempotency-key-reused: the key was used with another body. 409 open-shipments-quota: the
     tenant has as many open shipments as its quota.
     """
-    check_shipment(body, settings)
+    ctx = context(request)
+    check_shipment(body, ctx.settings)
     c = body.container
     container = ContainerSpec(c.length, c.width, c.height)
     keyed = None if idempotency_key is None else (_idempotency_key(idempotency_key), _fingerprint(body))
     snap = await run_in_threadpool(
-        packer.create,
-        tenant,
+        ctx.packer.create,
+        ctx.tenant,
         container,
         body.max_containers,
         body.policy,
@@ -97,8 +96,7 @@ async def create_shipment(
 
 @router.get("", response_model=ShipmentList, responses=problems(400, 401, 422, 503))
 async def list_shipments(
-    tenant: Tenant,
-    packer: PackerDep,
+    request: Request,
     reference: Annotated[str | None, Query(max_length=256, pattern=PRINTABLE)] = None,
     status: Literal["open", "closed"] | None = None,
     limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
@@ -106,14 +104,15 @@ async def list_shipments(
 ) -> ShipmentList:
     """This tenant's shipments, newest first, `limit` per page; pass `next_cursor` back as `cursor`
     (with the same filters) for the next page."""
+    ctx = context(request)
     page = ShipmentPage(
-        tenant,
+        ctx.tenant,
         reference=reference,
         closed=None if status is None else status == "closed",
         limit=limit + 1,  # one more tells whether a next page exists
         after=None if cursor is None else _decode_cursor(cursor),
     )
-    rows = await run_in_threadpool(packer.list_shipments, page)
+    rows = await run_in_threadpool(ctx.packer.list_shipments, page)
     shown = rows[:limit]
     more = len(rows) > limit
     return ShipmentList(
@@ -122,23 +121,26 @@ async def list_shipments(
 
 
 @router.get("/{shipment_id}", response_model=ShipmentDetail, responses=problems(401, 404, 503))
-async def get_shipment(shipment_id: ShipmentId, tenant: Tenant, packer: PackerDep) -> ShipmentDetail:
+async def get_shipment(shipment_id: ShipmentPath, request: Request) -> ShipmentDetail:
     """The shipment and every placement, in seq order."""
-    snap = await run_in_threadpool(packer.get, tenant, shipment_id)
+    ctx = context(request)
+    snap = await run_in_threadpool(ctx.packer.get, ctx.tenant, checked_id(shipment_id))
     return shipment_detail(snap)
 
 
 @router.post("/{shipment_id}/close", response_model=ShipmentOut, responses=problems(401, 404, 413, 415, 503))
-async def close_shipment(shipment_id: ShipmentId, tenant: Tenant, packer: PackerDep) -> ShipmentOut:
+async def close_shipment(shipment_id: ShipmentPath, request: Request) -> ShipmentOut:
     """Close the shipment: later placements answer 409 (repeats of placed box_ids still answer)."""
-    snap = await run_in_threadpool(packer.close, tenant, shipment_id)
+    ctx = context(request)
+    snap = await run_in_threadpool(ctx.packer.close, ctx.tenant, checked_id(shipment_id))
     return shipment_view(snap)
 
 
 @router.delete("/{shipment_id}", status_code=204, response_class=Response, responses=problems(401, 404, 503))
-async def delete_shipment(shipment_id: ShipmentId, tenant: Tenant, packer: PackerDep) -> Response:
+async def delete_shipment(shipment_id: ShipmentPath, request: Request) -> Response:
     """Delete the shipment and its placement log."""
-    await run_in_threadpool(packer.delete, tenant, shipment_id)
+    ctx = context(request)
+    await run_in_threadpool(ctx.packer.delete, ctx.tenant, checked_id(shipment_id))
     return Response(status_code=204)
 
 
