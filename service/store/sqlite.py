@@ -17,6 +17,14 @@ Appends use group commit (group_commit.py): concurrent appends of one process, t
 share one transaction and so one fsync, each still checked on its own and acknowledged only after
 that transaction committed. Without it a file manages about one append per fsync (~4 ms here).
 
+WAL checkpoints: SQLite's automatic checkpoint runs inside the commit that crosses 1000 WAL pages,
+holding the write lock while it copies pages back and fsyncs the database file, so every append
+queued behind it waited (tens to hundreds of ms on this disk: the p99.9 of the service). Here request
+connections checkpoint automatically only as a fallback (WAL_AUTOCHECKPOINT_PAGES, 40 MB), and a
+background thread per store runs PRAGMA wal_checkpoint(PASSIVE) every CHECKPOINT_INTERVAL_S after
+writes, on its own connection: it neither takes nor waits for the write lock, and commits go on
+appending to the WAL meanwhile (SQLite restarts the WAL from its start once it is checkpointed).
+
 URL: sqlite:///relative/path.db (relative to the working directory) or sqlite:////absolute/path.db.
 The parent directory must exist. ":memory:" is refused: each pooled connection would see its own
 empty database, and nothing would be durable.
@@ -24,6 +32,7 @@ empty database, and nothing would be durable.
 
 from __future__ import annotations
 
+import logging
 import sqlite3
 import threading
 import time
@@ -52,8 +61,15 @@ from .errors import (
 from .group_commit import GroupCommit, Outcome
 from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow, check_next_seq, check_run
 
+log = logging.getLogger(__name__)
+
 BUSY_TIMEOUT_S = 5.0
 """How long a writer waits for another process's write lock (and a thread for a pooled connection)."""
+
+WAL_AUTOCHECKPOINT_PAGES = 10_000
+"""wal_autocheckpoint of the request connections: only a fallback should the background checkpointer stall."""
+CHECKPOINT_INTERVAL_S = 0.5
+"""The background checkpointer's period, while there were writes since its last checkpoint."""
 
 URL_PREFIX = "sqlite:///"
 
@@ -156,6 +172,11 @@ class SqliteStore:
         self._schema_ready = False
         self._closed = False
         self._appends: GroupCommit[tuple[PlacementRow, tuple[Any, ...]]] = GroupCommit(self._commit_appends)
+        self._written = threading.Event()
+        """Set by every write transaction; the checkpointer clears it."""
+        self._stop = threading.Event()
+        self._checkpointer = threading.Thread(target=self._checkpoint_loop, name="sqlite-checkpoint", daemon=True)
+        self._checkpointer.start()
 
     # -- connections -------------------------------------------------------------------------------
 
@@ -169,6 +190,7 @@ class SqliteStore:
                 raise StoreError(f"SQLite file {self.path!r} refused WAL mode (journal_mode={mode})")
             conn.execute("PRAGMA synchronous = FULL")
             conn.execute("PRAGMA foreign_keys = ON")
+            conn.execute(f"PRAGMA wal_autocheckpoint = {WAL_AUTOCHECKPOINT_PAGES}")
         except BaseException:
             conn.close()
             raise
@@ -233,6 +255,7 @@ class SqliteStore:
                 try:
                     yield conn
                     conn.execute("COMMIT")
+                    self._written.set()
                 except BaseException:
                     if conn.in_transaction:
                         conn.rollback()
@@ -385,6 +408,31 @@ class SqliteStore:
             idle, self._idle = self._idle, []
         for conn in idle:
             conn.close()
+        self._stop.set()
+        self._written.set()  # wakes the checkpointer, which sees _stop
+        if self._checkpointer is not threading.current_thread():
+            self._checkpointer.join(timeout=BUSY_TIMEOUT_S)
+
+    def _checkpoint_loop(self) -> None:
+        """Checkpoint the WAL in the background (see the module docstring); ends with close()."""
+        conn: sqlite3.Connection | None = None
+        try:
+            while not self._stop.is_set():
+                self._written.wait()
+                if self._stop.wait(CHECKPOINT_INTERVAL_S):
+                    break
+                self._written.clear()
+                try:
+                    if conn is None:
+                        conn = sqlite3.connect(
+                            self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None, check_same_thread=False
+                        )
+                    conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+                except sqlite3.Error as exc:  # busy, or the file is gone: the next round tries again
+                    log.debug("background WAL checkpoint of %s failed: %s", self.path, exc)
+        finally:
+            if conn is not None:
+                conn.close()
 
 
 def _append_one(conn: sqlite3.Connection, row: PlacementRow, values: tuple[Any, ...]) -> None:

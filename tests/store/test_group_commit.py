@@ -120,3 +120,27 @@ def test_sqlite_appends_to_many_shipments_at_once(tmp_path: Path) -> None:
             assert [(r.seq, r.box_id) for r in log] == [(s, f"SKU-{s}") for s in range(1, per_thread + 1)]
     finally:
         store.close()
+
+
+def test_the_wal_is_checkpointed_in_the_background(tmp_path: Path) -> None:
+    # request connections checkpoint automatically only past 10,000 WAL pages; these appends stay far
+    # below that, so the main file grows only if the background checkpointer copies the WAL back
+    from service.store.sqlite import CHECKPOINT_INTERVAL_S, WAL_AUTOCHECKPOINT_PAGES
+
+    path = tmp_path / "store.db"
+    store = open_store(f"sqlite:///{path}")
+    try:
+        ship = shipment_row()
+        store.create_shipment(ship)
+        empty = path.stat().st_size
+        for seq in range(1, 401):
+            store.append_placement(placement_row(ship.id, seq))
+        wal_pages = (path.with_name("store.db-wal").stat().st_size // 4096)
+        assert wal_pages < WAL_AUTOCHECKPOINT_PAGES
+        deadline = time.monotonic() + 10 * CHECKPOINT_INTERVAL_S + 5
+        while path.stat().st_size <= empty:
+            assert time.monotonic() < deadline, "the WAL was not checkpointed"
+            time.sleep(0.05)
+        assert len(store.placements(ship.id)) == 400
+    finally:
+        store.close()
