@@ -6,8 +6,8 @@ parallel.
 
 The store's placement log is the truth; the heightmaps here are a cache of its replay:
 - The cache (live.LiveCache) maps shipment id -> LiveShipment (state, rows, box_id index, last seq). It
-  is bounded by a byte budget of heightmaps; least recently used entries are dropped and rebuilt by
-  replay on their next request.
+  is bounded by a byte budget of heightmaps and replayed rows; least recently used entries are dropped
+  and rebuilt by replay on their next request. Closing a shipment drops its entry at once.
 - One lock per shipment, from a fixed set of lock stripes (hash of the id), so the lock table stays
   bounded however many shipments exist; two shipments sharing a stripe only wait for each other.
 - Placements are optimistic: a cached entry decides on its state as it is and appends with
@@ -254,7 +254,11 @@ class Packer:
             raise _not_found(shipment_id)
         with self._stripe(shipment_id):
             live = self._caught_up(row)
-            return _snapshot(live, with_placements=False)
+            snap = _snapshot(live, with_placements=False)
+            # a closed shipment takes no more boxes: its memory goes back now, not when the LRU gets to it
+            # (a later read or retry replays the log)
+            self._cache.forget(shipment_id)
+            return snap
 
     def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
         """The tenant's shipments, newest first (see Store.list_shipments)."""

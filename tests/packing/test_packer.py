@@ -8,6 +8,7 @@ seen); a rival writer that appends before every attempt makes a placement give u
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from datetime import datetime
 from pathlib import Path
 
 import pytest
@@ -27,9 +28,10 @@ from service.packing import (
     Snapshot,
     StoreUnavailable,
 )
+from service.packing.live import ROW_BYTES
 from service.policies import POLICY_NAMES
 from service.policies.models import ModelRegistry
-from service.store import PlacementRow, ShipmentRow, Store, open_store
+from service.store import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow, Store, open_store
 from tests.checker import GivenBox, replay
 
 A, B = "tenant-a", "tenant-b"
@@ -257,8 +259,19 @@ class Contended:
         self.rival_boxes += 1
         self.inner.append_placement(row)
 
-    def create_shipment(self, row: ShipmentRow) -> None:
-        self.inner.create_shipment(row)
+    def create_shipment(
+        self, row: ShipmentRow, key: IdempotencyKey | None = None, max_open: int | None = None
+    ) -> ShipmentRow:
+        return self.inner.create_shipment(row, key, max_open)
+
+    def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
+        return self.inner.list_shipments(page)
+
+    def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
+        return self.inner.purge(closed_before, keys_before)
+
+    def take_tokens(self, tenant: str, n: int, rate: float, burst: float) -> float:
+        return self.inner.take_tokens(tenant, n, rate, burst)
 
     def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         return self.inner.get_shipment(tenant, shipment_id)
@@ -299,3 +312,19 @@ def test_a_shipment_that_keeps_changing_is_busy(
         assert contended.place(A, sid, "mine", Box(2, 2, 2)).row.seq == MAX_ATTEMPTS + 1
     finally:
         store.close()
+
+
+def test_closing_drops_the_cached_state_and_rows_count_in_the_budget(
+    packer_for: Callable[..., Packer], store_url: str
+) -> None:
+    packer = packer_for(store_url)
+    sid = create(packer)
+    placed = [packer.place(A, sid, f"b{n}", Box(10, 10, 10)).row for n in range(5)]
+    entries, used = packer.cache_info()
+    assert entries == 1
+    heights = used - 5 * ROW_BYTES
+    packer.place(A, sid, "b5", Box(10, 10, 10))
+    assert packer.cache_info() == (1, heights + 6 * ROW_BYTES)
+    packer.close(A, sid)
+    assert packer.cache_info() == (0, 0)
+    assert list(packer.get(A, sid).placements)[:5] == placed  # replayed from the log
