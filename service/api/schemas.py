@@ -202,7 +202,9 @@ class OrderOut(BaseModel):
     """Packed volume / (containers_used x container volume) once the order is loaded."""
 
 
-class ShipmentOut(BaseModel):
+class _ShipmentFacts(BaseModel):
+    """What a shipment is: the fields a listing and a full answer share."""
+
     id: str
     reference: str | None
     container: Size
@@ -210,6 +212,9 @@ class ShipmentOut(BaseModel):
     policy: str
     model: str | None
     support: str
+
+
+class ShipmentOut(_ShipmentFacts):
     containers_used: int
     boxes_placed: int
     fill: float
@@ -222,16 +227,9 @@ class ShipmentDetail(ShipmentOut):
     placements: list[PlacementOut]
 
 
-class ShipmentSummary(BaseModel):
+class ShipmentSummary(_ShipmentFacts):
     """A shipment as listed: what it is, not its counts (GET /v1/shipments/{id} has those)."""
 
-    id: str
-    reference: str | None
-    container: Size
-    max_containers: int
-    policy: str
-    model: str | None
-    support: str
     closed: bool
     created_at: datetime
 

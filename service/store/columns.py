@@ -12,13 +12,13 @@ differ, and created_at is the last column of both tables so a backend can conver
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from service.engine import SUPPORT_NAMES, ContainerSpec, Placement
 
-from .rows import PlacementRow, ShipmentRow, decode_vertical, encode_vertical
+from .rows import PlacementRow, ShipmentPage, ShipmentRow, decode_vertical, encode_vertical
 
 
 @dataclass(frozen=True)
@@ -266,3 +266,21 @@ def placement_from(values: Sequence[Any]) -> PlacementRow:
         placement=Placement(c, x, y, z, dx, dy, dz, orientation, score),
         created_at=created_at,
     )
+
+
+def page_where(page: ShipmentPage, mark: str, stored: Callable[[Any], Any]) -> tuple[str, list[Any]]:
+    """The condition of a listing page over the shipments table and its parameters: `mark` is the
+    driver's placeholder, `stored` turns a value (the closed flag, the cursor's created_at) into the
+    backend's representation."""
+    where = [f"tenant = {mark}"]
+    params: list[Any] = [page.tenant]
+    if page.reference is not None:
+        where.append(f"reference = {mark}")
+        params.append(page.reference)
+    if page.closed is not None:
+        where.append(f"closed = {mark}")
+        params.append(stored(page.closed))
+    if page.after is not None:
+        where.append(f"(created_at, id) < ({mark}, {mark})")
+        params += [stored(page.after[0]), page.after[1]]
+    return " AND ".join(where), params

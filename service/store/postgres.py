@@ -74,6 +74,7 @@ from .columns import (
     PLACEMENTS,
     SHIPMENT_COLUMNS,
     Dialect,
+    page_where,
     placement_from,
     placement_values,
     shipment_from,
@@ -415,18 +416,8 @@ class PostgresStore:
         return row
 
     def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
-        where = ["tenant = %s"]
-        params: list[Any] = [page.tenant]
-        if page.reference is not None:
-            where.append("reference = %s")
-            params.append(page.reference)
-        if page.closed is not None:
-            where.append("closed = %s")
-            params.append(page.closed)
-        if page.after is not None:
-            where.append("(created_at, id) < (%s, %s)")
-            params += [page.after[0], page.after[1]]
-        sql = f"{self._sql_shipment_select} WHERE {' AND '.join(where)} ORDER BY created_at DESC, id DESC LIMIT %s"
+        where, params = page_where(page, "%s", lambda value: value)
+        sql = f"{self._sql_shipment_select} WHERE {where} ORDER BY created_at DESC, id DESC LIMIT %s"
         rows = self._read(lambda conn: conn.execute(sql, (*params, page.limit)).fetchall())
         return [shipment_from(r) for r in rows]
 

@@ -45,6 +45,7 @@ from .columns import (
     PLACEMENT_COLUMNS,
     SHIPMENT_COLUMNS,
     Dialect,
+    page_where,
     placement_from,
     placement_values,
     shipment_from,
@@ -128,6 +129,13 @@ def _to_db(values: tuple[Any, ...]) -> tuple[Any, ...]:
 
 def _from_db(values: Sequence[Any]) -> tuple[Any, ...]:
     return (*values[:-1], datetime.fromisoformat(values[-1]))
+
+
+def _stored(value: Any) -> Any:
+    """A listing's parameter as stored: a datetime as ISO text, a bool as 0/1."""
+    if isinstance(value, datetime):
+        return _iso(value)
+    return int(value) if isinstance(value, bool) else value
 
 
 def _iso(moment: datetime) -> str:
@@ -291,18 +299,8 @@ class SqliteStore:
         return row
 
     def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
-        where = ["tenant = ?"]
-        params: list[Any] = [page.tenant]
-        if page.reference is not None:
-            where.append("reference = ?")
-            params.append(page.reference)
-        if page.closed is not None:
-            where.append("closed = ?")
-            params.append(int(page.closed))
-        if page.after is not None:
-            where.append("(created_at, id) < (?, ?)")
-            params += [_iso(page.after[0]), page.after[1]]
-        sql = f"{_SHIPMENT_SELECT} WHERE {' AND '.join(where)} ORDER BY created_at DESC, id DESC LIMIT ?"
+        where, params = page_where(page, "?", _stored)
+        sql = f"{_SHIPMENT_SELECT} WHERE {where} ORDER BY created_at DESC, id DESC LIMIT ?"
         return [shipment_from(_from_db(r)) for r in self._query(sql, (*params, page.limit))]
 
     def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
