@@ -24,7 +24,9 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__)
         print("Settings (environment): PACKING_HOST, PACKING_PORT, PACKING_WORKERS, PACKING_DATABASE_URL,")
         print("PACKING_API_KEYS, PACKING_MODELS_DIR, PACKING_MAX_BODY_BYTES, PACKING_MAX_SIDE, PACKING_MAX_CELLS,")
-        print("PACKING_MAX_CONTAINERS, PACKING_STATE_CACHE_MB, PACKING_DB_POOL_SIZE, PACKING_LOG_LEVEL, ...")
+        print("PACKING_MAX_CONTAINERS, PACKING_STATE_CACHE_MB, PACKING_DB_POOL_SIZE, PACKING_DB_POOL_TIMEOUT_S,")
+        print("PACKING_RETENTION_DAYS, PACKING_PURGE_INTERVAL_S, PACKING_QUOTA_*, PACKING_LOG_LEVEL, ...")
+        print("`python -m service purge`: one pass of the retention purge (see above).")
         return 0
     import uvicorn
 

@@ -163,3 +163,37 @@ def test_a_token_bucket_is_shared_by_store_instances(store_url: str, ta: str) ->
     finally:
         for s in stores:
             s.close()
+
+
+def test_listing_is_served_by_an_index(store: Store, store_url: str, ta: str) -> None:
+    for n in range(20):
+        store.create_shipment(shipment_row(ta, reference=f"R{n % 3}"))
+    queries = {
+        "shipments_tenant_created": "SELECT id FROM {q}shipments WHERE tenant = {m} ORDER BY created_at DESC, id DESC "
+                                    "LIMIT 5",
+        "shipments_tenant_reference": "SELECT id FROM {q}shipments WHERE tenant = {m} AND reference = {m} "
+                                      "ORDER BY created_at DESC, id DESC LIMIT 5",
+    }
+    for index, sql in queries.items():
+        if store_url.startswith("sqlite"):
+            import sqlite3
+
+            from service.store.sqlite import sqlite_path
+
+            with sqlite3.connect(sqlite_path(store_url)) as conn:
+                params = (ta, "R1")[: sql.count("{m}")]
+                plan = " ".join(str(r) for r in conn.execute("EXPLAIN QUERY PLAN " + sql.format(q="", m="?"), params))
+        else:
+            import psycopg
+
+            base, _, schema = store_url.partition("?schema=")
+            with psycopg.connect(base, autocommit=True) as conn:
+                # a 20-row table: make the planner show the index it would use on a large one
+                conn.execute(f'ANALYZE "{schema}".shipments')
+                for knob in ("seqscan", "bitmapscan", "sort"):
+                    conn.execute(f"SET enable_{knob} = off")
+                params = (ta, "R1")[: sql.count("{m}")]
+                rows = conn.execute("EXPLAIN " + sql.format(q=f'"{schema}".', m="%s"), params).fetchall()
+                plan = " ".join(str(r[0]) for r in rows)
+        assert index in plan, plan
+        assert "TEMP B-TREE" not in plan and "Sort" not in plan.split("Index")[0], plan  # no sort step
