@@ -10,6 +10,7 @@ and PACKING_RETENTION_DAYS are both set. At stop: stop the purge, close the stor
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 import threading
@@ -160,6 +161,10 @@ def _start_warm_up(app: FastAPI, with_packman: bool) -> None:
             warm_up()
             if with_packman:
                 features.warm_up()
+            # what start-up built (modules, schemas, compiled kernels: ~160k objects) lives as long as the
+            # process: move it out of the collector's sight, so that a full collection under load
+            # traverses only what requests made since (a full pass over it all costs tens of ms)
+            gc.freeze()
             app.state.kernels_warm.set()
         except Exception as exc:  # a compile failure must show in /readyz, not kill the process
             log.exception("kernel warm-up failed")
