@@ -77,6 +77,15 @@ def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
 COMMON = (400, 401, 413, 415, 422, 503)
 
 
+def created(model: type[BaseModel], repeat: str, *statuses: int) -> dict[str, Any]:
+    """Route arguments of a POST that answers 201 when it creates and 200 `repeat` when it answers a retry."""
+    return {
+        "status_code": 201,
+        "response_model": model,
+        "responses": {200: {"model": model, "description": repeat}, **problems(*statuses)},
+    }
+
+
 def placement_view(row: PlacementRow) -> PlacementOut:
     p = row.placement
     return PlacementOut(

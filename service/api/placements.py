@@ -7,7 +7,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from .deps import COMMON, ShipmentPath, checked_id, context, placement_view, problems
+from .deps import COMMON, ShipmentPath, checked_id, context, created, placement_view
 from .limits import check_box, check_upcoming, checked_boxes
 from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
@@ -16,12 +16,7 @@ router = APIRouter(prefix="/v1/shipments", tags=["placements"])
 
 @router.post(
     "/{shipment_id}/placements",
-    status_code=201,
-    response_model=PlacementOut,
-    responses={
-        200: {"model": PlacementOut, "description": "This box_id was already placed with this box: the same answer"},
-        **problems(*COMMON, 404, 409),
-    },
+    **created(PlacementOut, "This box_id was already placed with this box: the same answer", *COMMON, 404, 409),
 )
 async def place_box(
     shipment_id: ShipmentPath,
@@ -50,12 +45,7 @@ async def place_box(
 
 @router.post(
     "/{shipment_id}/picks",
-    status_code=201,
-    response_model=PlacementOut,
-    responses={
-        200: {"model": PlacementOut, "description": "A box of the list was already placed with this box: a retry"},
-        **problems(*COMMON, 404, 409),
-    },
+    **created(PlacementOut, "A box of the list was already placed with this box: a retry", *COMMON, 404, 409),
 )
 async def pick_box(
     shipment_id: ShipmentPath,
@@ -84,12 +74,7 @@ async def pick_box(
 
 @router.post(
     "/{shipment_id}/orders",
-    status_code=201,
-    response_model=OrderOut,
-    responses={
-        200: {"model": OrderOut, "description": "A retry of a committed order (the same result), or a dry run"},
-        **problems(*COMMON, 404, 409),
-    },
+    **created(OrderOut, "A retry of a committed order (the same result), or a dry run", *COMMON, 404, 409),
 )
 async def load_order(
     shipment_id: ShipmentPath,

@@ -31,7 +31,7 @@ from starlette.concurrency import run_in_threadpool
 from service.engine import ContainerSpec
 from service.store import ShipmentPage, ShipmentRow
 
-from .deps import COMMON, ShipmentPath, checked_id, context, problems, shipment_detail, shipment_view
+from .deps import COMMON, ShipmentPath, checked_id, context, created, problems, shipment_detail, shipment_view
 from .limits import check_shipment
 from .problems import Problem, ProblemType
 from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, ShipmentOut, ShipmentSummary, Size
@@ -54,12 +54,7 @@ IdempotencyKey = Annotated[
 
 @router.post(
     "",
-    status_code=201,
-    response_model=ShipmentOut,
-    responses={
-        200: {"model": ShipmentOut, "description": "A repeat of an Idempotency-Key: the shipment it created"},
-        **problems(*COMMON, 409),
-    },
+    **created(ShipmentOut, "A repeat of an Idempotency-Key: the shipment it created", *COMMON, 409),
 )
 async def create_shipment(
     body: ShipmentCreate,
