@@ -212,12 +212,9 @@ def _document_limits(app: FastAPI, settings: Settings) -> None:
 
 
 def _bearer_auth(schema: dict[str, Any]) -> None:
-    """Every /v1 operation needs a bearer API key (the Guard middleware checks it): the HTTPBearer scheme."""
-    schema.setdefault("components", {}).setdefault("securitySchemes", {})["HTTPBearer"] = dict(BEARER_SCHEME)
-    for path, operations in schema.get("paths", {}).items():
-        if path.startswith("/v1/"):
-            for operation in operations.values():
-                operation["security"] = [{"HTTPBearer": []}]
+    """The HTTPBearer scheme the /v1 operations name (BEARER): the Guard middleware checks the key."""
+    schemes = schema.setdefault("components", {}).setdefault("securitySchemes", {})
+    schemes.setdefault("HTTPBearer", dict(BEARER_SCHEME))
 
 
 def _links(schema: dict[str, Any]) -> None:

@@ -4,8 +4,8 @@ No FastAPI dependencies on purpose: FastAPI 0.16x resolves each dependency per r
 cache key built with inspect.unwrap, which cost more CPU than a placement's decision (profiled with
 py-spy under load: solve_dependencies ~18 % of the server's Python time, for four dependencies).
 Routes take the Request and read their context from it (the Guard middleware has authenticated
-the tenant); the bearer security scheme the HTTPBearer dependency used to document is stated in
-the OpenAPI document by service.app instead.
+the tenant); the bearer security scheme the HTTPBearer dependency used to document is named by each
+route (`openapi_extra=BEARER`, `created(...)`) and defined by service.app.
 """
 
 from __future__ import annotations
@@ -30,7 +30,9 @@ BEARER_SCHEME = {
     "description": "An API key from PACKING_API_KEYS (unneeded in open mode)",
     "scheme": "bearer",
 }
-"""components.securitySchemes.HTTPBearer of the OpenAPI document (every /v1 operation names it)."""
+"""components.securitySchemes.HTTPBearer of the OpenAPI document (service.app adds it)."""
+BEARER: dict[str, Any] = {"security": [{"HTTPBearer": []}]}
+"""`openapi_extra` of every route the Guard authenticates by bearer key: the operation names the scheme."""
 _SHIPMENT_ID = re.compile(r"[0-9a-f]{32}")
 
 
@@ -83,6 +85,7 @@ def created(model: type[BaseModel], repeat: str, *statuses: int) -> dict[str, An
         "status_code": 201,
         "response_model": model,
         "responses": {200: {"model": model, "description": repeat}, **problems(*statuses)},
+        "openapi_extra": BEARER,
     }
 
 

@@ -5,14 +5,14 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 
-from .deps import context, problems
+from .deps import BEARER, context, problems
 from .health import model_infos
 from .schemas import PoliciesOut, PolicyInfo
 
 router = APIRouter(prefix="/v1", tags=["policies"])
 
 
-@router.get("/policies", response_model=PoliciesOut, responses=problems(401))
+@router.get("/policies", response_model=PoliciesOut, responses=problems(401), openapi_extra=BEARER)
 async def list_policies(request: Request) -> PoliciesOut:
     """Every policy name with whether it can serve now; model versions with their load status."""
     packer = context(request).packer

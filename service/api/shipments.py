@@ -31,7 +31,7 @@ from starlette.concurrency import run_in_threadpool
 from service.engine import ContainerSpec
 from service.store import ShipmentPage, ShipmentRow
 
-from .deps import COMMON, ShipmentPath, checked_id, context, created, problems, shipment_detail, shipment_view
+from .deps import BEARER, COMMON, ShipmentPath, checked_id, context, created, problems, shipment_detail, shipment_view
 from .limits import check_shipment
 from .problems import Problem, ProblemType
 from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, ShipmentOut, ShipmentSummary, Size
@@ -89,7 +89,7 @@ async def create_shipment(
     return shipment_view(snap)
 
 
-@router.get("", response_model=ShipmentList, responses=problems(400, 401, 422, 503))
+@router.get("", response_model=ShipmentList, responses=problems(400, 401, 422, 503), openapi_extra=BEARER)
 async def list_shipments(
     request: Request,
     reference: Annotated[str | None, Query(max_length=256, pattern=PRINTABLE)] = None,
@@ -115,7 +115,7 @@ async def list_shipments(
     )
 
 
-@router.get("/{shipment_id}", response_model=ShipmentDetail, responses=problems(401, 404, 503))
+@router.get("/{shipment_id}", response_model=ShipmentDetail, responses=problems(401, 404, 503), openapi_extra=BEARER)
 async def get_shipment(shipment_id: ShipmentPath, request: Request) -> ShipmentDetail:
     """The shipment and every placement, in seq order."""
     ctx = context(request)
@@ -123,7 +123,12 @@ async def get_shipment(shipment_id: ShipmentPath, request: Request) -> ShipmentD
     return shipment_detail(snap)
 
 
-@router.post("/{shipment_id}/close", response_model=ShipmentOut, responses=problems(401, 404, 413, 415, 503))
+@router.post(
+    "/{shipment_id}/close",
+    response_model=ShipmentOut,
+    responses=problems(401, 404, 413, 415, 503),
+    openapi_extra=BEARER,
+)
 async def close_shipment(shipment_id: ShipmentPath, request: Request) -> ShipmentOut:
     """Close the shipment: later placements answer 409 (repeats of placed box_ids still answer)."""
     ctx = context(request)
@@ -131,7 +136,9 @@ async def close_shipment(shipment_id: ShipmentPath, request: Request) -> Shipmen
     return shipment_view(snap)
 
 
-@router.delete("/{shipment_id}", status_code=204, response_class=Response, responses=problems(401, 404, 503))
+@router.delete(
+    "/{shipment_id}", status_code=204, response_class=Response, responses=problems(401, 404, 503), openapi_extra=BEARER
+)
 async def delete_shipment(shipment_id: ShipmentPath, request: Request) -> Response:
     """Delete the shipment and its placement log."""
     ctx = context(request)
