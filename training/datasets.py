@@ -146,29 +146,35 @@ BR_CONTAINER = ContainerSpec(587, 233, 220)
 def br_like_episodes(episodes: int, seed: int = 0, n_types: int | None = None) -> Iterator[Episode]:
     """Generated instances in the style of BR1-7 (for tuning, never the reported files): one
     587 x 233 x 220 container; 3, 5, 8, 10, 12, 15 or 20 box types, each of length 30..120, width
-    25..100 and height 20..80 cm (as Bischoff & Ratcliff's generator draws them), a sixth of the types
-    "this side up", a third allowed on two sides, the rest on any; quantities such that the boxes hold
-    about one container's volume (as BR's do). Boxes arrive in random order; a box that fits nowhere
-    is skipped."""
+    25..100 and height 20..80 cm, then sorted so that length >= width >= height (as Bischoff &
+    Ratcliff's generator draws them); a sixth of the types may stand only on their largest face ("this
+    side up"), a third also on their side (width vertical), the rest any way up; about as many boxes of
+    each type, together one container's volume (as in BR's files, whose counts vary little within a
+    problem). Boxes arrive in random order; a box that fits nowhere is skipped."""
     container = BR_CONTAINER
     for e in range(episodes):
         rng = np.random.default_rng([seed, e, 3])
         types = n_types or int(rng.choice([3, 5, 8, 10, 12, 15, 20]))
         kinds = []
         for _ in range(types):
-            length, width, height = (int(rng.integers(lo, hi + 1)) for lo, hi in ((30, 120), (25, 100), (20, 80)))
+            # Drawn from the three ranges, then sorted: length >= width >= height, as in BR's files.
+            sides = sorted((int(rng.integers(lo, hi + 1)) for lo, hi in ((30, 120), (25, 100), (20, 80))), reverse=True)
+            length, width, height = sides
             u = rng.random()
             if u < 1 / 6:
                 vertical = frozenset({"height"})
             elif u < 1 / 2:
-                vertical = frozenset({"height", str(rng.choice(["length", "width"]))})
+                vertical = frozenset({"height", "width"})
             else:
                 vertical = frozenset(DIMENSIONS)
             kinds.append(Box(length, width, height, vertical))
-        share = rng.dirichlet(np.ones(types))
+        # About as many boxes of each type (BR's counts vary little within a problem), scaled so
+        # that together they hold one container's volume.
+        weight = rng.uniform(0.7, 1.3, types)
+        scale = container.volume / sum(w * kind.volume for w, kind in zip(weight, kinds, strict=True))
         boxes: list[Box] = []
-        for kind, part in zip(kinds, share, strict=True):
-            boxes.extend([kind] * max(1, round(part * container.volume / kind.volume)))
+        for kind, w in zip(kinds, weight, strict=True):
+            boxes.extend([kind] * max(1, round(w * scale)))
         order = rng.permutation(len(boxes))
         yield Episode(f"brlike-{seed}-{e}", container, 1, tuple(boxes[i] for i in order))
 

@@ -211,5 +211,10 @@ def test_br_like_is_shaped_like_the_br_files() -> None:
         kinds = {(b.length, b.width, b.height, b.vertical) for b in e.boxes}
         assert len(kinds) in (3, 5, 8, 10, 12, 15, 20)
         assert all(30 <= b.length <= 120 and 25 <= b.width <= 100 and 20 <= b.height <= 80 for b in e.boxes)
-        assert all("height" in b.vertical for b in e.boxes)
+        # sides sorted, and a box may stand on its largest face, also on its side, or any way up
+        assert all(b.length >= b.width >= b.height for b in e.boxes)
+        ways = ({"height"}, {"width", "height"}, {"length", "width", "height"})
+        assert all(set(b.vertical) in ways for b in e.boxes)
         assert 0.85 < e.box_volume / e.container.volume < 1.15
+        counts = Counter(e.boxes).values()
+        assert max(counts) <= 2.5 * min(counts)  # about as many boxes of each type
