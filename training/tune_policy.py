@@ -33,6 +33,7 @@ import numpy as np
 
 from service.engine import Support, kernels, warm_up
 from service.policies import FeatureScore, WallE, make_policy
+from service.policies.scored import DEFAULT_WEIGHTS
 from service.policies.walle import FREE_ALPHAS, FREE_TERMS, free_weights
 
 from .datasets import Episode, episodes
@@ -57,10 +58,10 @@ TUNING_SUITES = (
     TuningSuite("rs_none", "rs", 40, Support.NONE, 1.0),
     TuningSuite("rs_corners", "rs", 40, Support.CORNERS, 1.0),
     TuningSuite("rs_upright", "rs-upright", 40, Support.CORNERS, 1.0),
-    TuningSuite("br_like", "br-like", 12, Support.CORNERS, 2.0),
+    TuningSuite("br_like", "br-like", 20, Support.CORNERS, 3.0),
     TuningSuite("parcels", "parcels", 6, Support.CORNERS, 1.0),
 )
-"""BR-like counts twice: the reported table has seven BR columns."""
+"""BR-like counts three times: seven of the reported table's thirteen columns are BR."""
 
 _GENERATED = {"cut", "rs", "rs-upright", "parcels", "br-like"}
 
@@ -128,6 +129,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--population", type=int, default=14, help="weight vectors per generation (the mean included)")
     p.add_argument("--elite", type=int, default=4, help="best vectors the next generation is fitted to")
     p.add_argument("--sigma", type=float, default=0.5, help="initial spread of every weight")
+    p.add_argument("--start", choices=["shipped", "level"], default="shipped",
+                   help="feature_score's first mean: the shipped DEFAULT_WEIGHTS or a lowest-level rule")
     p.add_argument("--rng", type=int, default=0, help="seed of the search's own sampling")
     p.add_argument("--jobs", type=int, default=2, help="worker processes")
     p.add_argument("--quick", action="store_true", help="one episode per suite (a smoke run)")
@@ -155,9 +158,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.policy == "walle":  # the hand-converted seed weights, over WallE's five terms only
             mean = free_weights(FREE_ALPHAS)
             tuned = np.array([n in FREE_TERMS for n in names])
-        else:  # a lowest-level start; ij is redundant with x and y when containers fill in order
-            for name, w in (("z", -1.0), ("x", -0.1), ("y", -0.01), ("contact", 0.5)):
-                mean[names.index(name)] = w
+        else:  # ij is redundant with x and y when containers fill in order
+            if args.start == "shipped":  # warm start: the weights the service ships now
+                for name, w in DEFAULT_WEIGHTS.items():
+                    mean[names.index(name)] = w
+            else:  # a lowest-level start
+                for name, w in (("z", -1.0), ("x", -0.1), ("y", -0.01), ("contact", 0.5)):
+                    mean[names.index(name)] = w
             tuned = np.array([n != "ij" for n in names])
         std = np.where(tuned, args.sigma, 0.0)
         best: tuple[float, np.ndarray, dict[str, float]] = (float("-inf"), mean, {})

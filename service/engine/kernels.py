@@ -44,6 +44,8 @@ FEATURES = (
     "contact",  # side area touching a wall or a neighbour column / (2 (dx + dy) dz)
     "support",  # footprint cells at level z / (dx * dy): the share of the bottom that rests on something
     "dz",  # the box's height as placed / H
+    "upright",  # (dz - shortest side) / (longest - shortest side): 0 lying flat, 1 on its end (0 for a cube)
+    "across",  # dy / (dx + dy): the share of the footprint's sides that runs along the container's width
 )
 """The scale-free terms a SCORE_FEATURES score weighs, in weight order. Each is a ratio of like
 quantities, so one weight vector means the same on a 10 x 10 bin and a 587 x 233 truck."""
@@ -190,6 +192,10 @@ def placement_features(
     out[9] = contact / (2 * (dx + dy) * dz)
     out[10] = at_z / area
     out[11] = dz / height
+    shortest = min(dx, dy, dz)
+    longest = max(dx, dy, dz)
+    out[12] = (dz - shortest) / (longest - shortest) if longest > shortest else 0.0
+    out[13] = dy / (dx + dy)
 
 
 @njit(cache=True, nogil=True)

@@ -22,21 +22,26 @@ from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
 from .base import rank_candidates
 
 DEFAULT_WEIGHTS: dict[str, float] = {
-    "g_var": 0.323,
-    "g_high": -0.0207,
-    "g_flush": 0.1361,
-    "z": -0.6285,
-    "top": 0.2013,
-    "x": 0.0037,
-    "y": -0.1372,
-    "void": -0.1702,
-    "contact": 0.463,
-    "support": 0.335,
-    "dz": 0.2585,
+    "g_var": 0.2847,
+    "g_high": -0.1382,
+    "g_flush": 0.1858,
+    "z": -0.395,
+    "top": 0.3331,
+    "x": -0.2431,
+    "y": -0.2928,
+    "void": -0.3166,
+    "contact": 0.4899,
+    "support": 0.3101,
+    "dz": 0.1098,
+    "upright": -0.0616,
+    "across": -0.0368,
 }
 """Weight per kernels.FEATURES name (missing names weigh 0), as training/tuned/feature_score.json
 records them: low resting levels, side contact with walls and neighbours, a level bottom, little
-trapped void. (g_var weighs positive: with contact in the score, a box sunk into a pit scores well.)"""
+trapped void, the near end and side of the container first (walls build along its length), boxes
+lying rather than standing on end. (g_var weighs positive: with contact in the score, a box sunk into
+a pit scores well.) The search started from the previous weights (those without the two orientation
+terms); a second search from these found nothing better in 14 generations."""
 
 
 @dataclass

@@ -137,11 +137,12 @@ class Oracle:
         return out
 
     def feature_values(self, c: int, x: int, y: int, z: int, extent: Extent) -> list[float]:
-        """The twelve scale-free terms of a placement resting at z, written from their definitions:
+        """The fourteen scale-free terms of a placement resting at z, written from their definitions:
         g_var, g_high, g_flush over the ring of cells sharing an edge with the footprint inside the
         container (per ring cell; g_var also per H); (c*L + x + y)/(L + W); z/H; top/H; x/L; y/W;
         trapped void / (dx*dy*H); side area touching a wall or a higher column / side area;
-        footprint cells at z / footprint; dz/H."""
+        footprint cells at z / footprint; dz/H; how far the box stands on end, (dz - shortest side) /
+        (longest - shortest side); dy/(dx + dy)."""
         dx, dy, dz = extent
         cols = self.map_of(c)
         length, width, height = self.length, self.width, self.height
@@ -175,6 +176,8 @@ class Oracle:
             side_contact / (2 * (dx + dy) * dz),
             int((footprint == z).sum()) / (dx * dy),
             dz / height,
+            (dz - min(extent)) / (max(extent) - min(extent)) if max(extent) > min(extent) else 0.0,
+            dy / (dx + dy),
         ]
 
     def seed_scores(self, c: int, extent: Extent, z: np.ndarray, alphas: Sequence[float]) -> np.ndarray:

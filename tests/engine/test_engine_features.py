@@ -43,6 +43,7 @@ def test_features_of_a_box_in_the_middle() -> None:
         {
             "g_var": 17 / 40, "g_high": 1 / 8, "g_flush": 1 / 8, "ij": 2 / 8, "z": 1 / 5, "top": 3 / 5,
             "x": 1 / 4, "y": 1 / 4, "void": 0.0, "contact": 5 / 16, "support": 1.0, "dz": 2 / 5,
+            "upright": 0.0, "across": 1 / 2,  # a cube stands no way up; its footprint is square
         },
         abs=1e-15,
     )
@@ -59,9 +60,20 @@ def test_features_against_a_wall_and_over_a_void() -> None:
         {
             "g_var": 6 / 30, "g_high": 1 / 6, "g_flush": 2 / 6, "ij": (4 + 2 + 1) / 8, "z": 1 / 5, "top": 2 / 5,
             "x": 2 / 4, "y": 1 / 4, "void": 2 / 20, "contact": 5 / 8, "support": 2 / 4, "dz": 1 / 5,
+            "upright": 0.0, "across": 1 / 2,  # lying flat: its shortest side is vertical
         },
         abs=1e-15,
     )
+
+
+def test_orientation_terms_of_a_box_on_its_side() -> None:
+    # a 1 x 3 x 2 box (sides 1, 2, 3) standing on its 1 x 3 face: dz = 2 is halfway from the shortest
+    # side (1) to the longest (3); its footprint runs 3 of 4 side cells along y
+    f = features(np.zeros((4, 4), dtype=np.int32), 0, 0, 0, 0, 1, 3, 2, 5)
+    assert f["upright"] == pytest.approx(1 / 2)
+    assert f["across"] == pytest.approx(3 / 4)
+    on_end = features(np.zeros((4, 4), dtype=np.int32), 0, 0, 0, 0, 1, 2, 3, 5)
+    assert on_end["upright"] == pytest.approx(1.0)
 
 
 @settings(max_examples=60, deadline=None)
@@ -70,7 +82,7 @@ def test_features_against_a_wall_and_over_a_void() -> None:
     scale=st.integers(2, 4),
 )
 def test_features_are_scale_free(data: st.DataObject, scale: int) -> None:
-    # scaling the container, the heightmap and the box by k changes none of the twelve terms
+    # scaling the container, the heightmap and the box by k changes none of the terms
     length, width, height = (data.draw(st.integers(2, 6)) for _ in range(3))
     hm = np.array(data.draw(st.lists(st.integers(0, height - 1), min_size=length * width, max_size=length * width)),
                   dtype=np.int32).reshape(length, width)

@@ -10,7 +10,7 @@ import pytest
 from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, warm_up
 from service.planning import LOOKAHEAD_K, candidates, lookahead, pick, plan_free, plan_given
 from service.planning.planners import FREE_ORDERINGS, _greedy, _rollout, _value
-from service.policies import FeatureScore, FirstFit, Policy, WallE
+from service.policies import DeepestBottomLeft, FeatureScore, FirstFit, Policy, WallE
 from tests.checker import GivenBox, replay
 from tests.engine.helpers import as_row, assert_unchanged, snapshot
 from training.datasets import cut_episodes
@@ -110,12 +110,13 @@ def test_pick_answers_none_when_no_buffered_box_fits() -> None:
 
 def test_pick_prefers_the_lower_level() -> None:
     # a 4 x 4 floor holds a 2 x 4 x 3 block on one half: the 2 x 4 x 1 slab goes onto the free half (z = 0)
+    # (deepest-bottom-left, so that each box's own best placement is the lowest one whatever the weights)
     state = ShipmentState(ContainerSpec(4, 4, 4), 1, "none")
     state.place(Placement(0, 0, 0, 0, 2, 4, 3))
     upright = frozenset({"height"})
     high_only = Box(4, 4, 1, upright)  # fits only on top, at z = 3
     low = Box(2, 4, 1, upright)
-    chosen = pick(FeatureScore(), state, [high_only, low], rollouts=1)
+    chosen = pick(DeepestBottomLeft(), state, [high_only, low], rollouts=1)
     assert chosen is not None and chosen.index == 1 and chosen.placement.z == 0
 
 

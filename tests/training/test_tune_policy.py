@@ -31,8 +31,8 @@ def test_objective_is_the_weighted_mean_less_the_shortfalls() -> None:
     assert objective(fills, refs) == pytest.approx(50.0)
     refs["parcels"] = 53.0  # 3 points short on one suite
     assert objective(fills, refs) == pytest.approx(47.0)
-    fills["br_like"] = 64.0  # br_like counts twice in the mean: +14 * 2 / 7
-    assert objective(fills, refs) == pytest.approx(47.0 + 28 / 7)
+    fills["br_like"] = 64.0  # br_like counts three times in the mean: +14 * 3 / 8
+    assert objective(fills, refs) == pytest.approx(47.0 + 14 * 3 / 8)
 
 
 def test_tuned_weights_become_policies() -> None:
