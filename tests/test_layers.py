@@ -5,10 +5,11 @@ back through others (imports inside functions included), and only the HTTP layer
     service.settings                     nothing of ours
     service.policies, service.store      service.engine
     service.planning                     service.engine, service.policies
+    service.render                       service.engine
     service.packing                      the four above
     service.api                          all of service but the app factory and the entry point
     service.app, service.__main__        the top
-    training                             service.engine, service.policies, service.planning
+    training                             service.engine, service.policies, service.planning, service.render
 """
 
 from __future__ import annotations
@@ -26,13 +27,14 @@ ALLOWED = {
     "service.policies": ("service.engine",),
     "service.store": ("service.engine",),
     "service.planning": ("service.engine", "service.policies"),
+    "service.render": ("service.engine",),
     "service.packing": ("service.engine", "service.policies", "service.planning", "service.store"),
     "service.api": ("service.engine", "service.policies", "service.planning", "service.store", "service.packing",
-                    "service.settings"),
+                    "service.settings", "service.render"),
     "service.app": ("service.api", "service.engine", "service.packing", "service.planning", "service.policies",
                     "service.settings", "service.store"),
     "service.__main__": ("service.app", "service.settings"),
-    "training": ("service.engine", "service.policies", "service.planning"),
+    "training": ("service.engine", "service.policies", "service.planning", "service.render"),
 }
 WEB = ("fastapi", "starlette")
 WEB_ALLOWED = ("service.api", "service.app")
@@ -130,3 +132,4 @@ def test_the_checks_see_the_imports() -> None:
     assert "fastapi" in g["service.api.deps"]
     assert "service.packing" in g["service.api.deps"]
     assert "service.policies.features" in g["training.env"]
+    assert "service.engine" in g["service.render.svg"]

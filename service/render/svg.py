@@ -1,0 +1,342 @@
+"""The isometric SVG of one container: its back walls, its boxes with their seq numbers, its outline and sides.
+
+The viewer looks down the direction −(1, 1, 1): x (the container's length) runs to the lower left, y (its
+width) to the lower right, z up. Each box shows its three faces turned to the viewer (top z = z1, front
+x = x1, side y = y1); what is hidden is hidden by drawing order alone (the painter's algorithm).
+
+Painter's order (`painter_order`): box i must be drawn before box j when their screen outlines overlap and i
+is behind j. Two boxes that do not intersect are separated on at least one axis; when their outlines
+overlap, every separating axis says the same thing (if i ends below j's start on x while j ends below i's
+start on y, the two hexagons only touch on screen, on the x − y axis), so "behind" is the low side of a
+separating axis. The order is a topological sort of that relation (Kahn's algorithm, ties to the lower
+seq, so it stays close to the loading order).
+
+The relation can hold a cycle, and real packings do make them: four boxes of a 20×12×15 container loaded by
+first fit, each partly in front of the next around the ring (tests/render). No order of whole boxes is right
+then. Such a cycle is broken by splitting its largest box in two across its longest side (a piece hides, and
+is hidden, exactly as the box does where it lies), and the order is computed again over the pieces. The SVG
+keeps one group per box and draws a split box's pieces as `<use>`s of that group, each clipped to its piece's
+outline, so a split shows no seam of its own.
+
+Colours (`box_colour`): the hue steps by the golden angle with each seq, so consecutive boxes, which are
+often neighbours, get clearly different hues; the viewer page uses the same colour for each box.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import heapq
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from xml.sax.saxutils import escape, quoteattr
+
+import numpy as np
+
+from service.engine import ContainerSpec, Placement
+
+_COS30 = math.cos(math.pi / 6)
+_GOLDEN = (math.sqrt(5) - 1) / 2
+_BLOCK = 512
+"""Rows of the pairwise relation computed at a time: bounds the memory of a container with thousands of boxes."""
+
+
+@dataclass(frozen=True)
+class DrawnBox:
+    """One placed box as drawn: its seq in the shipment's log, its box_id, and where it lies in its container."""
+
+    seq: int
+    box_id: str
+    x: int
+    y: int
+    z: int
+    dx: int
+    dy: int
+    dz: int
+
+    @classmethod
+    def of(cls, seq: int, box_id: str, placement: Placement) -> DrawnBox:
+        p = placement
+        return cls(seq, box_id, p.x, p.y, p.z, p.dx, p.dy, p.dz)
+
+
+def box_colour(seq: int) -> str:
+    """The box's colour as #rrggbb: hue by the golden angle over seq, fixed saturation and lightness."""
+    return _hex(colorsys.hls_to_rgb((seq * _GOLDEN) % 1.0, 0.58, 0.62))
+
+
+def _hex(rgb: tuple[float, float, float]) -> str:
+    return "#" + "".join(f"{round(min(max(v, 0.0), 1.0) * 255):02x}" for v in rgb)
+
+
+def _shade(colour: str, lightness: float) -> str:
+    r, g, b = (int(colour[i:i + 2], 16) / 255 for i in (1, 3, 5))
+    h, _, s = colorsys.rgb_to_hls(r, g, b)
+    return _hex(colorsys.hls_to_rgb(h, lightness, s))
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A part of box `index` to draw: the sub-box [lo, hi) of it (the whole box unless it had to be split)."""
+
+    index: int
+    lo: tuple[int, int, int]
+    hi: tuple[int, int, int]
+    whole: bool
+
+
+def painter_order(boxes: Sequence[DrawnBox], max_splits: int | None = None) -> list[Piece]:
+    """The pieces of `boxes` in a drawing order where nothing is drawn after something it hides (see the module).
+
+    Each box is one piece unless the "behind" relation has a cycle through it: then the largest piece of the
+    cycle is halved across its longest side and the order computed again, until no cycle is left (pieces of
+    one cell cannot form one) or `max_splits` (default 4 per box) is spent, after which a remaining cycle is
+    broken by drawing first its piece whose nearest corner lies farthest back.
+    """
+    pieces = [
+        Piece(i, (b.x, b.y, b.z), (b.x + b.dx, b.y + b.dy, b.z + b.dz), True) for i, b in enumerate(boxes)
+    ]
+    splits_left = 4 * len(boxes) if max_splits is None else max_splits
+    while True:
+        order, cycle = _topological(pieces, [boxes[p.index].seq for p in pieces], stop_at_cycle=splits_left > 0)
+        if cycle is None:
+            return [pieces[i] for i in order]
+        widest = max(cycle, key=lambda i: (_volume(pieces[i]), -i))
+        piece = pieces[widest]
+        axis = max(range(3), key=lambda a: piece.hi[a] - piece.lo[a])
+        if piece.hi[axis] - piece.lo[axis] < 2:  # cells cannot form a cycle (x + y + z grows along the relation)
+            splits_left = 0
+            continue
+        cut = (piece.lo[axis] + piece.hi[axis]) // 2
+        pieces[widest] = Piece(piece.index, piece.lo, _replaced(piece.hi, axis, cut), False)
+        pieces.append(Piece(piece.index, _replaced(piece.lo, axis, cut), piece.hi, False))
+        splits_left -= 1
+
+
+def _replaced(corner: tuple[int, int, int], axis: int, value: int) -> tuple[int, int, int]:
+    x, y, z = (value if a == axis else corner[a] for a in range(3))
+    return x, y, z
+
+
+def _volume(p: Piece) -> int:
+    return (p.hi[0] - p.lo[0]) * (p.hi[1] - p.lo[1]) * (p.hi[2] - p.lo[2])
+
+
+def _topological(
+    pieces: Sequence[Piece], seqs: Sequence[int], stop_at_cycle: bool
+) -> tuple[list[int], list[int] | None]:
+    """Kahn's algorithm over "i is behind j where their outlines overlap", ties to the lower seq.
+
+    Stuck on a cycle: with `stop_at_cycle`, ([], the cycle's pieces); else the cycle's piece whose nearest
+    corner lies farthest back goes next, and so on to the end."""
+    n = len(pieces)
+    if n == 0:
+        return [], None
+    lo = np.array([p.lo for p in pieces], dtype=np.int64)
+    hi = np.array([p.hi for p in pieces], dtype=np.int64)
+    # a box's screen outline is the hexagon cut by three slabs: its ranges of x − y, y − z and z − x
+    ranges = [(lo[:, a] - hi[:, b], hi[:, a] - lo[:, b]) for a, b in ((0, 1), (1, 2), (2, 0))]
+    successors: list[list[int]] = [[] for _ in range(n)]
+    predecessors: list[list[int]] = [[] for _ in range(n)]
+    indegree = np.zeros(n, dtype=np.int64)
+    for start in range(0, n, _BLOCK):
+        rows = slice(start, min(start + _BLOCK, n))
+        overlap = np.ones((rows.stop - rows.start, n), dtype=bool)
+        for low, high in ranges:
+            overlap &= (low[rows, None] < high[None, :]) & (low[None, :] < high[rows, None])
+        behind = np.zeros_like(overlap)
+        for a in range(3):
+            behind |= hi[rows, a, None] <= lo[None, :, a]
+        before = overlap & behind
+        for i, j in zip(*np.nonzero(before), strict=True):
+            successors[start + int(i)].append(int(j))
+            predecessors[int(j)].append(start + int(i))
+        indegree += before.sum(axis=0)
+    nearest = hi.sum(axis=1).tolist()
+    ready = [(seqs[i], i) for i in range(n) if indegree[i] == 0]
+    heapq.heapify(ready)
+    order: list[int] = []
+    placed = [False] * n
+    while len(order) < n:
+        if not ready:
+            cycle = _cycle(predecessors, placed)
+            if stop_at_cycle:
+                return [], cycle
+            pick = min(cycle, key=lambda i: (nearest[i], seqs[i]))
+            indegree[pick] = 0
+            ready.append((seqs[pick], pick))
+        _, i = heapq.heappop(ready)
+        if placed[i]:
+            continue
+        placed[i] = True
+        order.append(i)
+        for j in successors[i]:
+            indegree[j] -= 1
+            if indegree[j] == 0 and not placed[j]:
+                heapq.heappush(ready, (seqs[j], j))
+    return order, None
+
+
+def _cycle(predecessors: Sequence[Sequence[int]], placed: Sequence[bool]) -> list[int]:
+    """A cycle among the pieces not yet placed, each of which still waits on an unplaced predecessor."""
+    node = next(i for i, done in enumerate(placed) if not done)
+    seen: dict[int, int] = {}
+    path: list[int] = []
+    while node not in seen:
+        seen[node] = len(path)
+        path.append(node)
+        node = next(j for j in predecessors[node] if not placed[j])
+    return path[seen[node]:]
+
+
+class _Projection:
+    """Isometric model -> pixel coordinates for one container, fitted into `width_px`."""
+
+    def __init__(self, container: ContainerSpec, width_px: int, top_px: float, margin_px: float):
+        length, width, height = container.length, container.width, container.height
+        corners = [(x, y, z) for x in (0, length) for y in (0, width) for z in (0, height)]
+        us = [self._u(*c) for c in corners]
+        vs = [self._v(*c) for c in corners]
+        self.u0, self.v0 = min(us), min(vs)
+        self.scale = (width_px - 2 * margin_px) / (max(us) - self.u0)
+        self.margin = margin_px
+        self.top = top_px
+        self.height_px = top_px + (max(vs) - self.v0) * self.scale + 2 * margin_px
+
+    @staticmethod
+    def _u(x: float, y: float, z: float) -> float:
+        return (y - x) * _COS30
+
+    @staticmethod
+    def _v(x: float, y: float, z: float) -> float:
+        return (x + y) * 0.5 - z
+
+    def point(self, x: float, y: float, z: float) -> tuple[float, float]:
+        return (
+            self.margin + (self._u(x, y, z) - self.u0) * self.scale,
+            self.top + self.margin + (self._v(x, y, z) - self.v0) * self.scale,
+        )
+
+    def polygon(self, corners: Sequence[tuple[float, float, float]]) -> str:
+        return " ".join(f"{px:.1f},{py:.1f}" for px, py in (self.point(*c) for c in corners))
+
+
+def _faces(b: DrawnBox) -> tuple[list[tuple[int, int, int]], ...]:
+    """The three faces a viewer at +x +y +z sees: top, front (x = x1), side (y = y1)."""
+    x0, y0, z0 = b.x, b.y, b.z
+    x1, y1, z1 = x0 + b.dx, y0 + b.dy, z0 + b.dz
+    top = [(x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)]
+    front = [(x1, y0, z0), (x1, y1, z0), (x1, y1, z1), (x1, y0, z1)]
+    side = [(x0, y1, z0), (x1, y1, z0), (x1, y1, z1), (x0, y1, z1)]
+    return top, front, side
+
+
+def render_container_svg(
+    container: ContainerSpec,
+    boxes: Sequence[DrawnBox],
+    *,
+    title: str = "",
+    width_px: int = 960,
+) -> str:
+    """The SVG document of one container holding `boxes`, with `title` above it.
+
+    Each box is one `<g class="box" id="box-SEQ" data-seq=… data-box-id=…>` in `<defs>`, in loading order;
+    the drawing is a `<use>` of each piece in painter's order (a split box's pieces clipped to their outlines).
+    """
+    length, width, height = container.length, container.width, container.height
+    proj = _Projection(container, width_px, top_px=28.0 if title else 0.0, margin_px=90.0)
+    out: list[str] = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink" width="{width_px}" '
+        f'height="{proj.height_px:.0f}" viewBox="0 0 {width_px} {proj.height_px:.0f}" role="img" '
+        f'aria-label={quoteattr(title or "container")} font-family="DejaVu Sans, Helvetica, Arial, sans-serif">',
+        '<rect width="100%" height="100%" fill="#ffffff"/>',
+    ]
+    if title:
+        out.append(f'<text x="12" y="22" font-size="16" fill="#222">{escape(title)}</text>')
+    out.append("<defs>")
+    out.extend(_box_group(b, proj) for b in sorted(boxes, key=lambda b: b.seq))
+    drawing = []
+    for n, piece in enumerate(painter_order(boxes)):
+        ref = f"#box-{boxes[piece.index].seq}"
+        if piece.whole:
+            drawing.append(f'<use href="{ref}" xlink:href="{ref}"/>')
+        else:
+            out.append(f'<clipPath id="piece-{n}"><polygon points="{_outline(piece, proj)}"/></clipPath>')
+            drawing.append(f'<use href="{ref}" xlink:href="{ref}" clip-path="url(#piece-{n})"/>')
+    out.append("</defs>")
+    # the back walls and the floor, under everything
+    walls = [
+        [(0, 0, 0), (length, 0, 0), (length, width, 0), (0, width, 0)],
+        [(0, 0, 0), (0, width, 0), (0, width, height), (0, 0, height)],
+        [(0, 0, 0), (length, 0, 0), (length, 0, height), (0, 0, height)],
+    ]
+    out.append('<g class="container" fill="#eef0f3" stroke="#8a929c" stroke-width="1">')
+    out.extend(f'<polygon points="{proj.polygon(w)}"/>' for w in walls)
+    out.append("</g>")
+    out.append('<g class="drawing">')
+    out.extend(drawing)
+    out.append("</g>")
+    out.append(_front_edges_and_sides(container, proj))
+    out.append("</svg>")
+    return "\n".join(out) + "\n"
+
+
+def _outline(piece: Piece, proj: _Projection) -> str:
+    """The piece's outline on screen: the convex hull of its eight projected corners (monotone chain)."""
+    points = sorted({proj.point(x, y, z) for x in (piece.lo[0], piece.hi[0]) for y in (piece.lo[1], piece.hi[1])
+                     for z in (piece.lo[2], piece.hi[2])})
+
+    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    hull: list[tuple[float, float]] = []
+    for sweep in (points, points[::-1]):
+        chain: list[tuple[float, float]] = []
+        for p in sweep:
+            while len(chain) >= 2 and cross(chain[-2], chain[-1], p) <= 0:
+                chain.pop()
+            chain.append(p)
+        hull.extend(chain[:-1])
+    return " ".join(f"{x:.1f},{y:.1f}" for x, y in hull)
+
+
+def _box_group(b: DrawnBox, proj: _Projection) -> str:
+    colour = box_colour(b.seq)
+    top, front, side = _faces(b)
+    label = f"#{b.seq} {b.box_id} at ({b.x}, {b.y}, {b.z}) size {b.dx}×{b.dy}×{b.dz}"
+    cx, cy = proj.point(b.x + b.dx / 2, b.y + b.dy / 2, b.z + b.dz)
+    font = min(max(min(b.dx, b.dy) * proj.scale * 0.45, 5.0), 16.0)
+    return (
+        f'<g class="box" id="box-{b.seq}" data-seq="{b.seq}" data-box-id={quoteattr(b.box_id)} stroke="#333" '
+        'stroke-width="0.6" stroke-linejoin="round">'
+        f"<title>{escape(label)}</title>"
+        f'<polygon points="{proj.polygon(top)}" fill="{_shade(colour, 0.72)}"/>'
+        f'<polygon points="{proj.polygon(front)}" fill="{colour}"/>'
+        f'<polygon points="{proj.polygon(side)}" fill="{_shade(colour, 0.45)}"/>'
+        f'<text x="{cx:.1f}" y="{cy:.1f}" font-size="{font:.1f}" text-anchor="middle" dominant-baseline="central" '
+        f'fill="#111" stroke="none">{b.seq}</text>'
+        "</g>"
+    )
+
+
+def _front_edges_and_sides(container: ContainerSpec, proj: _Projection) -> str:
+    """The three container edges nearest the viewer, over the boxes, and the side lengths beside the floor."""
+    length, width, height = container.length, container.width, container.height
+    near = (length, width, height)
+    ends = [(0, width, height), (length, 0, height), (length, width, 0)]
+    parts = ['<g class="outline" stroke="#5b636d" stroke-width="1.2" stroke-dasharray="5 4" fill="none">']
+    for end in ends:
+        (x0, y0), (x1, y1) = proj.point(*near), proj.point(*end)
+        parts.append(f'<line x1="{x0:.1f}" y1="{y0:.1f}" x2="{x1:.1f}" y2="{y1:.1f}"/>')
+    parts.append("</g>")
+    lx, ly = proj.point(length / 2, width, 0)
+    wx, wy = proj.point(length, width / 2, 0)
+    hx, hy = proj.point(length, 0, height / 2)
+    parts.append(
+        '<g class="dimensions" font-size="13" fill="#333">'
+        f'<text x="{lx - 10:.1f}" y="{ly + 22:.1f}" text-anchor="end">length {length}</text>'
+        f'<text x="{wx + 10:.1f}" y="{wy + 22:.1f}" text-anchor="start">width {width}</text>'
+        f'<text x="{hx - 8:.1f}" y="{hy:.1f}" text-anchor="end">height {height}</text>'
+        "</g>"
+    )
+    return "".join(parts)
