@@ -2,11 +2,14 @@
 
 PACKING_WORKERS=1 (default) runs the app in this process; more starts uvicorn's supervisor with
 that many worker processes, each building its app through `service.app:app_from_env`.
+Unset, PACKING_VIEW_LINK_SECRET is drawn here once for all the workers, so each accepts the others' links.
 Bad settings (e.g. a malformed PACKING_API_KEYS) print the reason and exit with status 2.
 """
 
 from __future__ import annotations
 
+import os
+import secrets
 import sys
 
 from pydantic import ValidationError
@@ -38,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
         "timeout_graceful_shutdown": 10,
     }
     if settings.workers > 1:
+        if settings.view_link_secret is None:
+            # every worker must accept the links any of them signs: they inherit one key drawn here
+            os.environ["PACKING_VIEW_LINK_SECRET"] = secrets.token_hex(32)
         uvicorn.run("service.app:app_from_env", factory=True, workers=settings.workers, **common)  # type: ignore[arg-type]
     else:
         from service.app import create_app

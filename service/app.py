@@ -1,10 +1,13 @@
 """The app factory: `create_app(settings) -> FastAPI`. Wiring only: the HTTP adapter (service/api) over
 the application layer (service/packing).
 
+Browser assets (the viewer's script, three.js, Swagger UI, ReDoc) are served from service/static under
+/static, without authentication: they hold no tenant data.
+
 At start (lifespan): open the store (an unreachable database does not stop the start: /readyz
 says so), load the model registry (one ONNX Runtime session per model), warm the numba kernels in
 a background thread (/readyz is 503 until done; requests before that compile on demand), and
-warn when no API keys are configured. At stop: close the store.
+warn when no API keys are configured or a vendored browser asset is missing. At stop: close the store.
 """
 
 from __future__ import annotations
@@ -17,8 +20,10 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi.staticfiles import StaticFiles
 
-from service.api import health, placements, policies, shipments
+from service.api import containers, docs, health, placements, policies, shipments, view_links, views
+from service.api.assets import STATIC_DIR, STATIC_URL, missing_vendor_files
 from service.api.guard import Guard
 from service.api.metrics import Metrics
 from service.api.problems import install_handlers
@@ -42,6 +47,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.open_mode:
             log.warning("PACKING_API_KEYS is not set: open single-tenant mode, every request is accepted")
+        missing = missing_vendor_files()
+        if missing:
+            log.warning("browser assets missing (run service/static/vendor.sh): %s", ", ".join(missing))
         store = open_store(settings.database_url, pool_size=settings.db_pool_size)
         registry = ModelRegistry.load(settings.models_dir, threads=settings.model_threads)
         packer = Packer(store, registry, cache_bytes=settings.state_cache_mb * 1024 * 1024, events=metrics)
@@ -59,14 +67,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=VERSION,
         description="Online 3D bin packing, box by box: container, position and orientation per box.",
         lifespan=lifespan,
+        docs_url=None,  # /docs and /redoc come from service.api.docs, with the service's own assets
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.kernels_warm = threading.Event()
     app.state.warm_error = None
     install_handlers(app)
-    for module in (shipments, placements, policies, health):
+    for module in (shipments, placements, containers, views, view_links, policies, health, docs):
         app.include_router(module.router)
+    app.mount(STATIC_URL, StaticFiles(directory=STATIC_DIR), name="static")
     app.add_middleware(Guard, settings=settings, metrics=metrics)
     _document_limits(app, settings)
     return app

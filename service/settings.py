@@ -9,6 +9,11 @@ Decisions where the issue is silent:
   mode, every request belongs to tenant `OPEN_TENANT`, and a warning is logged at start.
 - The limits are settings too (PACKING_MAX_BODY_BYTES, PACKING_MAX_SIDE, PACKING_MAX_CELLS,
   PACKING_MAX_CONTAINERS); box sides share the container side limit (a longer box fits no container).
+- PACKING_VIEW_LINK_SECRET is the HMAC-SHA256 key of the viewer's signed links. Unset, each process
+  draws a random one at start (`secrets.token_hex(32)`): links then work until that process stops,
+  and `python -m service` hands one drawn key to all its PACKING_WORKERS so that any worker accepts
+  them. Several replicas (or restarts that must keep links valid) must set it to one shared value.
+  PACKING_VIEW_LINK_TTL_S (default 900 s) is how long a link stays valid.
 - PACKING_STATE_CACHE_MB bounds the in-process cache of live heightmaps (a 2000 x 2000 container
   is 16 MB of int32); least recently used shipments are dropped and rebuilt from the log on demand.
 """
@@ -16,6 +21,7 @@ Decisions where the issue is silent:
 from __future__ import annotations
 
 import logging
+import secrets
 from functools import cached_property
 from pathlib import Path
 
@@ -57,6 +63,10 @@ class Settings(BaseSettings):
     """Largest max_containers a shipment may ask for."""
     state_cache_mb: int = Field(default=512, ge=1)
     """Budget of the live-state cache, MiB of heightmaps."""
+    view_link_secret: str | None = Field(default=None, min_length=16)
+    """HMAC key of the viewer's signed links; unset: a random key per process (see the module)."""
+    view_link_ttl_s: int = Field(default=900, ge=10, le=7 * 24 * 3600)
+    """How long a signed viewer link stays valid, seconds."""
     access_log: bool = False
     """uvicorn access log (off by default: one line per placement is a lot of I/O)."""
     log_level: str = "info"
@@ -76,6 +86,11 @@ class Settings(BaseSettings):
     @property
     def open_mode(self) -> bool:
         return not self.tenants_by_key
+
+    @cached_property
+    def view_link_key(self) -> bytes:
+        """The key that signs viewer links: PACKING_VIEW_LINK_SECRET, else one drawn for this Settings object."""
+        return (self.view_link_secret or secrets.token_hex(32)).encode()
 
 
 def parse_api_keys(value: str | None) -> dict[str, str]:

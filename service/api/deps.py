@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from typing import Annotated, Any
 
-from fastapi import Depends, Path, Request
+from fastapi import Depends, Path, Query, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
 
@@ -48,7 +48,17 @@ async def shipment_id(shipment_id: Annotated[str, Path(description="Shipment id 
     return shipment_id
 
 
+async def signed_link(
+    link_tenant: Annotated[str | None, Query(alias="tenant", description="Signed link: its tenant")] = None,
+    expires: Annotated[str | None, Query(description="Signed link: its expiry, unix seconds")] = None,
+    signature: Annotated[str | None, Query(description="Signed link: HMAC-SHA256, hex")] = None,
+) -> None:
+    """Documents the query of a link from POST …/view-links, which stands in for the bearer key on the
+    pictures' GET routes; the Guard checks it before routing (see link_signing)."""
+
+
 Tenant = Annotated[str, Depends(tenant)]
+SignedLink = Annotated[None, Depends(signed_link)]
 PackerDep = Annotated[Packer, Depends(packer)]
 SettingsDep = Annotated[Settings, Depends(settings)]
 ShipmentId = Annotated[str, Depends(shipment_id)]

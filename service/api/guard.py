@@ -11,6 +11,9 @@ Decisions where the issue is silent:
 - Authentication covers every route under /v1 (policies included); /livez, /readyz, /metrics,
   /docs and /openapi.json are open (probes and scrapers carry no tenant key). The key is compared
   with hmac.compare_digest against each configured key.
+- A GET of the viewer page or of a container drawing without an Authorization header may instead carry a
+  signed link's query (tenant, expires, signature; see link_signing): a valid one authenticates as its
+  tenant, a forged or expired one is refused with 403 link-refused. A bearer key, when sent, decides.
 - A request under /v1 that carries a body must say `application/json` (or `application/*+json`);
   a body-less request (POST .../close, DELETE) needs no content type.
 """
@@ -21,12 +24,14 @@ import hmac
 import re
 import time
 from typing import Any
+from urllib.parse import parse_qsl
 
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.settings import OPEN_TENANT, Settings
 
+from .link_signing import LINK_FIELDS, SIGNED_PATHS, LinkRefused, verified_tenant
 from .metrics import Metrics
 from .problems import ProblemType, problem_response
 
@@ -51,6 +56,7 @@ class Guard:
         self.limit = settings.max_body_bytes
         self.order_limit = settings.max_order_body_bytes
         self.keys = list(settings.tenants_by_key.items())
+        self.link_key = settings.view_link_key
         self.metrics = metrics
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -100,6 +106,15 @@ class Guard:
                 return self._too_large(limit)
         path: str = scope["path"]
         if path == "/v1" or path.startswith("/v1/"):
+            if "authorization" not in headers and scope.get("method") in ("GET", "HEAD"):
+                signed = SIGNED_PATHS.fullmatch(path)
+                query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
+                if signed is not None and any(name in query for name in LINK_FIELDS):
+                    try:
+                        scope[TENANT_KEY] = verified_tenant(self.link_key, signed["shipment"], query, time.time())
+                    except LinkRefused as exc:
+                        return problem_response(ProblemType.LINK_REFUSED, str(exc))
+                    return None
             tenant = self._tenant(headers.get("authorization"))
             if tenant is None:
                 why = "the API key is not valid" if "authorization" in headers else "send Authorization: Bearer <key>"

@@ -43,6 +43,7 @@ class ProblemType(enum.Enum):
     MALFORMED_JSON = (400, "Malformed JSON body", "malformed-json")
     BAD_REQUEST = (400, "Bad request", "bad-request")
     UNAUTHORIZED = (401, "Missing or wrong API key", "unauthorized")
+    LINK_REFUSED = (403, "Viewer link refused", "link-refused")
     NOT_FOUND = (404, "Not found", "not-found")
     METHOD_NOT_ALLOWED = (405, "Method not allowed", "method-not-allowed")
     SHIPMENT_CLOSED = (409, "Shipment is closed", "shipment-closed")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import random
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -113,7 +114,7 @@ def test_painter_order_of_two_boxes() -> None:
     above = DrawnBox(3, "above", 0, 0, 5, 5, 5, 5)
     assert [p.index for p in painter_order([front, back])] == [1, 0]
     assert [p.index for p in painter_order([above, back])] == [1, 0]
-    assert [p.index for p in painter_order([back, front, above])][0] == 0
+    assert painter_order([back, front, above])[0].index == 0
     assert painter_order([]) == []
 
 
@@ -160,5 +161,5 @@ def test_colours_are_fixed_per_seq_and_differ_between_neighbours() -> None:
     colours = [box_colour(seq) for seq in range(1, 201)]
     assert colours == [box_colour(seq) for seq in range(1, 201)]
     assert all(len(c) == 7 and c.startswith("#") for c in colours)
-    assert all(a != b for a, b in zip(colours, colours[1:], strict=False))
+    assert all(a != b for a, b in itertools.pairwise(colours))
     assert len(set(colours)) > 150
