@@ -4,6 +4,7 @@
     python -m training.evaluate --suites cut,br1 --policies dbl,walle
     python -m training.evaluate --dataset cut --episodes 20 \\
         --policies first_fit,floor_building,column_building,walle
+    python -m training.evaluate --dataset br1 --episodes 2 --policies feature_score --render runs/pictures
 
 The core is `evaluate(policy_factories, episodes, support) -> EvalResults`, importable by the
 PackMan training code for its learning curve and manifest; the CLI around it prints a markdown
@@ -33,6 +34,9 @@ Decisions made where the task is silent:
 - The engine's kernels are warmed (service.engine.warm_up) and each policy makes one untimed
   decision on a throwaway state (the first episode's first box) before its timed run, so
   compile / cache-load / lazy set-up time never lands in a decision.
+- `--render DIR` (with --dataset) writes DIR/<policy>/<episode>-c<k>.svg, the isometric drawing of each
+  container k the episode used, in its final state (service.render, as GET …/render.svg draws it). A box's
+  seq is its place in the loading order (1, 2, ...), its label "box <n>" its arrival index in the episode.
 - Policy names: the HEURISTICS of service.policies, plus "walle:cells" (WallE(search="cells")),
   "walle:lined_up" (WallE(containers="lined_up")) and "packman" (service.policies.packman.PackMan
   over ModelRegistry.load(), model --model or the registry default; imported only when asked for,
@@ -59,6 +63,7 @@ import numpy as np
 from service import planning
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support, warm_up
 from service.policies import DEFAULT_POLICY, HEURISTICS, Policy, WallE, make_policy
+from service.render import DrawnBox, render_container_svg
 
 from . import plots
 from .datasets import DATASETS, Episode, episodes
@@ -638,6 +643,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/eval-<dataset>-<UTC time>)")
     parser.add_argument("--max-containers", type=int, default=None, help="override the dataset's container limit")
     parser.add_argument("--save-placements", action="store_true", help="also write every placement into the JSON")
+    parser.add_argument("--render", type=Path, default=None, metavar="DIR",
+                        help="with --dataset: write the SVG of each final container of each episode into DIR")
     parser.add_argument("--mode", default="online",
                         help="how boxes arrive: online | lookahead:N | buffer:K | order-given | order-free")
     parser.add_argument("--jobs", type=int, default=1, help="suites: worker processes (decision times: use 1)")
@@ -668,7 +675,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     progress = not args.no_progress
     support = args.support or "corners"
-    results = evaluate(factories, eps, support, keep_placements=args.save_placements, progress=progress, mode=mode)
+    keep = args.save_placements or args.render is not None
+    results = evaluate(factories, eps, support, keep_placements=keep, progress=progress, mode=mode)
 
     title = f"{args.dataset}: {len(eps)} episodes, seed {args.seed}, support {support}, mode {mode.label}"
     print(f"## {title}\n")
@@ -685,13 +693,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     episodes_run = [e for p in results.policies.values() for e in p.episodes]
     plots.policy_chart(results.summaries(), episodes_run, out / "chart.png", title)
     print(f"\nwrote {out / 'results.json'} and {out / 'chart.png'}")
+    if args.render is not None:
+        written = render_episodes(results, eps, args.render)
+        print(f"wrote {len(written)} container drawings into {args.render}")
     return 0
+
+
+def render_episodes(results: EvalResults, episodes: Sequence[Episode], folder: Path) -> list[Path]:
+    """The SVG of every container of every episode of every policy, final state (see the module notes)."""
+    written = []
+    for policy, result in results.policies.items():
+        target = folder / _file_name(policy)
+        target.mkdir(parents=True, exist_ok=True)
+        for er, episode in zip(result.episodes, episodes, strict=True):  # evaluate keeps the episodes' order
+            container = episode.container
+            drawn = [DrawnBox.of(seq, f"box {n}", p)
+                     for seq, (n, p) in enumerate(zip(er.placed_indices, er.placements, strict=True), start=1)]
+            for k in range(er.containers_used):
+                boxes = [b for b, p in zip(drawn, er.placements, strict=True) if p.container == k]
+                fill = sum(b.dx * b.dy * b.dz for b in boxes) / container.volume
+                title = f"{policy}, {er.episode}: container {k} of {er.containers_used}, {len(boxes)} boxes, " \
+                        f"fill {100 * fill:.1f} %"
+                path = target / f"{_file_name(er.episode)}-c{k}.svg"
+                path.write_text(render_container_svg(container, boxes, title=title))
+                written.append(path)
+    return written
+
+
+def _file_name(text: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
 
 
 def _main_suites(args: argparse.Namespace) -> int:
     try:
-        if args.support is not None or args.max_containers is not None or args.save_placements:
-            raise ValueError("--support, --max-containers and --save-placements go with --dataset")
+        if args.support is not None or args.max_containers is not None or args.save_placements or args.render:
+            raise ValueError("--support, --max-containers, --save-placements and --render go with --dataset")
         suite_list = [suite(n) for n in _specs(args.suites)] if args.suites else list(SUITES)
         if not suite_list:
             raise ValueError("no suite given")

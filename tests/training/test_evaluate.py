@@ -4,6 +4,7 @@ episode protocol (stop at the first unplaced box or go on) holds, and the CLI wr
 from __future__ import annotations
 
 import json
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -215,3 +216,25 @@ def test_cli_refuses_bad_input_and_writes_nothing(tmp_path: Path, capsys: pytest
     assert main(["--policies", "walle,best_fit", "--out", str(out), "--no-progress"]) == 2
     assert "unknown policy 'best_fit'" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_cli_renders_each_final_container(tmp_path: Path) -> None:
+    out, pictures = tmp_path / "eval", tmp_path / "pictures"
+    rc = main(["--dataset", "cut", "--episodes", "2", "--policies", "first_fit,walle", "--out", str(out),
+               "--no-progress", "--render", str(pictures)])
+    assert rc == 0
+    doc = json.loads((out / "results.json").read_text())
+    for policy, episodes in doc["episodes"].items():
+        files = sorted((pictures / policy).glob("*.svg"))
+        assert len(files) == sum(e["containers_used"] for e in episodes)
+        drawn = 0
+        for path in files:
+            root = ET.parse(path).getroot()
+            seqs = [int(g.attrib["data-seq"]) for g in root.iter("{http://www.w3.org/2000/svg}g")
+                    if g.get("class") == "box"]
+            assert seqs == sorted(seqs)
+            drawn += len(seqs)
+        assert drawn == sum(e["boxes_placed"] for e in episodes)
+    # the drawings go with a dataset run only
+    assert main(["--suites", "cut", "--render", str(tmp_path / "no"), "--no-progress"]) == 2
+    assert not (tmp_path / "no").exists()
