@@ -4,10 +4,16 @@
 # (docker/compose.yaml does this and adds PostgreSQL.)
 
 FROM python:3.11-slim AS build
+# npm, for the build only: service/static/vendor.sh fetches three.js, Swagger UI and ReDoc from the npm
+# registry (versions and sha512 pinned in service/static/vendor.lock) into the package's static files
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends npm \
+    && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY service ./service
 COPY training ./training
+RUN bash service/static/vendor.sh
 # wheels of the project and of its runtime dependencies; `pip wheel .` installs no extras
 RUN pip wheel --no-cache-dir --wheel-dir /wheels .
 

@@ -113,7 +113,7 @@ function setStep(step) {
   const k = Math.max(0, Math.min(total, Math.round(Number(step)) || 0));
   boxes.forEach((mesh, i) => {
     mesh.visible = i < k;
-    mesh.material.emissive.setHex(i === k - 1 ? 0x3a3a3a : 0x000000);
+    mesh.material.emissive.setHex(i === k - 1 ? 0x7a1030 : 0x000000); // the current box glows red
   });
   let drawn = 0;
   scene.traverseVisible((o) => { if (o.isMesh && o.userData.seq !== undefined) drawn += 1; });

@@ -69,6 +69,22 @@ def test_dockerfile_runtime_image() -> None:
     assert "EXPOSE" in text and any(word == "EXPOSE" and "8000" in args for word, args in runtime)
 
 
+def test_the_build_vendors_the_browser_assets_before_the_wheel() -> None:
+    steps = instructions(DOCKER / "Dockerfile")
+    build = steps[: max(i for i, (word, _) in enumerate(steps) if word == "FROM")]
+    runs = [(i, args) for i, (word, args) in enumerate(build) if word == "RUN"]
+    vendor = [i for i, args in runs if "service/static/vendor.sh" in args]
+    wheel = [i for i, args in runs if "pip wheel" in args]
+    npm = [i for i, args in runs if "install" in args and "npm" in args.split()]
+    assert vendor and wheel and npm and npm[0] < vendor[0] < wheel[0]
+    # the runtime stage gets the files inside the wheel (package data), and no npm
+    assert not any("npm" in args for word, args in final_stage(steps) if word == "RUN")
+    pyproject = (ROOT / "pyproject.toml").read_text()
+    assert '"static/vendor/**/*"' in pyproject
+    ignored = (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()
+    assert "service/static/vendor" in ignored
+
+
 def test_dockerignore_keeps_the_context_small() -> None:
     lines = (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()
     assert "**" in lines and "!service/**" in lines

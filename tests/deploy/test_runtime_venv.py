@@ -66,6 +66,13 @@ def test_runtime_only_venv_serves_a_placement_without_torch(tmp_path: Path) -> N
             assert r.status_code == 201, r.text
             assert r.json()["position"] == {"x": 0, "y": 0, "z": 0}
             assert c.get(f"/v1/shipments/{sid}").json()["boxes_placed"] == 1
+            # the installed package carries the viewer and the vendored browser assets (package data)
+            for asset in ("/static/viewer.js", "/static/vendor/three/three.module.js",
+                          "/static/vendor/three/addons/controls/OrbitControls.js",
+                          "/static/vendor/swagger-ui/swagger-ui-bundle.js", "/static/vendor/redoc/redoc.standalone.js"):
+                assert c.get(asset).status_code == 200, asset
+            assert c.get(f"/v1/shipments/{sid}/view").status_code == 200
+            assert c.get(f"/v1/shipments/{sid}/containers/0/render.svg").status_code == 200
     finally:
         server.stop()
     assert "torch" not in server.log().lower()
