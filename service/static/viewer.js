@@ -16,7 +16,7 @@ const gap = Math.max(10, Math.round(W / 4)); // between containers, which stand 
 const status = document.getElementById('current');
 const slider = document.getElementById('step');
 const stepLabel = document.getElementById('step-label');
-const view = { count: 0, step: 0, total, error: null, setStep };
+const view = { count: 0, step: 0, total, error: null, readyMs: null, setStep };
 window.packingView = view;
 status.dataset.total = String(total);
 
@@ -166,4 +166,5 @@ window.addEventListener('resize', resize);
 controls.update();
 resize();
 setStep(stepFromHash());
+view.readyMs = Math.round(performance.now()); // from navigation start to the first frame drawn
 status.dataset.ready = '1';

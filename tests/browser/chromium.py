@@ -1,19 +1,25 @@
 """Debian's chromium, headless, driven from the command line: dump a page's DOM, take a screenshot, read PNGs.
 
 No driver package: `--dump-dom` prints the DOM after the page's scripts ran (within --virtual-time-budget),
-`--screenshot` writes a PNG, decoded here with zlib. WebGL runs on SwiftShader (software), so the viewer
+`--screenshot` writes a PNG, decoded here with zlib, and `DevTools` speaks the DevTools protocol over
+--remote-debugging-pipe to click and evaluate in a live page. WebGL runs on SwiftShader (software), so the viewer
 really draws on a machine without a GPU.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
+import select
 import shutil
 import struct
 import subprocess
+import time
 import zlib
 from html.parser import HTMLParser
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -133,3 +139,90 @@ def read_png(data: bytes) -> np.ndarray:
         out[row] = current
         previous = current
     return out.reshape(height, width, channels)
+
+
+class DevTools:
+    """Chromium driven over --remote-debugging-pipe: DevTools protocol messages as JSON, each ended by a NUL,
+    read by the browser from its fd 3 and answered on its fd 4. Enough to click the page's buttons."""
+
+    def __init__(self, binary: str, profile: Path, timeout: float = 60):
+        commands_read, self._commands = os.pipe()
+        self._answers, answers_write = os.pipe()
+
+        def wire() -> None:  # in the child, before exec: the two pipe ends where chromium expects them
+            os.dup2(commands_read, 3)
+            os.dup2(answers_write, 4)
+
+        self.proc = subprocess.Popen(
+            [binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-pipe", "about:blank"],
+            preexec_fn=wire, close_fds=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )
+        os.close(commands_read)
+        os.close(answers_write)
+        self.timeout = timeout
+        self._buffer = b""
+        self._next_id = 0
+
+    def __enter__(self) -> DevTools:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        for fd in (self._commands, self._answers):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def call(self, method: str, params: dict[str, Any] | None = None, session: str | None = None) -> dict[str, Any]:
+        self._next_id += 1
+        message: dict[str, Any] = {"id": self._next_id, "method": method, "params": params or {}}
+        if session is not None:
+            message["sessionId"] = session
+        os.write(self._commands, json.dumps(message).encode() + b"\0")
+        deadline = time.monotonic() + self.timeout
+        while True:
+            answer = self._read(deadline)
+            if answer.get("id") == self._next_id:
+                assert "error" not in answer, answer
+                result: dict[str, Any] = answer.get("result", {})
+                return result
+
+    def _read(self, deadline: float) -> dict[str, Any]:
+        while b"\0" not in self._buffer:
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([self._answers], [], [], max(left, 0))
+            if not ready:
+                raise AssertionError("chromium did not answer in time")
+            chunk = os.read(self._answers, 1 << 16)
+            if not chunk:
+                raise AssertionError("chromium closed its DevTools pipe")
+            self._buffer += chunk
+        message, _, self._buffer = self._buffer.partition(b"\0")
+        value: dict[str, Any] = json.loads(message)
+        return value
+
+    def open(self, url: str) -> str:
+        """A new tab at `url`; its session id."""
+        target = self.call("Target.createTarget", {"url": url})["targetId"]
+        session: str = self.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+        return session
+
+    def evaluate(self, session: str, expression: str) -> Any:
+        result = self.call("Runtime.evaluate", {"expression": expression, "returnByValue": True}, session)
+        assert "exceptionDetails" not in result, result
+        return result["result"].get("value")
+
+    def wait_for(self, session: str, expression: str, timeout: float = 30) -> None:
+        deadline = time.monotonic() + timeout
+        while not self.evaluate(session, f"Boolean({expression})"):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"the page never made {expression!r} true")
+            time.sleep(0.1)

@@ -20,7 +20,7 @@ import pytest
 
 from service.api.link_signing import link_query
 from tests.api.helpers import AUTH_A, Server, launch
-from tests.browser.chromium import chromium_or_skip, dump_dom, element, screenshot
+from tests.browser.chromium import DevTools, chromium_or_skip, dump_dom, element, screenshot
 
 SECRET = "browser-test-view-link-secret"
 BOXES = [(20, 15, 10)] * 6 + [(40, 30, 20)] * 6  # first fit: two containers of 80x45x45
@@ -118,3 +118,35 @@ def test_expired_and_forged_links_are_refused(loaded: Loaded, chromium: str, tmp
         assert "link-refused" in dom and why in dom, (name, dom[-1000:])
     with httpx.Client(timeout=10) as c:
         assert c.get(f"{base}?{urlencode(expired)}").status_code == 403
+
+
+def test_buttons_slider_and_keys_step_through_the_loading_order(loaded: Loaded, chromium: str, tmp_path: Path) -> None:
+    total = len(loaded.placements)
+    with DevTools(chromium, tmp_path / "profile") as browser:
+        page = browser.open(loaded.link)
+        browser.wait_for(page, "document.getElementById('current')?.dataset.ready === '1'")
+        assert browser.evaluate(page, "window.packingView.count") == total
+        assert 0 < browser.evaluate(page, "window.packingView.readyMs") < 30_000
+
+        def after(action: str) -> tuple[int, int, str]:
+            browser.evaluate(page, action)
+            return browser.evaluate(  # type: ignore[no-any-return]
+                page, "[packingView.count, Number(document.getElementById('current').dataset.boxes),"
+                      " document.getElementById('current').textContent]")
+
+        click = "document.getElementById('{}').click()"
+        assert after(click.format("previous"))[:2] == [total - 1, total - 1]
+        assert after(click.format("previous"))[:2] == [total - 2, total - 2]
+        count, _, text = after(click.format("next"))
+        assert count == total - 1 and f"#{total - 1} {loaded.placements[total - 2]['box_id']}" in text
+        slide = "const s = document.getElementById('step'); s.value = '{}'; s.dispatchEvent(new Event('input'))"
+        assert after(slide.format(3))[:2] == [3, 3]
+        assert after("document.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowRight'}))")[:2] == [4, 4]
+        assert after("document.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowLeft'}))")[:2] == [3, 3]
+        assert browser.evaluate(page, "location.hash") == "#step=3"
+        for _ in range(5):
+            browser.evaluate(page, click.format("previous"))
+        assert after(click.format("previous"))[:2] == [0, 0]  # never below nothing loaded
+        # the picture links follow the step and carry the link's signature
+        links = browser.evaluate(page, "[...document.querySelectorAll('#pictures a')].map(a => a.href)")
+        assert len(links) == 2 and all("upto=0" in u and "signature=" in u for u in links)
