@@ -707,11 +707,11 @@ def render_episodes(results: EvalResults, episodes: Sequence[Episode], folder: P
         target.mkdir(parents=True, exist_ok=True)
         for er, episode in zip(result.episodes, episodes, strict=True):  # evaluate keeps the episodes' order
             container = episode.container
-            drawn = [DrawnBox.of(seq, f"box {n}", p)
+            drawn = [DrawnBox(seq, f"box {n}", p)
                      for seq, (n, p) in enumerate(zip(er.placed_indices, er.placements, strict=True), start=1)]
             for k in range(er.containers_used):
                 boxes = [b for b, p in zip(drawn, er.placements, strict=True) if p.container == k]
-                fill = sum(b.dx * b.dy * b.dz for b in boxes) / container.volume
+                fill = sum(b.at.volume for b in boxes) / container.volume
                 title = f"{policy}, {er.episode}: container {k} of {er.containers_used}, {len(boxes)} boxes, " \
                         f"fill {100 * fill:.1f} %"
                 path = target / f"{_file_name(er.episode)}-c{k}.svg"

@@ -36,9 +36,9 @@ def container_svg(snap: Snapshot, container: int, upto: int | None) -> str:
         )
         raise Problem(ProblemType.NOT_FOUND, f"no container {container}: the shipment has opened {opened}")
     rows = [r for r in _placed(snap, upto) if r.placement.container == container]
-    boxes = [DrawnBox.of(r.seq, r.box_id, r.placement) for r in rows]
+    boxes = [DrawnBox(r.seq, r.box_id, r.placement) for r in rows]
     spec = snap.row.container
-    fill = sum(b.dx * b.dy * b.dz for b in boxes) / spec.volume
+    fill = sum(b.at.volume for b in boxes) / spec.volume
     name = snap.row.reference or snap.row.id
     after = f", after placement {upto}" if upto is not None else ""
     title = f"{name}: container {container}, {len(boxes)} boxes, fill {100 * fill:.1f} %{after}"

@@ -47,17 +47,18 @@ class DrawnBox:
 
     seq: int
     box_id: str
-    x: int
-    y: int
-    z: int
-    dx: int
-    dy: int
-    dz: int
+    at: Placement
 
-    @classmethod
-    def of(cls, seq: int, box_id: str, placement: Placement) -> DrawnBox:
-        p = placement
-        return cls(seq, box_id, p.x, p.y, p.z, p.dx, p.dy, p.dz)
+    @property
+    def lo(self) -> tuple[int, int, int]:
+        """The corner nearest the container's origin."""
+        return self.at.x, self.at.y, self.at.z
+
+    @property
+    def hi(self) -> tuple[int, int, int]:
+        """The opposite corner, nearest the viewer."""
+        p = self.at
+        return p.x + p.dx, p.y + p.dy, p.z + p.dz
 
 
 def box_colour(seq: int) -> str:
@@ -94,7 +95,7 @@ def painter_order(boxes: Sequence[DrawnBox], max_splits: int | None = None) -> l
     broken by drawing first its piece whose nearest corner lies farthest back.
     """
     pieces = [
-        Piece(i, (b.x, b.y, b.z), (b.x + b.dx, b.y + b.dy, b.z + b.dz), True) for i, b in enumerate(boxes)
+        Piece(i, b.lo, b.hi, True) for i, b in enumerate(boxes)
     ]
     splits_left = 4 * len(boxes) if max_splits is None else max_splits
     while True:
@@ -223,8 +224,7 @@ class _Projection:
 
 def _faces(b: DrawnBox) -> tuple[list[tuple[int, int, int]], ...]:
     """The three faces a viewer at +x +y +z sees: top, front (x = x1), side (y = y1)."""
-    x0, y0, z0 = b.x, b.y, b.z
-    x1, y1, z1 = x0 + b.dx, y0 + b.dy, z0 + b.dz
+    (x0, y0, z0), (x1, y1, z1) = b.lo, b.hi
     top = [(x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)]
     front = [(x1, y0, z0), (x1, y1, z0), (x1, y1, z1), (x1, y0, z1)]
     side = [(x0, y1, z0), (x1, y1, z0), (x1, y1, z1), (x0, y1, z1)]
@@ -303,9 +303,10 @@ def _outline(piece: Piece, proj: _Projection) -> str:
 def _box_group(b: DrawnBox, proj: _Projection) -> str:
     colour = box_colour(b.seq)
     top, front, side = _faces(b)
-    label = f"#{b.seq} {b.box_id} at ({b.x}, {b.y}, {b.z}) size {b.dx}×{b.dy}×{b.dz}"
-    cx, cy = proj.point(b.x + b.dx / 2, b.y + b.dy / 2, b.z + b.dz)
-    font = min(max(min(b.dx, b.dy) * proj.scale * 0.45, 5.0), 16.0)
+    p = b.at
+    label = f"#{b.seq} {b.box_id} at ({p.x}, {p.y}, {p.z}) size {p.dx}×{p.dy}×{p.dz}"
+    cx, cy = proj.point(p.x + p.dx / 2, p.y + p.dy / 2, p.z + p.dz)
+    font = min(max(min(p.dx, p.dy) * proj.scale * 0.45, 5.0), 16.0)
     return (
         f'<g class="box" id="box-{b.seq}" data-seq="{b.seq}" data-box-id={quoteattr(b.box_id)} stroke="#333" '
         'stroke-width="0.6" stroke-linejoin="round">'

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import pytest
 
-from service.engine import Box, ContainerSpec, ShipmentState
+from service.engine import Box, ContainerSpec, Placement, ShipmentState
 from service.policies import make_policy
 from service.render import DrawnBox, Piece, box_colour, painter_order, render_container_svg
 
@@ -30,7 +30,7 @@ def packed(container: ContainerSpec, policy: str, seed: int, boxes: int) -> list
             continue
         state.place(p)
         if p.container == 0:
-            drawn.append(DrawnBox.of(seq, f"B{seq}", p))
+            drawn.append(DrawnBox(seq, f"B{seq}", p))
     return drawn
 
 
@@ -43,13 +43,13 @@ def wrongly_hidden(boxes: Sequence[DrawnBox], order: Sequence[Piece], rays: int,
     """Rays along the view direction (1, 1, 1) through random points: the piece drawn last among those a ray
     meets must belong to the box nearest the viewer, the one whose stretch of the ray lies furthest along it."""
     rng = random.Random(seed)
-    top = max(max(b.x + b.dx, b.y + b.dy, b.z + b.dz) for b in boxes)
+    top = max(max(b.hi) for b in boxes)
     wrong = []
     for _ in range(rays):
         q = (rng.uniform(0, top), rng.uniform(0, top), rng.uniform(0, top))
         hits = []
         for i, b in enumerate(boxes):
-            enter, leave = _segment((b.x, b.y, b.z), (b.x + b.dx, b.y + b.dy, b.z + b.dz), q)
+            enter, leave = _segment(b.lo, b.hi, q)
             if enter < leave:
                 hits.append((leave, i))
         if len(hits) < 2:
@@ -62,7 +62,7 @@ def wrongly_hidden(boxes: Sequence[DrawnBox], order: Sequence[Piece], rays: int,
 
 
 def whole(boxes: Sequence[DrawnBox], indices: Sequence[int]) -> list[Piece]:
-    return [Piece(i, (b.x, b.y, b.z), (b.x + b.dx, b.y + b.dy, b.z + b.dz), True) for i in indices for b in [boxes[i]]]
+    return [Piece(i, boxes[i].lo, boxes[i].hi, True) for i in indices]
 
 
 CASES = [
@@ -80,7 +80,7 @@ def test_painter_order_hides_only_what_is_behind(container: ContainerSpec, polic
     assert len(boxes) >= 15
     order = painter_order(boxes)
     assert {p.index for p in order} == set(range(len(boxes)))
-    assert sum(_volume(p) for p in order) == sum(b.dx * b.dy * b.dz for b in boxes)  # pieces tile their boxes
+    assert sum(_volume(p) for p in order) == sum(b.at.volume for b in boxes)  # pieces tile their boxes
     assert wrongly_hidden(boxes, order, rays=3000, seed=seed) == []
 
 
@@ -92,7 +92,7 @@ def test_the_oracle_rejects_orders_that_are_wrong() -> None:
     # the check above can fail: the reversed loading order, and the order by lowest corner, hide boxes wrongly
     boxes = packed(ContainerSpec(20, 12, 15), "feature_score", 1, 120)
     assert wrongly_hidden(boxes, whole(boxes, range(len(boxes) - 1, -1, -1)), rays=3000, seed=1)
-    by_corner = sorted(range(len(boxes)), key=lambda i: (boxes[i].x + boxes[i].y, boxes[i].z))
+    by_corner = sorted(range(len(boxes)), key=lambda i: (boxes[i].at.x + boxes[i].at.y, boxes[i].at.z))
     assert wrongly_hidden(boxes, whole(boxes, by_corner), rays=3000, seed=1)
 
 
@@ -109,9 +109,9 @@ def test_a_packing_with_a_cycle_is_drawn_right_by_splitting() -> None:
 
 
 def test_painter_order_of_two_boxes() -> None:
-    back = DrawnBox(2, "back", 0, 0, 0, 5, 5, 5)
-    front = DrawnBox(1, "front", 5, 0, 0, 5, 5, 5)  # further along x: nearer the viewer, drawn last
-    above = DrawnBox(3, "above", 0, 0, 5, 5, 5, 5)
+    back = DrawnBox(2, "back", Placement(0, 0, 0, 0, 5, 5, 5))
+    front = DrawnBox(1, "front", Placement(0, 5, 0, 0, 5, 5, 5))  # further along x: nearer the viewer, drawn last
+    above = DrawnBox(3, "above", Placement(0, 0, 0, 5, 5, 5, 5))
     assert [p.index for p in painter_order([front, back])] == [1, 0]
     assert [p.index for p in painter_order([above, back])] == [1, 0]
     assert painter_order([back, front, above])[0].index == 0
@@ -120,7 +120,11 @@ def test_painter_order_of_two_boxes() -> None:
 
 def test_three_bars_in_a_ring_are_split_until_no_ray_sees_the_wrong_one() -> None:
     # one bar along each axis, each partly in front of the next: no order of the whole bars is right
-    bars = [DrawnBox(1, "x", 1, 5, 4, 7, 1, 1), DrawnBox(2, "y", 6, 5, 3, 1, 5, 1), DrawnBox(3, "z", 2, 6, 0, 1, 1, 7)]
+    bars = [
+        DrawnBox(1, "x", Placement(0, 1, 5, 4, 7, 1, 1)),
+        DrawnBox(2, "y", Placement(0, 6, 5, 3, 1, 5, 1)),
+        DrawnBox(3, "z", Placement(0, 2, 6, 0, 1, 1, 7)),
+    ]
     assert wrongly_hidden(bars, painter_order(bars, max_splits=0), rays=5000, seed=3)
     order = painter_order(bars)
     assert sum(_volume(p) for p in order) == 7 + 5 + 7
