@@ -9,7 +9,8 @@ Decisions where the issue is silent:
   and the bytes actually streamed are counted (chunked bodies, lying Content-Length), refused with
   413 as soon as they pass the limit.
 - Authentication covers every route under /v1 (policies included); /livez, /readyz, /metrics,
-  /docs and /openapi.json are open (probes and scrapers carry no tenant key). The key is compared
+  /docs, /redoc, /openapi.json and /static (browser assets, no tenant data) are open (probes and
+  scrapers carry no tenant key). The key is compared
   with hmac.compare_digest against each configured key.
 - A GET of the viewer page or of a container drawing without an Authorization header may instead carry a
   signed link's query (tenant, expires, signature; see link_signing): a valid one authenticates as its

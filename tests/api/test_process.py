@@ -8,6 +8,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -194,3 +195,15 @@ def test_open_mode_warns_at_start(db_url: str, start_server: Callable[..., Serve
     assert httpx.post(server.base + "/v1/shipments", json={"container": {"length": 5, "width": 5, "height": 5}}
                       ).status_code == 201
     assert "open single-tenant mode" in server.log()
+
+
+def test_workers_accept_each_others_view_links(tmp_path: Path, start_server: Callable[..., Server]) -> None:
+    # PACKING_VIEW_LINK_SECRET unset: `python -m service` draws one key for both workers, so a link signed by
+    # either opens the page on either (each request on a new connection, spread over the workers)
+    server = start_server(f"sqlite:///{tmp_path / 'links.db'}", PACKING_WORKERS="2")
+    with httpx.Client(base_url=server.base, timeout=30) as c:
+        sid = new_shipment(c)["id"]
+    links = [httpx.post(f"{server.base}/v1/shipments/{sid}/view-links", headers=AUTH_A).json()["url"]
+             for _ in range(6)]
+    statuses = [httpx.get(link, timeout=30).status_code for link in links for _ in range(4)]
+    assert statuses == [200] * 24
