@@ -150,3 +150,13 @@ def test_buttons_slider_and_keys_step_through_the_loading_order(loaded: Loaded, 
         # the picture links follow the step and carry the link's signature
         links = browser.evaluate(page, "[...document.querySelectorAll('#pictures a')].map(a => a.href)")
         assert len(links) == 2 and all("upto=0" in u and "signature=" in u for u in links)
+
+
+@pytest.mark.parametrize(("page", "rendered"), [("/docs", 'class="opblock-tag'), ("/redoc", "Render Container")])
+def test_docs_render_with_no_host_but_the_service(
+    loaded: Loaded, chromium: str, tmp_path: Path, page: str, rendered: str
+) -> None:
+    # every other host name fails to resolve (chromium.FLAGS), so the page draws from /static/vendor or not at all
+    dom = dump_dom(chromium, tmp_path / "profile", loaded.server.base + page, budget_ms=15000)
+    assert rendered in dom, dom[-2000:]
+    assert "/v1/shipments/{shipment_id}/containers/{container}/render.svg" in dom
