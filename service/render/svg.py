@@ -94,9 +94,7 @@ def painter_order(boxes: Sequence[DrawnBox], max_splits: int | None = None) -> l
     one cell cannot form one) or `max_splits` (default 4 per box) is spent, after which a remaining cycle is
     broken by drawing first its piece whose nearest corner lies farthest back.
     """
-    pieces = [
-        Piece(i, b.lo, b.hi, True) for i, b in enumerate(boxes)
-    ]
+    pieces = [Piece(i, b.lo, b.hi, True) for i, b in enumerate(boxes)]
     splits_left = 4 * len(boxes) if max_splits is None else max_splits
     while True:
         order, cycle = _topological(pieces, [boxes[p.index].seq for p in pieces], stop_at_cycle=splits_left > 0)
