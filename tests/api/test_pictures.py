@@ -206,3 +206,14 @@ def test_docs_and_redoc_use_only_the_services_own_assets(app_client: TestClient)
     assert "export" in c.get("/static/vendor/three/three.module.js").text
     assert "OrbitControls" in c.get("/static/vendor/three/addons/controls/OrbitControls.js").text
     assert_problem(c.get("/static/vendor/nothing.js"), 404)
+
+
+def test_a_reference_cannot_break_out_of_the_page(app_client: TestClient) -> None:
+    c = app_client
+    reference = "</script><script>alert(1)</script> {{shipment}} & <b>"
+    sid = new_shipment(c, reference=reference)["id"]
+    page = c.get(_link(c, sid)).text
+    assert "<script>alert(1)" not in page and "<b>" not in page
+    assert "&lt;/script&gt;&lt;script&gt;alert(1)&lt;/script&gt; {{shipment}} &amp; &lt;b&gt;" in page  # the title
+    assert _page_data(page)["reference"] == reference
+    assert page.count('<script type="application/json" id="shipment">') == 1
