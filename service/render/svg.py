@@ -14,7 +14,7 @@ seq, so it stays close to the loading order).
 The relation can hold a cycle, and real packings do make them: four boxes of a 20×12×15 container loaded by
 first fit, each partly in front of the next around the ring (tests/render). No order of whole boxes is right
 then. Such a cycle is broken by splitting its largest box in two across its longest side (a piece hides, and
-is hidden, exactly as the box does where it lies), and the order is computed again over the pieces. The SVG
+is hidden, exactly as the box does where it lies), and the sort goes on over the pieces. The SVG
 keeps one group per box and draws a split box's pieces as `<use>`s of that group, each clipped to its piece's
 outline, so a split shows no seam of its own.
 
@@ -89,27 +89,72 @@ class Piece:
 def painter_order(boxes: Sequence[DrawnBox], max_splits: int | None = None) -> list[Piece]:
     """The pieces of `boxes` in a drawing order where nothing is drawn after something it hides (see the module).
 
-    Each box is one piece unless the "behind" relation has a cycle through it: then the largest piece of the
-    cycle is halved across its longest side and the order computed again, until no cycle is left (pieces of
-    one cell cannot form one) or `max_splits` (default 4 per box) is spent, after which a remaining cycle is
-    broken by drawing first its piece whose nearest corner lies farthest back.
+    Kahn's algorithm over "i is behind j where their outlines overlap", ties to the lower seq. Stuck on a cycle,
+    it halves the cycle's largest piece across its longest side and goes on: the pieces already placed stay
+    right (a part of a box is behind whatever the box is behind), only the two halves' relations are new.
+    Pieces of one cell form no cycle (x + y + z grows along the relation); past `max_splits` (default 4 per
+    box) a cycle is broken by drawing first its piece whose nearest corner lies farthest back.
     """
     pieces = [Piece(i, b.lo, b.hi, True) for i, b in enumerate(boxes)]
+    if not pieces:
+        return []
+    relation = _Relation(pieces)
+    seqs = [boxes[p.index].seq for p in pieces]
+    placed = [False] * len(pieces)
+    waiting = [len(before) for before in relation.predecessors]  # predecessors not yet drawn
+    ready = [(seqs[i], i) for i, n in enumerate(waiting) if n == 0]
+    heapq.heapify(ready)
     splits_left = 4 * len(boxes) if max_splits is None else max_splits
-    while True:
-        order, cycle = _topological(pieces, [boxes[p.index].seq for p in pieces], stop_at_cycle=splits_left > 0)
-        if cycle is None:
-            return [pieces[i] for i in order]
-        widest = max(cycle, key=lambda i: (_volume(pieces[i]), -i))
-        piece = pieces[widest]
-        axis = max(range(3), key=lambda a: piece.hi[a] - piece.lo[a])
-        if piece.hi[axis] - piece.lo[axis] < 2:  # cells cannot form a cycle (x + y + z grows along the relation)
-            splits_left = 0
+    order: list[int] = []
+    while len(order) < len(pieces):
+        if not ready:
+            cycle = _cycle(relation.predecessors, placed)
+            widest = max(cycle, key=lambda i: (_volume(pieces[i]), -i))
+            halves = _halves(pieces[widest]) if splits_left > 0 else None
+            if halves is None:
+                pick = min(cycle, key=lambda i: (sum(pieces[i].hi), seqs[i]))
+                waiting[pick] = 0
+                heapq.heappush(ready, (seqs[pick], pick))
+                continue
+            splits_left -= 1
+            for j in relation.successors[widest]:
+                waiting[j] -= 1
+            pieces[widest] = halves[0]
+            pieces.append(halves[1])
+            seqs.append(seqs[widest])
+            placed.append(False)
+            waiting.append(0)
+            for k in (widest, len(pieces) - 1):
+                relation.reconnect(k, pieces[k])
+                waiting[k] = sum(not placed[j] for j in relation.predecessors[k])
+                for j in relation.successors[k]:
+                    waiting[j] += 1
+            for k in (widest, len(pieces) - 1):
+                if waiting[k] == 0:
+                    heapq.heappush(ready, (seqs[k], k))
             continue
-        cut = (piece.lo[axis] + piece.hi[axis]) // 2
-        pieces[widest] = Piece(piece.index, piece.lo, _replaced(piece.hi, axis, cut), False)
-        pieces.append(Piece(piece.index, _replaced(piece.lo, axis, cut), piece.hi, False))
-        splits_left -= 1
+        _, i = heapq.heappop(ready)
+        if placed[i]:
+            continue
+        placed[i] = True
+        order.append(i)
+        for j in relation.successors[i]:
+            waiting[j] -= 1
+            if waiting[j] == 0 and not placed[j]:
+                heapq.heappush(ready, (seqs[j], j))
+    return [pieces[i] for i in order]
+
+
+def _halves(piece: Piece) -> tuple[Piece, Piece] | None:
+    """The piece cut in two across its longest side; None for a single cell."""
+    axis = max(range(3), key=lambda a: piece.hi[a] - piece.lo[a])
+    if piece.hi[axis] - piece.lo[axis] < 2:
+        return None
+    cut = (piece.lo[axis] + piece.hi[axis]) // 2
+    return (
+        Piece(piece.index, piece.lo, _replaced(piece.hi, axis, cut), False),
+        Piece(piece.index, _replaced(piece.lo, axis, cut), piece.hi, False),
+    )
 
 
 def _replaced(corner: tuple[int, int, int], axis: int, value: int) -> tuple[int, int, int]:
@@ -121,59 +166,57 @@ def _volume(p: Piece) -> int:
     return (p.hi[0] - p.lo[0]) * (p.hi[1] - p.lo[1]) * (p.hi[2] - p.lo[2])
 
 
-def _topological(
-    pieces: Sequence[Piece], seqs: Sequence[int], stop_at_cycle: bool
-) -> tuple[list[int], list[int] | None]:
-    """Kahn's algorithm over "i is behind j where their outlines overlap", ties to the lower seq.
+class _Relation:
+    """successors[i]: the pieces i is behind where their outlines overlap (drawn after i); predecessors: the
+    converse. A piece's outline on screen is the hexagon cut by three slabs: its ranges of x − y, y − z, z − x."""
 
-    Stuck on a cycle: with `stop_at_cycle`, ([], the cycle's pieces); else the cycle's piece whose nearest
-    corner lies farthest back goes next, and so on to the end."""
-    n = len(pieces)
-    if n == 0:
-        return [], None
-    lo = np.array([p.lo for p in pieces], dtype=np.int64)
-    hi = np.array([p.hi for p in pieces], dtype=np.int64)
-    # a box's screen outline is the hexagon cut by three slabs: its ranges of x − y, y − z and z − x
-    ranges = [(lo[:, a] - hi[:, b], hi[:, a] - lo[:, b]) for a, b in ((0, 1), (1, 2), (2, 0))]
-    successors: list[list[int]] = [[] for _ in range(n)]
-    predecessors: list[list[int]] = [[] for _ in range(n)]
-    indegree = np.zeros(n, dtype=np.int64)
-    for start in range(0, n, _BLOCK):
-        rows = slice(start, min(start + _BLOCK, n))
-        overlap = np.ones((rows.stop - rows.start, n), dtype=bool)
-        for low, high in ranges:
-            overlap &= (low[rows, None] < high[None, :]) & (low[None, :] < high[rows, None])
-        behind = np.zeros_like(overlap)
+    def __init__(self, pieces: Sequence[Piece]):
+        self.lo = np.array([p.lo for p in pieces], dtype=np.int64)
+        self.hi = np.array([p.hi for p in pieces], dtype=np.int64)
+        n = len(pieces)
+        self.successors: list[list[int]] = [[] for _ in range(n)]
+        self.predecessors: list[list[int]] = [[] for _ in range(n)]
+        for start in range(0, n, _BLOCK):
+            rows = np.arange(start, min(start + _BLOCK, n))
+            for i, j in zip(*np.nonzero(self._behind(rows, slice(None))), strict=True):
+                self.successors[int(rows[i])].append(int(j))
+                self.predecessors[int(j)].append(int(rows[i]))
+
+    def _behind(self, rows: np.ndarray, cols: slice | np.ndarray) -> np.ndarray:
+        """[r, c]: piece rows[r] is behind piece cols[c] and their outlines overlap."""
+        lo_r, hi_r, lo_c, hi_c = self.lo[rows], self.hi[rows], self.lo[cols], self.hi[cols]
+        out = np.ones((len(lo_r), len(lo_c)), dtype=bool)
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            out &= (lo_r[:, a, None] - hi_r[:, b, None] < hi_c[None, :, a] - lo_c[None, :, b])
+            out &= (lo_c[None, :, a] - hi_c[None, :, b] < hi_r[:, a, None] - lo_r[:, b, None])
+        separated = np.zeros_like(out)
         for a in range(3):
-            behind |= hi[rows, a, None] <= lo[None, :, a]
-        before = overlap & behind
-        for i, j in zip(*np.nonzero(before), strict=True):
-            successors[start + int(i)].append(int(j))
-            predecessors[int(j)].append(start + int(i))
-        indegree += before.sum(axis=0)
-    nearest = hi.sum(axis=1).tolist()
-    ready = [(seqs[i], i) for i in range(n) if indegree[i] == 0]
-    heapq.heapify(ready)
-    order: list[int] = []
-    placed = [False] * n
-    while len(order) < n:
-        if not ready:
-            cycle = _cycle(predecessors, placed)
-            if stop_at_cycle:
-                return [], cycle
-            pick = min(cycle, key=lambda i: (nearest[i], seqs[i]))
-            indegree[pick] = 0
-            ready.append((seqs[pick], pick))
-        _, i = heapq.heappop(ready)
-        if placed[i]:
-            continue
-        placed[i] = True
-        order.append(i)
-        for j in successors[i]:
-            indegree[j] -= 1
-            if indegree[j] == 0 and not placed[j]:
-                heapq.heappush(ready, (seqs[j], j))
-    return order, None
+            separated |= hi_r[:, a, None] <= lo_c[None, :, a]
+        return out & separated
+
+    def reconnect(self, k: int, piece: Piece) -> None:
+        """Piece k is now `piece` (a new index k appends it): drop its old relations, compute its new ones."""
+        if k == len(self.lo):
+            self.lo = np.vstack([self.lo, piece.lo])
+            self.hi = np.vstack([self.hi, piece.hi])
+            self.successors.append([])
+            self.predecessors.append([])
+        else:
+            for j in self.successors[k]:
+                self.predecessors[j].remove(k)
+            for j in self.predecessors[k]:
+                self.successors[j].remove(k)
+            self.lo[k], self.hi[k] = piece.lo, piece.hi
+        one = np.array([k])
+        everyone = np.arange(len(self.lo))
+        after = [int(j) for j in np.nonzero(self._behind(one, everyone)[0])[0] if j != k]
+        before = [int(j) for j in np.nonzero(self._behind(everyone, one)[:, 0])[0] if j != k]
+        self.successors[k] = after
+        self.predecessors[k] = before
+        for j in after:
+            self.predecessors[j].append(k)
+        for j in before:
+            self.successors[j].append(k)
 
 
 def _cycle(predecessors: Sequence[Sequence[int]], placed: Sequence[bool]) -> list[int]:
