@@ -167,3 +167,14 @@ def test_colours_are_fixed_per_seq_and_differ_between_neighbours() -> None:
     assert all(len(c) == 7 and c.startswith("#") for c in colours)
     assert all(a != b for a, b in itertools.pairwise(colours))
     assert len(set(colours)) > 150
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_packings_with_many_cycles_are_drawn_right(seed: int) -> None:
+    # first fit on a deep container: dozens of cycles, so the sort goes on over many split pieces
+    boxes = packed(ContainerSpec(40, 24, 30), "first_fit", seed, 400)
+    order = painter_order(boxes)
+    assert len(order) - len(boxes) >= 20
+    assert sum(_volume(p) for p in order) == sum(b.at.volume for b in boxes)
+    assert wrongly_hidden(boxes, order, rays=2000, seed=seed) == []
+    assert wrongly_hidden(boxes, painter_order(boxes, max_splits=0), rays=2000, seed=seed)
