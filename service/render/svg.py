@@ -371,14 +371,29 @@ def _front_edges_and_sides(container: ContainerSpec, proj: _Projection) -> str:
         (x0, y0), (x1, y1) = proj.point(*near), proj.point(*end)
         parts.append(f'<line x1="{x0:.1f}" y1="{y0:.1f}" x2="{x1:.1f}" y2="{y1:.1f}"/>')
     parts.append("</g>")
-    lx, ly = proj.point(length / 2, width, 0)
-    wx, wy = proj.point(length, width / 2, 0)
-    hx, hy = proj.point(length, 0, height / 2)
-    parts.append(
-        '<g class="dimensions" font-size="13" fill="#333">'
-        f'<text x="{lx - 10:.1f}" y="{ly + 22:.1f}" text-anchor="end">length {length}</text>'
-        f'<text x="{wx + 10:.1f}" y="{wy + 22:.1f}" text-anchor="start">width {width}</text>'
-        f'<text x="{hx - 8:.1f}" y="{hy:.1f}" text-anchor="end">height {height}</text>'
-        "</g>"
+    centre = proj.point(length / 2, width / 2, height / 2)
+    parts.append('<g class="dimensions" font-size="13" fill="#333" text-anchor="middle">')
+    # each side's length beside the outer edge that shows it, written along that edge, outside the container
+    edges = (
+        ("length", length, (0, width, 0), (length, width, 0)),
+        ("width", width, (length, 0, 0), (length, width, 0)),
+        ("height", height, (length, 0, 0), (length, 0, height)),
     )
+    for name, value, start, end in edges:
+        (x0, y0), (x1, y1) = proj.point(*start), proj.point(*end)
+        if x1 < x0 or (x1 == x0 and y1 > y0):  # read left to right, bottom to top
+            x0, y0, x1, y1 = x1, y1, x0, y0
+        norm = math.hypot(x1 - x0, y1 - y0)
+        ux, uy = (x1 - x0) / norm, (y1 - y0) / norm
+        mx, my = (x0 + x1) / 2, (y0 + y1) / 2
+        nx, ny = -uy, ux
+        if nx * (mx - centre[0]) + ny * (my - centre[1]) < 0:
+            nx, ny = -nx, -ny
+        tx, ty = mx + 16 * nx, my + 16 * ny
+        angle = math.degrees(math.atan2(uy, ux))
+        parts.append(
+            f'<text x="{tx:.1f}" y="{ty:.1f}" dominant-baseline="central" '
+            f'transform="rotate({angle:.1f} {tx:.1f} {ty:.1f})">{name} {value}</text>'
+        )
+    parts.append("</g>")
     return "".join(parts)
