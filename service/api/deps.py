@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from fastapi import Path, Request
+from fastapi import Depends, Path, Query, Request
 from pydantic import BaseModel
 
 from service.packing import Packer, Snapshot
@@ -57,6 +57,20 @@ def checked_id(shipment_id: str) -> str:
     if not _SHIPMENT_ID.fullmatch(shipment_id):
         raise Problem(ProblemType.NOT_FOUND, "no such shipment: ids are 32 lowercase hex digits")
     return shipment_id
+
+
+async def signed_link(
+    link_tenant: Annotated[str | None, Query(alias="tenant", description="Signed link: its tenant")] = None,
+    expires: Annotated[str | None, Query(description="Signed link: its expiry, unix seconds")] = None,
+    signature: Annotated[str | None, Query(description="Signed link: HMAC-SHA256, hex")] = None,
+) -> None:
+    """Documents the query of a link from POST …/view-links, which stands in for the bearer key on the
+    pictures' GET routes; the Guard checks it before routing (see link_signing)."""
+
+
+SignedLink = Annotated[None, Depends(signed_link)]
+"""The one FastAPI dependency left: it only puts the link's query in the pictures' OpenAPI operations
+(those routes are not on the placement path, so its per-request cost does not matter)."""
 
 
 class ProblemOut(BaseModel):
