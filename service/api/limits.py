@@ -52,6 +52,8 @@ def checked_boxes(boxes: Sequence[BoxIn], settings: Settings) -> list[tuple[str,
     return [(b.box_id, b.box()) for b in boxes]
 
 
-def check_upcoming(upcoming: Sequence[UpcomingBox], settings: Settings) -> None:
+def checked_upcoming(upcoming: Sequence[UpcomingBox], settings: Settings) -> list[Box]:
+    """A request's upcoming boxes as Boxes, each checked against the side limit."""
     for n, box in enumerate(upcoming):
         check_box(box.size, settings, f"upcoming box #{n}")
+    return [u.box() for u in upcoming]

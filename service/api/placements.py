@@ -8,7 +8,7 @@ from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from .deps import COMMON, ShipmentPath, checked_id, context, created, placement_view
-from .limits import check_box, check_upcoming, checked_boxes
+from .limits import check_box, checked_boxes, checked_upcoming
 from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
 router = APIRouter(prefix="/v1/shipments", tags=["placements"])
@@ -35,8 +35,7 @@ async def place_box(
     ctx = context(request)
     sid = checked_id(shipment_id)
     check_box(body.size, ctx.settings)
-    check_upcoming(body.upcoming, ctx.settings)
-    upcoming = [u.box() for u in body.upcoming]
+    upcoming = checked_upcoming(body.upcoming, ctx.settings)
     result = await run_in_threadpool(ctx.packer.place, ctx.tenant, sid, body.box_id, body.box(), upcoming)
     if not result.created:
         response.status_code = 200
@@ -64,8 +63,7 @@ async def pick_box(
     ctx = context(request)
     sid = checked_id(shipment_id)
     boxes = checked_boxes(body.boxes, ctx.settings)
-    check_upcoming(body.upcoming, ctx.settings)
-    upcoming = [u.box() for u in body.upcoming]
+    upcoming = checked_upcoming(body.upcoming, ctx.settings)
     result = await run_in_threadpool(ctx.packer.pick, ctx.tenant, sid, boxes, upcoming)
     if not result.created:
         response.status_code = 200
