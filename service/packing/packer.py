@@ -45,7 +45,7 @@ import math
 import threading
 import uuid
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from typing import Any, Generic, Protocol, TypeVar
@@ -315,14 +315,7 @@ class Packer:
         self._throttle(tenant, 1)
 
         def decide(live: LiveShipment) -> tuple[str, Box, Placement]:
-            for bid, b in boxes:
-                if not _fits_empty(live, b):
-                    self.events.rejected(live.row.policy, "box-too-large")
-                    length, width, height = b.sides
-                    raise BoxTooLarge(
-                        f"buffered box {bid!r} ({length}x{width}x{height}) does not fit the container "
-                        "in any allowed orientation"
-                    )
+            self._check_fit(live, ((f"buffered box {bid!r}", b) for bid, b in boxes))
             chosen = planning.pick(
                 self._policy(live), live.state, [b for _, b in boxes], self._upcoming(live, upcoming)
             )
@@ -369,13 +362,7 @@ class Packer:
     def _plan_order(
         self, live: LiveShipment, boxes: Sequence[tuple[str, Box]], sequence: str
     ) -> tuple[list[PlacementRow], tuple[str, ...]]:
-        for bid, b in boxes:
-            if not _fits_empty(live, b):
-                self.events.rejected(live.row.policy, "box-too-large")
-                length, width, height = b.sides
-                raise BoxTooLarge(
-                    f"box {bid!r} ({length}x{width}x{height}) does not fit the container in any allowed orientation"
-                )
+        self._check_fit(live, ((f"box {bid!r}", b) for bid, b in boxes))
         policy = self._policy(live)
         engine_boxes = [b for _, b in boxes]
         if sequence == "given":
@@ -435,15 +422,21 @@ class Packer:
 
     def _upcoming(self, live: LiveShipment, upcoming: Sequence[Box]) -> Sequence[Box]:
         """The upcoming boxes, each checked to fit the container (they are information: say which not)."""
-        for n, box in enumerate(upcoming):
+        self._check_fit(live, ((f"upcoming box #{n}", box) for n, box in enumerate(upcoming)), with_vertical=True)
+        return upcoming
+
+    def _check_fit(self, live: LiveShipment, labelled: Iterable[tuple[str, Box]], with_vertical: bool = False) -> None:
+        """BoxTooLarge (counted as a rejection) for the first labelled box that fits the container in no
+        allowed orientation; `with_vertical` also names the sides it may stand on."""
+        for label, box in labelled:
             if not _fits_empty(live, box):
                 self.events.rejected(live.row.policy, "box-too-large")
                 length, width, height = box.sides
+                vertical = f", vertical {list(box.vertical_ordered)}" if with_vertical else ""
                 raise BoxTooLarge(
-                    f"upcoming box #{n} ({length}x{width}x{height}, vertical {list(box.vertical_ordered)}) "
-                    "does not fit the container in any allowed orientation"
+                    f"{label} ({length}x{width}x{height}{vertical}) does not fit the container "
+                    "in any allowed orientation"
                 )
-        return upcoming
 
     def _no_fit(self, live: LiveShipment, what: str) -> NoFeasiblePosition:
         self.events.rejected(live.row.policy, "no-feasible-position")
