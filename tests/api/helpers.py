@@ -7,6 +7,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -118,3 +119,24 @@ def assert_problem(r: httpx.Response, status: int, type_suffix: str | None = Non
     if type_suffix is not None:
         assert body["type"].endswith(type_suffix), body
     return body
+
+
+def concurrently(server: Server, n: int, send: Callable[[httpx.Client], httpx.Response]) -> list[httpx.Response]:
+    """`send` from n clients of their own at once (a barrier releases them together); every answer."""
+    barrier = threading.Barrier(n)
+    answers: list[httpx.Response] = []
+    lock = threading.Lock()
+
+    def one() -> None:
+        with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=60) as own:
+            barrier.wait()
+            r = send(own)
+            with lock:
+                answers.append(r)
+
+    threads = [threading.Thread(target=one) for _ in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return answers

@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 
 from service.engine import Box
 from service.policies import make_policy
-from tests.api.helpers import AUTH_A, Server, assert_problem
+from tests.api.helpers import AUTH_A, Server, assert_problem, concurrently
 from tests.api.test_placements import replay_log
 from tests.api.test_seeing_ahead import as_tuple, box_in, episode, given, shipment
 from training.evaluate import run_episode
@@ -131,22 +131,7 @@ def test_concurrent_retries_of_one_order_commit_it_once(db_url: str, start_serve
     ep = episode()
     with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=60) as c:
         sid = shipment(c)
-        barrier = threading.Barrier(6)
-        answers: list[httpx.Response] = []
-        lock = threading.Lock()
-
-        def retry() -> None:
-            with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=60) as own:
-                barrier.wait()
-                r = order(own, sid, boxes_of(ep.boxes), sequence="free")
-                with lock:
-                    answers.append(r)
-
-        threads = [threading.Thread(target=retry) for _ in range(6)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        answers = concurrently(server, 6, lambda own: order(own, sid, boxes_of(ep.boxes), sequence="free"))
         assert sorted(r.status_code for r in answers) == [200] * 5 + [201], [r.text for r in answers]
         assert len({r.content for r in answers}) == 1
         check_against_log(c, sid, answers[0].json(), ep.boxes)

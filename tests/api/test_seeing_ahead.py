@@ -4,7 +4,6 @@ planners), retries answer the stored placement, bad input is 422 and changes not
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -13,7 +12,7 @@ from fastapi.testclient import TestClient
 
 from service.engine import Box, ContainerSpec
 from service.policies import make_policy
-from tests.api.helpers import AUTH_A, Server, assert_problem, new_shipment
+from tests.api.helpers import AUTH_A, Server, assert_problem, concurrently, new_shipment
 from tests.api.test_placements import replay_log
 from tests.checker import GivenBox
 from training.datasets import Episode, cut_episodes
@@ -169,22 +168,7 @@ def test_concurrent_retries_of_one_pick_place_one_box(db_url: str, start_server:
     with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=60) as c:
         sid = shipment(c)
         buffer = [box_in(n, b) for n, b in enumerate(ep.boxes[:8])]
-        barrier = threading.Barrier(8)
-        answers: list[httpx.Response] = []
-        lock = threading.Lock()
-
-        def retry() -> None:
-            with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=60) as own:
-                barrier.wait()
-                r = pick(own, sid, buffer)
-                with lock:
-                    answers.append(r)
-
-        threads = [threading.Thread(target=retry) for _ in range(8)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        answers = concurrently(server, 8, lambda own: pick(own, sid, buffer))
         codes = sorted(r.status_code for r in answers)
         assert codes == [200] * 7 + [201], [r.text for r in answers]
         assert len({r.content for r in answers}) == 1
