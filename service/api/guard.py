@@ -37,8 +37,8 @@ from .metrics import Metrics
 from .problems import ProblemType, problem_response
 
 TENANT_KEY = "packing.tenant"
-_ORDERS = re.compile(r"/v1/shipments/[^/]+/orders")
 """Scope key holding the authenticated tenant."""
+_ORDERS = re.compile(r"/v1/shipments/[^/]+/orders")
 
 
 class BodyTooLarge(StarletteHTTPException):
@@ -74,11 +74,12 @@ class Guard:
             await send(message)
 
         try:
-            refusal = self._refusal(scope)
+            limit = self._limit_for(scope)
+            refusal = self._refusal(scope, limit)
             if refusal is not None:
                 await refusal(scope, receive, send_tracking)
             else:
-                await self.app(scope, self._limited(receive, self._limit_for(scope)), send_tracking)
+                await self.app(scope, self._limited(receive, limit), send_tracking)
         except BodyTooLarge as exc:
             if status[1]:
                 raise
@@ -96,10 +97,9 @@ class Guard:
             return self.order_limit
         return self.limit
 
-    def _refusal(self, scope: Scope) -> Any:
+    def _refusal(self, scope: Scope, limit: int) -> Any:
         headers = _headers(scope)
         declared = headers.get("content-length")
-        limit = self._limit_for(scope)
         if declared is not None:
             if not declared.isdigit():
                 return problem_response(ProblemType.BAD_REQUEST, "Content-Length must be a non-negative integer")
@@ -109,7 +109,7 @@ class Guard:
         if path == "/v1" or path.startswith("/v1/"):
             if "authorization" not in headers and scope.get("method") in ("GET", "HEAD"):
                 signed = SIGNED_PATHS.fullmatch(path)
-                query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
+                query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1"))) if signed else {}
                 if signed is not None and any(name in query for name in LINK_FIELDS):
                     try:
                         scope[TENANT_KEY] = verified_tenant(self.link_key, signed["shipment"], query, time.time())
