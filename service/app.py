@@ -200,17 +200,20 @@ def _document_limits(app: FastAPI, settings: Settings) -> None:
             return app.openapi_schema
         schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
         components = schema.get("components", {}).get("schemas", {})
-        for name in ("Size",):
-            for side in ("length", "width", "height"):
-                prop = components.get(name, {}).get("properties", {}).get(side)
-                if prop is not None:
-                    prop["maximum"] = settings.max_side
+        # The side limit bounds cells, so it is no schema maximum of a size in the shipment's unit
+        # (1200 mm at 10 mm cells is 120 cells): it is stated where sizes are described.
+        size = components.get("Size", {})
+        if size:
+            size["description"] = (
+                f"{size.get('description', '')} Each side is at most {settings.max_side} grid cells "
+                "(a box's side / resolution rounded up, a container's rounded down)."
+            ).strip()
         create = components.get("ShipmentCreate", {}).get("properties", {})
         if "max_containers" in create:
             create["max_containers"]["maximum"] = settings.max_containers
         if "container" in create:
             create["container"]["description"] = (
-                f"sides <= {settings.max_side}, length x width <= {settings.max_cells} cells"
+                f"in `unit`; sides <= {settings.max_side} cells, length x width <= {settings.max_cells} cells"
             )
         _problem_422(schema)
         _bearer_auth(schema)

@@ -17,13 +17,15 @@ from typing import Annotated, Any
 from fastapi import Depends, Path, Query, Request
 from pydantic import BaseModel
 
+from service.engine import Grid
+from service.engine.units import plain
 from service.packing import Packer, Snapshot
 from service.settings import Settings
-from service.store import PlacementRow
+from service.store import PlacementRow, ShipmentRow
 
 from .guard import TENANT_KEY
 from .problems import Problem, ProblemType
-from .schemas import PlacementOut, Point, ShipmentDetail, ShipmentOut, Size
+from .schemas import Cells, InUnit, PlacementOut, Point, PointInUnit, ShipmentDetail, ShipmentOut, Size
 
 BEARER_SCHEME = {
     "type": "http",
@@ -103,34 +105,59 @@ def created(model: type[BaseModel], repeat: str, *statuses: int) -> dict[str, An
     }
 
 
-def placement_view(row: PlacementRow) -> PlacementOut:
+def placement_view(row: PlacementRow, grid: Grid) -> PlacementOut:
+    """The placement in cells and, by `grid` (the shipment's), in its unit."""
     p = row.placement
+    position = Point(x=p.x, y=p.y, z=p.z)
+    extent = Point(x=p.dx, y=p.dy, z=p.dz)
+    m = grid.measure
+    if grid.is_centimetre_cells:  # the same numbers: no arithmetic
+        in_unit = InUnit(unit=grid.unit, position=PointInUnit(x=p.x, y=p.y, z=p.z),
+                         extent=PointInUnit(x=p.dx, y=p.dy, z=p.dz))
+    else:
+        in_unit = InUnit(
+            unit=grid.unit,
+            position=PointInUnit(x=m(p.x), y=m(p.y), z=m(p.z)),
+            extent=PointInUnit(x=m(p.dx), y=m(p.dy), z=m(p.dz)),
+        )
     return PlacementOut(
         box_id=row.box_id,
         seq=row.seq,
         container=p.container,
-        position=Point(x=p.x, y=p.y, z=p.z),
-        extent=Point(x=p.dx, y=p.dy, z=p.dz),
+        position=position,
+        extent=extent,
         orientation=p.orientation,
         score=p.score,
+        in_unit=in_unit,
     )
 
 
 def _shipment_fields(snap: Snapshot) -> dict[str, Any]:
-    row = snap.row
+    return {
+        **shipment_facts(snap.row),
+        "containers_used": snap.containers_used,
+        "boxes_placed": snap.boxes_placed,
+        "fill": snap.fill,
+        "closed": snap.row.closed,
+        "created_at": snap.row.created_at,
+    }
+
+
+def shipment_facts(row: ShipmentRow) -> dict[str, Any]:
+    """What a shipment is (a listing's and a full answer's common fields)."""
+    c, grid = row.container, row.grid
+    length, width, height = row.container_in_unit
     return {
         "id": row.id,
         "reference": row.reference,
-        "container": Size(length=row.container.length, width=row.container.width, height=row.container.height),
+        "container": Size(length=length, width=width, height=height),
+        "unit": grid.unit,
+        "resolution": plain(grid.resolution),
+        "container_cells": Cells(length=c.length, width=c.width, height=c.height),
         "max_containers": row.max_containers,
         "policy": row.policy,
         "model": row.model,
         "support": row.support,
-        "containers_used": snap.containers_used,
-        "boxes_placed": snap.boxes_placed,
-        "fill": snap.fill,
-        "closed": row.closed,
-        "created_at": row.created_at,
     }
 
 
@@ -139,4 +166,5 @@ def shipment_view(snap: Snapshot) -> ShipmentOut:
 
 
 def shipment_detail(snap: Snapshot) -> ShipmentDetail:
-    return ShipmentDetail(**_shipment_fields(snap), placements=[placement_view(r) for r in snap.placements])
+    grid = snap.row.grid
+    return ShipmentDetail(**_shipment_fields(snap), placements=[placement_view(r, grid) for r in snap.placements])

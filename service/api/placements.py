@@ -7,8 +7,11 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from .deps import COMMON, ShipmentPath, checked_id, context, created, placement_view
-from .limits import check_box, checked_boxes, checked_upcoming
+from service.engine import Grid
+from service.packing import OrderResult, PlaceResult
+
+from .deps import COMMON, Context, ShipmentPath, checked_id, context, created, placement_view
+from .limits import checked_boxes, checked_upcoming, measured_box
 from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
 router = APIRouter(prefix="/v1/shipments", tags=["placements"])
@@ -32,14 +35,34 @@ async def place_box(
     stored answer). 409: box_id used with another box, or the shipment is closed. 422 with type
     ending `no-feasible-position`: nothing fits and max_containers is reached (nothing changed).
     """
-    ctx = context(request)
-    sid = checked_id(shipment_id)
-    check_box(body.size, ctx.settings)
-    upcoming = checked_upcoming(body.upcoming, ctx.settings)
-    result = await run_in_threadpool(ctx.packer.place, ctx.tenant, sid, body.box_id, body.box(), upcoming)
+    result, grid = await run_in_threadpool(_place, context(request), checked_id(shipment_id), body)
     if not result.created:
         response.status_code = 200
-    return placement_view(result.row)
+    return placement_view(result.row, grid)
+
+
+# The sizes become cells by the shipment's grid, which the Packer knows (from its cache, else the
+# store): looked up and used in the same worker thread as the decision, one hop off the event loop.
+
+
+def _place(ctx: Context, sid: str, body: PlacementCreate) -> tuple[PlaceResult, Grid]:
+    grid = ctx.packer.grid(ctx.tenant, sid)
+    box = measured_box(body, grid, ctx.settings)
+    upcoming = checked_upcoming(body.upcoming, grid, ctx.settings)
+    return ctx.packer.place(ctx.tenant, sid, body.box_id, box, upcoming), grid
+
+
+def _pick(ctx: Context, sid: str, body: PickCreate) -> tuple[PlaceResult, Grid]:
+    grid = ctx.packer.grid(ctx.tenant, sid)
+    boxes = checked_boxes(body.boxes, grid, ctx.settings)
+    upcoming = checked_upcoming(body.upcoming, grid, ctx.settings)
+    return ctx.packer.pick(ctx.tenant, sid, boxes, upcoming), grid
+
+
+def _order(ctx: Context, sid: str, body: OrderCreate) -> tuple[OrderResult, Grid]:
+    grid = ctx.packer.grid(ctx.tenant, sid)
+    boxes = checked_boxes(body.boxes, grid, ctx.settings)
+    return ctx.packer.order(ctx.tenant, sid, boxes, body.sequence, body.dry_run), grid
 
 
 @router.post(
@@ -60,14 +83,10 @@ async def pick_box(
     is closed. 422 `no-feasible-position`: none of the boxes fits (nothing changed); 422 invalid-input:
     a box or an upcoming box fits the container in no allowed orientation, a box_id listed twice.
     """
-    ctx = context(request)
-    sid = checked_id(shipment_id)
-    boxes = checked_boxes(body.boxes, ctx.settings)
-    upcoming = checked_upcoming(body.upcoming, ctx.settings)
-    result = await run_in_threadpool(ctx.packer.pick, ctx.tenant, sid, boxes, upcoming)
+    result, grid = await run_in_threadpool(_pick, context(request), checked_id(shipment_id), body)
     if not result.created:
         response.status_code = 200
-    return placement_view(result.row)
+    return placement_view(result.row, grid)
 
 
 @router.post(
@@ -88,14 +107,11 @@ async def load_order(
     box of the order fits (nothing changed); 422 invalid-input: a box too large for the container, a
     box_id listed twice, more than 5000 boxes. 413: the body is over the orders limit.
     """
-    ctx = context(request)
-    sid = checked_id(shipment_id)
-    boxes = checked_boxes(body.boxes, ctx.settings)
-    result = await run_in_threadpool(ctx.packer.order, ctx.tenant, sid, boxes, body.sequence, body.dry_run)
+    result, grid = await run_in_threadpool(_order, context(request), checked_id(shipment_id), body)
     if not result.created:
         response.status_code = 200
     return OrderOut(
-        placements=[placement_view(r) for r in result.rows],
+        placements=[placement_view(r, grid) for r in result.rows],
         unplaced=list(result.unplaced),
         containers_used=result.containers_used,
         fill=result.fill,

@@ -1,9 +1,12 @@
-"""Request and response bodies of the v1 contract (issue 3). Sizes in integer grid units.
+"""Request and response bodies of the v1 contract (issue 3). Sizes in the shipment's unit.
 
 Decisions where the contract is silent:
-- Integers: a JSON integer, or a number with no fractional part (839.0, as JSON Schema counts it an
-  integer and as a warehouse system computing sizes in floating point sends it), taken as that integer;
-  839.5, "839" and true are refused (422), so a client's unit bug is not guessed at.
+- Sizes (container and box sides) are JSON numbers > 0 in the shipment's `unit` (default cm),
+  decimals allowed; the engine's grid cells come from them by the shipment's `resolution`
+  (service.engine.units: a box rounded up, a container down). A number with no fractional part
+  (839.0) is that integer, so it is echoed back as 839; "839", true, NaN and infinities are refused
+  (422), so a client's encoding bug is not guessed at.
+- Counts (max_containers) are integers: 16.0 is 16, 16.5 is refused.
 - Unknown fields are refused (422): a typo such as "vertcal" must not silently mean "all three".
 - `box_id`, `reference` and `model` are Unicode text without control characters (C0, DEL, C1: the
   schema's `pattern`, PRINTABLE) and without lone surrogates (not text at all); box_id 1-128
@@ -24,9 +27,9 @@ import re
 from datetime import datetime
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, field_validator
 
-from service.engine import DIMENSIONS, SUPPORT_NAMES, Box, Support
+from service.engine import DIMENSIONS, SUPPORT_NAMES, UNITS, Support
 from service.policies import DEFAULT_POLICY, POLICY_NAMES
 
 
@@ -38,6 +41,14 @@ def _integral(value: object) -> object:
 
 
 StrictPositive = Annotated[int, Field(strict=True, ge=1), BeforeValidator(_integral)]
+Measure = Annotated[
+    Annotated[int, Field(strict=True)] | Annotated[float, Field(strict=True, allow_inf_nan=False)],
+    Field(gt=0),
+    BeforeValidator(_integral),
+    # one JSON Schema type for what is one kind of value (an int is kept an int only to echo it as sent)
+    WithJsonSchema({"type": "number", "exclusiveMinimum": 0}),
+]
+"""A length in the shipment's unit: a finite number > 0."""
 
 PRINTABLE = r"^[^\x00-\x1f\x7f-\x9f]*$"
 """The schema's pattern of box_id, reference and model: no control characters."""
@@ -47,10 +58,12 @@ if TYPE_CHECKING:  # the values are the tuples below; to a type checker each is 
     PolicyName = str
     SupportName = str
     Dimension = str
+    UnitName = str
 else:
     PolicyName = Literal[POLICY_NAMES]
     SupportName = Literal[SUPPORT_NAMES]
     Dimension = Literal[DIMENSIONS]
+    UnitName = Literal[UNITS]
 
 
 def _printable(value: str | None, what: str) -> str | None:
@@ -64,15 +77,29 @@ class _Strict(BaseModel):
 
 
 class Size(_Strict):
-    """A cuboid's sides, grid cells: length along x, width along y, height along z."""
+    """A cuboid's sides in the shipment's unit: length along x, width along y, height along z."""
 
-    length: StrictPositive
-    width: StrictPositive
-    height: StrictPositive
+    length: Measure
+    width: Measure
+    height: Measure
+
+
+class Cells(BaseModel):
+    """A cuboid's sides in grid cells: length along x, width along y, height along z."""
+
+    length: int
+    width: int
+    height: int
 
 
 class ShipmentCreate(_Strict):
     container: Size
+    """The container's inside, in `unit`; its grid is each side / resolution, rounded down."""
+    unit: UnitName = "cm"
+    """What every size of this shipment is measured in: "cm", "mm" or "in"."""
+    resolution: Measure | None = None
+    """The grid cell's side, in `unit` (null: 1 cm, i.e. 10 for mm, 0.3937... for in). Boxes are
+    rounded up to whole cells, the container down; finer cells pack tighter and decide slower."""
     max_containers: StrictPositive = 16
     policy: PolicyName = DEFAULT_POLICY
     support: SupportName = Support.CORNERS.label
@@ -101,11 +128,6 @@ class UpcomingBox(_Strict):
 
     size: Size
     vertical: Annotated[list[Dimension], Field(min_length=1, max_length=3)] = list(DIMENSIONS)
-
-    def box(self) -> Box:
-        """The engine's box: validated here, so the layers below take it as it is."""
-        s = self.size
-        return Box(s.length, s.width, s.height, vertical=frozenset(self.vertical))
 
 
 class BoxIn(UpcomingBox):
@@ -175,6 +197,22 @@ class Point(BaseModel):
     z: int
 
 
+class PointInUnit(BaseModel):
+    x: float | int
+    y: float | int
+    z: float | int
+
+
+class InUnit(BaseModel):
+    """A placement measured in the shipment's unit: grid cells x resolution."""
+
+    unit: str
+    position: PointInUnit
+    """Minimum corner of the box's cells."""
+    extent: PointInUnit
+    """The cells the box occupies along x, y, z (the box rounded up to whole cells: at least its size)."""
+
+
 class PlacementOut(BaseModel):
     box_id: str
     seq: int
@@ -189,6 +227,8 @@ class PlacementOut(BaseModel):
     """Which box dimension lies along x, y, z: "wlh" = width along x, length along y, height up."""
     score: float | None
     """The policy's score for this choice (WallE's stability score); null for the baselines."""
+    in_unit: InUnit
+    """position and extent in the shipment's unit (the same numbers as above for 1 cm cells in cm)."""
 
 
 class OrderOut(BaseModel):
@@ -208,6 +248,12 @@ class _ShipmentFacts(BaseModel):
     id: str
     reference: str | None
     container: Size
+    """As created, in `unit`."""
+    unit: str
+    resolution: float | int
+    """The grid cell's side, in `unit`."""
+    container_cells: Cells
+    """The container's grid: each side / resolution, rounded down. Positions and extents are in these cells."""
     max_containers: int
     policy: str
     model: str | None

@@ -28,11 +28,22 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Header, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from service.engine import ContainerSpec
+from service.engine import Grid
 from service.store import ShipmentPage, ShipmentRow
 
-from .deps import BEARER, COMMON, ShipmentPath, checked_id, context, created, problems, shipment_detail, shipment_view
-from .limits import check_shipment
+from .deps import (
+    BEARER,
+    COMMON,
+    ShipmentPath,
+    checked_id,
+    context,
+    created,
+    problems,
+    shipment_detail,
+    shipment_facts,
+    shipment_view,
+)
+from .limits import shipment_grid
 from .problems import Problem, ProblemType
 from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, ShipmentOut, ShipmentSummary, Size
 
@@ -69,9 +80,8 @@ async def create_shipment(
     tenant has as many open shipments as its quota.
     """
     ctx = context(request)
-    check_shipment(body, ctx.settings)
+    grid, container = shipment_grid(body, ctx.settings)
     c = body.container
-    container = ContainerSpec(c.length, c.width, c.height)
     keyed = None if idempotency_key is None else (_idempotency_key(idempotency_key), _fingerprint(body))
     snap = await run_in_threadpool(
         ctx.packer.create,
@@ -83,6 +93,8 @@ async def create_shipment(
         body.support,
         body.reference,
         keyed,
+        grid,
+        None if _in_cells(grid, c) else (c.length, c.width, c.height),
     )
     if not snap.created:
         response.status_code = 200
@@ -146,29 +158,29 @@ async def delete_shipment(shipment_id: ShipmentPath, request: Request) -> Respon
     return Response(status_code=204)
 
 
+def _in_cells(grid: Grid, size: Size) -> bool:
+    """Whether the container's size is its cells (1 cm cells, whole cm): nothing more to store."""
+    return grid.is_centimetre_cells and all(type(v) is int for v in (size.length, size.width, size.height))
+
+
 def _idempotency_key(value: str) -> str:
     """The key itself: a Structured Field string loses its quotes."""
     return value[1:-1] if len(value) >= 3 and value[0] == value[-1] == '"' else value
 
 
 def _fingerprint(body: ShipmentCreate) -> str:
-    canonical = json.dumps(body.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    request = body.model_dump(mode="json")
+    # fields added since keys were first stored count only when not at their default, so a retry
+    # straddling an upgrade still matches its key
+    for name, default in (("unit", "cm"), ("resolution", None)):
+        if request[name] == default:
+            del request[name]
+    canonical = json.dumps(request, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
 def _summary(row: ShipmentRow) -> ShipmentSummary:
-    c = row.container
-    return ShipmentSummary(
-        id=row.id,
-        reference=row.reference,
-        container=Size(length=c.length, width=c.width, height=c.height),
-        max_containers=row.max_containers,
-        policy=row.policy,
-        model=row.model,
-        support=row.support,
-        closed=row.closed,
-        created_at=row.created_at,
-    )
+    return ShipmentSummary(**shipment_facts(row), closed=row.closed, created_at=row.created_at)
 
 
 def _encode_cursor(row: ShipmentRow) -> str:

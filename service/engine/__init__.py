@@ -19,11 +19,13 @@ The world (the PackMan seed's, exactly):
   container and opens a new one only when none of them has a feasible placement. If none fits
   and the maximum is reached, the answer is "no feasible position" and the state is unchanged.
 
-Modules: `world` (value types), `kernels` (numba hot path), `shipment` (the mutable state).
+Modules: `world` (value types), `kernels` (numba hot path), `shipment` (the mutable state),
+`units` (a shipment's unit and resolution: sizes in mm, cm or inches, with decimals, to cells).
 """
 
 from .kernels import warm_up
 from .shipment import ShipmentState
+from .units import UNITS, Grid
 from .world import (
     DIMENSIONS,
     SUPPORT_NAMES,
@@ -39,8 +41,10 @@ from .world import (
 __all__ = [
     "DIMENSIONS",
     "SUPPORT_NAMES",
+    "UNITS",
     "Box",
     "ContainerSpec",
+    "Grid",
     "InvalidInput",
     "Orientation",
     "Placement",

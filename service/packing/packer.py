@@ -51,7 +51,8 @@ from datetime import UTC, datetime, timedelta
 from typing import Any, Generic, Protocol, TypeVar
 
 from service import planning
-from service.engine import Box, ContainerSpec, InvalidInput, Placement
+from service.engine import Box, ContainerSpec, Grid, InvalidInput, Placement
+from service.engine.units import CENTIMETRE_CELLS, Number
 from service.policies import Policy
 from service.policies.models import ModelRegistry
 from service.store import (
@@ -207,9 +208,12 @@ class Packer:
         support: str,
         reference: str | None,
         idempotency: tuple[str, str] | None = None,
+        grid: Grid = CENTIMETRE_CELLS,
+        container_size: tuple[Number, Number, Number] | None = None,
     ) -> Snapshot:
         """A new shipment. idempotency: (the client's key, the fingerprint of its request); a key seen
-        within key_ttl answers the shipment it created (created=False), or IdempotencyKeyReused."""
+        within key_ttl answers the shipment it created (created=False), or IdempotencyKeyReused.
+        grid: what a cell is; container_size: the container as given in grid.unit (None: its cells)."""
         model_id = self.policies.resolve_model(policy, model)
         now = datetime.now(UTC)
         key = None if idempotency is None else IdempotencyKey(*idempotency, not_before=now - self.key_ttl)
@@ -224,6 +228,8 @@ class Packer:
             support=support,
             closed=False,
             created_at=now,
+            grid=grid,
+            container_size=container_size,
         )
         try:
             stored: ShipmentRow = self._store_call(self.store.create_shipment, row, key, self.quotas.open_shipments)
@@ -241,6 +247,15 @@ class Packer:
         with self._stripe(row.id):
             self._cache.remember(live)
             return _snapshot(live, with_placements=False)
+
+    def grid(self, tenant: str, shipment_id: str) -> Grid:
+        """The shipment's grid (unit and resolution: how its sizes become cells); from the cache when
+        the shipment is there (it never changes), else read, which also caches the shipment."""
+        with self._stripe(shipment_id):
+            live = self._cache.get(shipment_id)
+            if live is not None and live.row.tenant == tenant:
+                return live.row.grid
+            return self._caught_up(self._shipment(tenant, shipment_id)).row.grid
 
     def get(self, tenant: str, shipment_id: str, with_placements: bool = True) -> Snapshot:
         row = self._shipment(tenant, shipment_id)

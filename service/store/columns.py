@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from service.engine import SUPPORT_NAMES, ContainerSpec, Placement
+from service.engine import SUPPORT_NAMES, UNITS, ContainerSpec, Grid, Placement
 
 from .rows import PlacementRow, ShipmentPage, ShipmentRow, decode_vertical, encode_vertical
 
@@ -32,6 +32,15 @@ class Column:
     primary_key: bool = False
     references: str | None = None
     """"table (column)": a foreign key, ON DELETE CASCADE."""
+    default: str | None = None
+    """An SQL literal, the column's DEFAULT."""
+    added: bool = False
+    """Added after the table's first release: a store created before gains it (ALTER TABLE ... ADD
+    COLUMN, see added_columns), old rows taking `default` (NULL where nullable and no default)."""
+
+    def __post_init__(self) -> None:
+        if self.added and not self.nullable and self.default is None:
+            raise ValueError(f"column {self.name} is added to existing tables: it needs a default or NULL")
 
 
 @dataclass(frozen=True)
@@ -84,6 +93,12 @@ SHIPMENTS = Table(
         Column("model", "text", nullable=True),
         Column("support", "text", check="IN (" + ", ".join(f"'{name}'" for name in SUPPORT_NAMES) + ")"),
         Column("closed", "bool"),
+        # units (added later: old rows are 1 cm cells, their size in cm is their cells)
+        Column("unit", "text", check="IN (" + ", ".join(f"'{u}'" for u in UNITS) + ")", default="'cm'", added=True),
+        Column("resolution", "float", check="> 0", default="1.0", added=True),
+        Column("container_length_in_unit", "float", nullable=True, added=True),
+        Column("container_width_in_unit", "float", nullable=True, added=True),
+        Column("container_height_in_unit", "float", nullable=True, added=True),
         Column("created_at", "time"),
     ),
     indexes=(
@@ -174,6 +189,8 @@ class Dialect:
             parts.append("NOT NULL")
         if column.references:
             parts.append(f"REFERENCES {qualifier}{column.references} ON DELETE CASCADE")
+        if column.default is not None:
+            parts.append(f"DEFAULT {column.default}")
         check = column.check or self.checks.get(column.kind)
         if check:
             parts.append(f"CHECK ({column.name} {check})")
@@ -192,6 +209,11 @@ class Dialect:
     def create_index(self, table: Table, index: Index, qualifier: str = "") -> str:
         return f"CREATE INDEX IF NOT EXISTS {index.name} ON {qualifier}{table.name} ({', '.join(index.columns)});"
 
+    def add_column(self, table: Table, column: Column, qualifier: str = "", if_not_exists: bool = False) -> str:
+        """ALTER TABLE ... ADD COLUMN for a column a store created by an earlier release lacks."""
+        guard = "IF NOT EXISTS " if if_not_exists else ""
+        return f"ALTER TABLE {qualifier}{table.name} ADD COLUMN {guard}{self.column_sql(column, qualifier)};"
+
     def create_schema(self, qualifier: str = "") -> str:
         """Every table (TABLES order: shipments first, the others reference it), then the indexes."""
         statements = [self.create_table(t, qualifier) for t in TABLES]
@@ -199,8 +221,14 @@ class Dialect:
         return "\n".join(statements)
 
 
+def added_columns(table: Table) -> tuple[Column, ...]:
+    """The columns of `table` added after its first release, in order."""
+    return tuple(c for c in table.columns if c.added)
+
+
 def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:
     c = row.container
+    given = row.container_size
     return (
         row.id,
         row.tenant,
@@ -213,12 +241,21 @@ def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:
         row.model,
         row.support,
         row.closed,
+        row.grid.unit,
+        float(row.grid.resolution),
+        *((None, None, None) if given is None else (float(v) for v in given)),
         row.created_at,
     )
 
 
+def _given(value: float | None) -> int | float | None:
+    return None if value is None else int(value) if float(value).is_integer() else float(value)
+
+
 def shipment_from(values: Sequence[Any]) -> ShipmentRow:
-    (id_, tenant, reference, length, width, height, max_containers, policy, model, support, closed, created_at) = values
+    (id_, tenant, reference, length, width, height, max_containers, policy, model, support, closed, unit, resolution,
+     given_length, given_width, given_height, created_at) = values
+    given = (_given(given_length), _given(given_width), _given(given_height))
     return ShipmentRow(
         id=id_,
         tenant=tenant,
@@ -230,6 +267,8 @@ def shipment_from(values: Sequence[Any]) -> ShipmentRow:
         support=support,
         closed=bool(closed),
         created_at=created_at,
+        grid=Grid(unit, resolution),
+        container_size=None if None in given else given,  # type: ignore[arg-type]
     )
 
 

@@ -73,7 +73,9 @@ from .columns import (
     PLACEMENT_COLUMNS,
     PLACEMENTS,
     SHIPMENT_COLUMNS,
+    TABLES,
     Dialect,
+    added_columns,
     page_where,
     placement_from,
     placement_values,
@@ -155,7 +157,9 @@ POSTGRES = Dialect(
 
 def _schema_ddl(q: str, schema: str | None) -> str:
     create_schema = f'CREATE SCHEMA IF NOT EXISTS "{schema}";' if schema else ""
-    return f"{create_schema}\n{POSTGRES.create_schema(q)}\n"
+    # a store created by an earlier release gains the columns added since (a no-op on a new one)
+    added = [POSTGRES.add_column(t, c, q, if_not_exists=True) for t in TABLES for c in added_columns(t)]
+    return "\n".join([create_schema, POSTGRES.create_schema(q), *added]) + "\n"
 
 
 _PLACEMENT_SQL_TYPES = {c.name: POSTGRES.types[c.kind] for c in PLACEMENTS.columns}

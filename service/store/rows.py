@@ -19,7 +19,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-from service.engine import DIMENSIONS, SUPPORT_NAMES, ContainerSpec, Placement, ordered_dimensions
+from service.engine import DIMENSIONS, SUPPORT_NAMES, ContainerSpec, Grid, Placement, ordered_dimensions
+from service.engine.units import CENTIMETRE_CELLS, Number
 
 from .errors import IdempotencyKeyConflict, SeqConflict
 
@@ -65,9 +66,18 @@ class ShipmentRow:
     support: str  # one of the engine's SUPPORT_NAMES
     closed: bool
     created_at: datetime  # timezone-aware, normalised to UTC
+    grid: Grid = CENTIMETRE_CELLS  # what a cell is: unit and resolution (default 1 cm cells)
+    container_size: tuple[Number, Number, Number] | None = None
+    """The container's sides as created, in grid.unit; None: the cells are the size (1 cm cells)."""
 
     def __post_init__(self) -> None:
         _non_empty_str("shipment id", self.id)
+        if not isinstance(self.grid, Grid):
+            raise ValueError(f"grid must be a Grid, got {self.grid!r}")
+        if self.container_size is not None and (
+            len(self.container_size) != 3 or not all(isinstance(v, (int, float)) and v > 0 for v in self.container_size)
+        ):
+            raise ValueError(f"container_size must be three numbers > 0, got {self.container_size!r}")
         if not isinstance(self.tenant, str):
             raise ValueError(f"tenant must be a string, got {self.tenant!r}")
         if not isinstance(self.container, ContainerSpec):
@@ -78,6 +88,14 @@ class ShipmentRow:
             raise ValueError(f"support must be one of {SUPPORT_NAMES}, got {self.support!r}")
         object.__setattr__(self, "closed", bool(self.closed))
         object.__setattr__(self, "created_at", _utc("created_at", self.created_at))
+
+    @property
+    def container_in_unit(self) -> tuple[Number, Number, Number]:
+        """The container's sides in grid.unit: as created, or (rows from before units) its cells measured."""
+        if self.container_size is not None:
+            return self.container_size
+        c, g = self.container, self.grid
+        return (g.measure(c.length), g.measure(c.width), g.measure(c.height))
 
 
 @dataclass(frozen=True)

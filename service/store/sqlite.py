@@ -44,7 +44,9 @@ from typing import Any
 from .columns import (
     PLACEMENT_COLUMNS,
     SHIPMENT_COLUMNS,
+    TABLES,
     Dialect,
+    added_columns,
     page_where,
     placement_from,
     placement_values,
@@ -86,6 +88,22 @@ SQLITE = Dialect(
 )
 """closed is 0/1, created_at ISO-8601 text (see _to_db); STRICT tables refuse values of another type."""
 SCHEMA = SQLITE.create_schema()
+
+
+def _add_missing_columns(conn: sqlite3.Connection) -> None:
+    """Add the columns a file created by an earlier release lacks (SQLite has no ADD COLUMN IF NOT
+    EXISTS): looked up and added in one write transaction, so two processes take turns."""
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        for table in TABLES:
+            have = {r[1] for r in conn.execute(f"PRAGMA table_info({table.name})")}
+            for column in added_columns(table):
+                if column.name not in have:
+                    conn.execute(SQLITE.add_column(table, column))
+        conn.execute("COMMIT")
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
 
 _SHIPMENT_SELECT = f"SELECT {', '.join(SHIPMENT_COLUMNS)} FROM shipments"
 _PLACEMENT_SELECT = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM placements"
@@ -245,6 +263,7 @@ class SqliteStore:
             if not self._schema_ready:
                 # BEGIN IMMEDIATE: two processes creating the schema at once take turns
                 conn.executescript(f"BEGIN IMMEDIATE;\n{SCHEMA}\nCOMMIT;")
+                _add_missing_columns(conn)
                 self._schema_ready = True
 
     @contextmanager

@@ -107,17 +107,21 @@ def test_json_with_charset_and_plus_json_are_accepted(client: TestClient) -> Non
 
 
 def test_integral_floats_are_the_integers_they_spell(client: TestClient) -> None:
-    # JSON Schema counts 839.0 as an integer, and so does the service (839.5 stays a 422, above)
+    # JSON Schema counts 839.0 as an integer, and so does the service: echoed back as 839; a count
+    # (max_containers) must be whole, a size may have decimals (a box is rounded up to whole cells)
     body = {"container": {"length": 80.0, "width": 45, "height": 4.5e1}, "max_containers": 2.0}
     r = client.post("/v1/shipments", json=body, headers=AUTH_A)
     assert r.status_code == 201, r.text
     assert r.json()["container"] == {"length": 80, "width": 45, "height": 45} and r.json()["max_containers"] == 2
     box = {"box_id": "f", "size": {"length": 839.0 / 20, "width": 10.0, "height": 10}}
     placed = client.post(f"/v1/shipments/{r.json()['id']}/placements", json=box, headers=AUTH_A)
-    assert_problem(placed, 422, "validation-error")  # 41.95
-    box["size"]["length"] = 20.0
+    assert placed.status_code == 201, placed.text  # 41.95 cm: 42 cells of 1 cm
+    assert sorted(placed.json()["extent"].values()) == [10, 10, 42]
+    box = {"box_id": "g", "size": {"length": 20.0, "width": 10.0, "height": 10}}
     placed = client.post(f"/v1/shipments/{r.json()['id']}/placements", json=box, headers=AUTH_A)
     assert placed.status_code == 201 and placed.json()["extent"]["z"] in (10, 20)
+    half = client.post("/v1/shipments", json={**body, "max_containers": 2.5}, headers=AUTH_A)
+    assert_problem(half, 422, "validation-error")
 
 
 @pytest.mark.parametrize(
@@ -126,7 +130,11 @@ def test_integral_floats_are_the_integers_they_spell(client: TestClient) -> None
         {},
         {"container": {"length": 80, "width": 45}},
         {"container": {"length": "80", "width": 45, "height": 45}},
-        {"container": {"length": 80.5, "width": 45, "height": 45}},
+        {"container": {"length": 80, "width": 45, "height": 45}, "unit": "furlong"},
+        {"container": {"length": 80, "width": 45, "height": 45}, "unit": None},
+        {"container": {"length": 80, "width": 45, "height": 45}, "resolution": 0},
+        {"container": {"length": 80, "width": 45, "height": 45}, "resolution": -0.5},
+        {"container": {"length": 80, "width": 45, "height": 45}, "resolution": "1"},
         {"container": {"length": True, "width": 45, "height": 45}},
         {"container": {"length": 0, "width": 45, "height": 45}},
         {"container": {"length": -1, "width": 45, "height": 45}},
@@ -178,7 +186,8 @@ def test_limits_are_settings(client_for: Any, db_url: str) -> None:
     ):
         assert_problem(c.post("/v1/shipments", json=bad, headers=AUTH_A), 422, "invalid-input")
     schema = c.get("/openapi.json").json()["components"]["schemas"]
-    assert schema["Size"]["properties"]["length"]["maximum"] == 100
+    assert "at most 100 grid cells" in schema["Size"]["description"]
+    assert "length x width <= 5000 cells" in schema["ShipmentCreate"]["properties"]["container"]["description"]
     assert schema["ShipmentCreate"]["properties"]["max_containers"]["maximum"] == 4
 
 

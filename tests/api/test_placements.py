@@ -10,7 +10,7 @@ from fastapi.testclient import TestClient
 from tests.api.helpers import AUTH_A, assert_problem, new_shipment
 from tests.checker import GivenBox, replay
 
-PLACEMENT_FIELDS = {"box_id", "seq", "container", "position", "extent", "orientation", "score"}
+PLACEMENT_FIELDS = {"box_id", "seq", "container", "position", "extent", "orientation", "score", "in_unit"}
 LETTER = {"l": "length", "w": "width", "h": "height"}
 
 
@@ -48,6 +48,8 @@ def test_placement_body_is_the_contract(client: TestClient) -> None:
     o = body["orientation"]
     assert len(o) == 3 and sorted(o) == ["h", "l", "w"]
     assert [sides[LETTER[ch]] for ch in o] == [extent["x"], extent["y"], extent["z"]]
+    # 1 cm cells in cm: the same numbers in the unit
+    assert body["in_unit"] == {"unit": "cm", "position": body["position"], "extent": extent}
 
 
 def test_idempotent_box_id_returns_200_identical_body(client: TestClient) -> None:

@@ -10,8 +10,8 @@ from fastapi.testclient import TestClient
 from tests.api.helpers import AUTH_A, AUTH_B, CONTAINER, assert_problem, new_shipment
 
 SHIPMENT_FIELDS = {
-    "id", "reference", "container", "max_containers", "policy", "model", "support",
-    "containers_used", "boxes_placed", "fill", "closed", "created_at",
+    "id", "reference", "container", "unit", "resolution", "container_cells", "max_containers", "policy", "model",
+    "support", "containers_used", "boxes_placed", "fill", "closed", "created_at",
 }
 
 
@@ -21,7 +21,8 @@ def test_create_returns_the_contract_fields_with_defaults(client: TestClient) ->
     assert r.headers["content-type"] == "application/json"
     body = r.json()
     assert set(body) == SHIPMENT_FIELDS
-    assert body["container"] == CONTAINER
+    assert body["container"] == CONTAINER and body["container_cells"] == CONTAINER
+    assert (body["unit"], body["resolution"]) == ("cm", 1)
     assert (body["max_containers"], body["policy"], body["support"]) == (16, "feature_score", "corners")
     assert body["model"] is None and body["reference"] is None
     assert (body["containers_used"], body["boxes_placed"], body["fill"], body["closed"]) == (0, 0, 0.0, False)

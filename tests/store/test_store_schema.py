@@ -1,6 +1,6 @@
 """The tables both backends create come from the one column list (service.store.columns): the same
 columns in the same order, nullable where the list says, and the database itself refuses a support
-name the engine does not have."""
+name or a unit the engine does not have."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from urllib.parse import parse_qs, urlsplit
 import psycopg
 import pytest
 
-from service.engine import SUPPORT_NAMES
+from service.engine import SUPPORT_NAMES, UNITS
 from service.store import Store
 from service.store.columns import PLACEMENTS, SHIPMENTS, Table
 from service.store.sqlite import sqlite_path
@@ -72,13 +72,17 @@ def test_the_database_refuses_a_support_the_engine_does_not_have(store: Store, s
     store.ping()
     _, insert = catalog(store_url)
     closed_false: Any = False if store_url.startswith("postgres") else 0
-    sql = f"INSERT INTO shipments ({', '.join(SHIPMENTS.column_names)}) VALUES ({', '.join('?' * 12)})"
+    sql = f"INSERT INTO shipments ({', '.join(SHIPMENTS.column_names)}) VALUES ({', '.join('?' * 17)})"
 
-    def row(n: int, support: str) -> Row:
-        return (f"raw-{n}-{support}", "t", None, 5, 5, 5, 1, "walle", None, support, closed_false,
-                "2026-01-01T00:00:00.000000+00:00")
+    def row(n: int, support: str, unit: str = "cm") -> Row:
+        return (f"raw-{n}-{support}-{unit}", "t", None, 5, 5, 5, 1, "walle", None, support, closed_false,
+                unit, 1.0, None, None, None, "2026-01-01T00:00:00.000000+00:00")
 
     for n, name in enumerate(SUPPORT_NAMES):
         insert(sql, row(n, name))
+    for unit in UNITS:
+        insert(sql, row(8, "corners", unit))
     with pytest.raises((sqlite3.IntegrityError, psycopg.errors.CheckViolation)):
         insert(sql, row(9, "glue"))
+    with pytest.raises((sqlite3.IntegrityError, psycopg.errors.CheckViolation)):
+        insert(sql, row(10, "corners", "furlong"))
