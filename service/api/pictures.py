@@ -42,7 +42,11 @@ def container_svg(snap: Snapshot, container: int, upto: int | None) -> str:
     name = snap.row.reference or snap.row.id
     after = f", after placement {upto}" if upto is not None else ""
     title = f"{name}: container {container}, {len(boxes)} boxes, fill {100 * fill:.1f} %{after}"
-    return render_container_svg(spec, boxes, title=title)
+    grid = snap.row.grid
+    # the sides as the shipment measures them (the drawing itself is in cells)
+    labels = None if grid.is_centimetre_cells else tuple(
+        f"{grid.measure(cells)} {grid.unit}" for cells in (spec.length, spec.width, spec.height))
+    return render_container_svg(spec, boxes, title=title, side_labels=labels)  # type: ignore[arg-type]
 
 
 def viewer_model(snap: Snapshot) -> dict[str, Any]:

@@ -278,8 +278,12 @@ def render_container_svg(
     *,
     title: str = "",
     width_px: int = 960,
+    side_labels: tuple[str, str, str] | None = None,
 ) -> str:
     """The SVG document of one container holding `boxes`, with `title` above it.
+
+    side_labels: what is written beside the length, width and height edges (default: their cells,
+    "80"); a shipment measured in another unit than 1 cm cells passes its sizes ("1200 mm").
 
     Each box is one `<g class="box" id="box-SEQ" data-seq=… data-box-id=…>` in `<defs>`, in loading order;
     the drawing is a `<use>` of each piece in painter's order (a split box's pieces clipped to their outlines).
@@ -317,7 +321,7 @@ def render_container_svg(
     out.append('<g class="drawing">')
     out.extend(drawing)
     out.append("</g>")
-    out.append(_front_edges_and_sides(container, proj))
+    out.append(_front_edges_and_sides(container, proj, side_labels))
     out.append("</svg>")
     return "\n".join(out) + "\n"
 
@@ -361,9 +365,12 @@ def _box_group(b: DrawnBox, proj: _Projection) -> str:
     )
 
 
-def _front_edges_and_sides(container: ContainerSpec, proj: _Projection) -> str:
+def _front_edges_and_sides(
+    container: ContainerSpec, proj: _Projection, side_labels: tuple[str, str, str] | None
+) -> str:
     """The three container edges nearest the viewer, over the boxes, and the side lengths beside the floor."""
     length, width, height = container.length, container.width, container.height
+    labels = side_labels or (str(length), str(width), str(height))
     near = (length, width, height)
     ends = [(0, width, height), (length, 0, height), (length, width, 0)]
     parts = ['<g class="outline" stroke="#5b636d" stroke-width="1.2" stroke-dasharray="5 4" fill="none">']
@@ -375,9 +382,9 @@ def _front_edges_and_sides(container: ContainerSpec, proj: _Projection) -> str:
     parts.append('<g class="dimensions" font-size="13" fill="#333" text-anchor="middle">')
     # each side's length beside the outer edge that shows it, written along that edge, outside the container
     edges = (
-        ("length", length, (0, width, 0), (length, width, 0)),
-        ("width", width, (length, 0, 0), (length, width, 0)),
-        ("height", height, (length, 0, 0), (length, 0, height)),
+        ("length", labels[0], (0, width, 0), (length, width, 0)),
+        ("width", labels[1], (length, 0, 0), (length, width, 0)),
+        ("height", labels[2], (length, 0, 0), (length, 0, height)),
     )
     for name, value, start, end in edges:
         (x0, y0), (x1, y1) = proj.point(*start), proj.point(*end)
@@ -393,7 +400,7 @@ def _front_edges_and_sides(container: ContainerSpec, proj: _Projection) -> str:
         angle = math.degrees(math.atan2(uy, ux))
         parts.append(
             f'<text x="{tx:.1f}" y="{ty:.1f}" dominant-baseline="central" '
-            f'transform="rotate({angle:.1f} {tx:.1f} {ty:.1f})">{name} {value}</text>'
+            f'transform="rotate({angle:.1f} {tx:.1f} {ty:.1f})">{name} {escape(value)}</text>'
         )
     parts.append("</g>")
     return "".join(parts)

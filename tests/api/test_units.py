@@ -180,3 +180,15 @@ def test_idempotency_keys_see_the_default_unit_as_unsaid(client: TestClient) -> 
     assert (first.status_code, same.status_code) == (201, 200) and same.json()["id"] == first.json()["id"]
     other = client.post("/v1/shipments", json={**body, "unit": "mm"}, headers=key)
     assert_problem(other, 422, "idempotency-key-reused")
+
+
+def test_a_drawing_labels_the_sides_in_the_unit(client: TestClient) -> None:
+    s = create(client, container={"length": 1200.5, "width": 800, "height": 1500}, unit="mm", resolution=20)
+    assert place(client, s["id"], "A", (300, 200, 150)).status_code == 201
+    svg = client.get(f"/v1/shipments/{s['id']}/containers/0/render.svg", headers=AUTH_A).text
+    # the grid's sides (60 x 40 x 75 cells of 20 mm): what the drawing shows
+    for label in ("length 1200 mm", "width 800 mm", "height 1500 mm"):
+        assert label in svg
+    plain = create(client, container={"length": 80, "width": 45, "height": 45})
+    assert place(client, plain["id"], "A", (30, 20, 10)).status_code == 201
+    assert "length 80<" in client.get(f"/v1/shipments/{plain['id']}/containers/0/render.svg", headers=AUTH_A).text
