@@ -62,6 +62,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             pool_size=settings.db_pool_size,
             pool_timeout_s=settings.db_pool_timeout_s,
             connect_timeout_s=settings.db_connect_timeout_s,
+            operation_timeout_s=settings.db_operation_timeout_s,
         )
         registry = ModelRegistry.load(settings.models_dir, threads=settings.model_threads)
         packer = Packer(
@@ -130,6 +131,7 @@ def purge_command(settings: Settings) -> int:
         pool_size=1,
         pool_timeout_s=max(settings.db_pool_timeout_s, 5.0),  # a command, not a request: it may wait
         connect_timeout_s=settings.db_connect_timeout_s,
+        operation_timeout_s=max(settings.db_operation_timeout_s, 60.0),  # a purge may run long
     )
     try:
         no_models = ModelRegistry(settings.models_dir or Path("models"), None, {}, {})  # the purge decides nothing

@@ -51,6 +51,10 @@ class Settings(BaseSettings):
     db_connect_timeout_s: int = Field(default=2, ge=1, le=60)
     """PostgreSQL: libpq connect_timeout of the pool's background (re)connects (requests never wait on
     a connect of their own, only up to db_pool_timeout_s for the pool). A URL's `connect_timeout` wins."""
+    db_operation_timeout_s: float = Field(default=5.0, gt=0, le=600)
+    """PostgreSQL: a store call still waiting this long after it took its connection has the connection
+    cut (a server that went silent: a partition dropping packets, a frozen host) and fails with 503.
+    Longer than any healthy call, a 5,000-box order's commit included."""
     api_keys: str | None = None
     """"key1:tenant-a,key2:tenant-b"; unset or empty: open single-tenant mode."""
     models_dir: Path | None = None

@@ -34,7 +34,7 @@ from .errors import (
     ShipmentClosed,
     StoreError,
 )
-from .postgres import CONNECT_TIMEOUT_S, POOL_TIMEOUT_S, PostgresStore, postgres_target
+from .postgres import CONNECT_TIMEOUT_S, OPERATION_TIMEOUT_S, POOL_TIMEOUT_S, PostgresStore, postgres_target
 from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow
 from .sqlite import SqliteStore, sqlite_path
 
@@ -60,13 +60,18 @@ log = logging.getLogger(__name__)
 
 
 def open_store(
-    url: str, pool_size: int = 8, pool_timeout_s: float = POOL_TIMEOUT_S, connect_timeout_s: int = CONNECT_TIMEOUT_S
+    url: str,
+    pool_size: int = 8,
+    pool_timeout_s: float = POOL_TIMEOUT_S,
+    connect_timeout_s: int = CONNECT_TIMEOUT_S,
+    operation_timeout_s: float = OPERATION_TIMEOUT_S,
 ) -> Store:
     """The store behind `url`, with at most pool_size connections. ValueError for a bad URL.
 
     PostgreSQL: a call waits at most pool_timeout_s for a connection (the URL's `pool_timeout` wins),
     so while the server is down every call fails within that; connect_timeout_s bounds each background
-    connect (the URL's libpq `connect_timeout` wins)."""
+    connect (the URL's libpq `connect_timeout` wins); a call that holds its connection past
+    operation_timeout_s has it cut (a silent network), and fails."""
     if not isinstance(url, str):
         raise ValueError(f"store URL must be a string, got {url!r}")
     store: SqliteStore | PostgresStore
@@ -80,6 +85,7 @@ def open_store(
             pool_size=pool_size,
             pool_timeout_s=pool_timeout_s if target.pool_timeout_s is None else target.pool_timeout_s,
             connect_timeout_s=connect_timeout_s,
+            operation_timeout_s=operation_timeout_s,
         )
     else:
         raise ValueError(f"store URL must start with sqlite:/// or postgresql://, got {url!r}")

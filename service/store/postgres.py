@@ -49,14 +49,25 @@ two of ours, removed before the URL goes to libpq:
 - `pool_timeout=SECONDS` (default: open_store's pool_timeout_s, PACKING_DB_POOL_TIMEOUT_S, 0.5 s): how
   long a call waits for a free connection, which is also how long a call takes to fail while the server
   is down (the pool reconnects in the background; callers never wait on a connect of their own).
+A call never hangs on a silent network: a server that stops answering without closing the connection
+(a partition dropping packets, a frozen host) would otherwise leave a request waiting for the kernel's
+TCP timeouts (minutes). A watchdog thread cuts (shuts down) the socket of any call still running
+operation_timeout_s (PACKING_DB_OPERATION_TIMEOUT_S, 5 s) after it took its connection, including the
+checkout check; the call then fails with StoreError (503 at the HTTP edge), and the pool replaces the
+connection. A write cut that way may or may not have committed, as with any lost acknowledgement.
 Schema creation runs in one transaction under a transaction-level advisory lock, so two processes
 starting at once do not race on CREATE ... IF NOT EXISTS (which is not concurrency-safe by itself).
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
+import os
 import re
+import socket
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -232,6 +243,75 @@ def _translated() -> Iterator[None]:
         raise StoreError(f"PostgreSQL error: {exc}") from exc
 
 
+log = logging.getLogger(__name__)
+
+OPERATION_TIMEOUT_S = 5.0
+"""How long a store call may hold a connection before the watchdog cuts it (see the module docstring)."""
+
+
+class _Watchdog:
+    """Cuts the connection of every call that outlives its deadline: shutdown(2) on the socket, which
+    wakes the call's blocking wait with an error in its own thread. One daemon thread per store,
+    started at the first call, checking every tenth of the limit (at most 0.1 s)."""
+
+    def __init__(self, limit_s: float):
+        self.limit_s = limit_s
+        self._lock = threading.Lock()
+        self._calls: dict[int, tuple[float, int]] = {}  # id(token) -> (deadline, socket fd)
+        self._thread: threading.Thread | None = None
+        self._closed = threading.Event()
+
+    @contextmanager
+    def watching(self, conn: psycopg.Connection[Any]) -> Iterator[None]:
+        token = object()
+        with self._lock:
+            self._calls[id(token)] = (time.monotonic() + self.limit_s, conn.pgconn.socket)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="packing-store-watchdog", daemon=True)
+                self._thread.start()
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._calls.pop(id(token), None)  # gone already if the watchdog cut it
+
+    def close(self) -> None:
+        self._closed.set()
+
+    def _run(self) -> None:
+        while not self._closed.wait(min(0.1, self.limit_s / 10)):
+            now = time.monotonic()
+            # under the lock: a call still registered still owns its socket, so the fd is its own
+            with self._lock:
+                for key, (deadline, fd) in list(self._calls.items()):
+                    if now >= deadline:
+                        _cut(fd)
+                        del self._calls[key]
+                        log.warning("cut a PostgreSQL connection: no answer within %.1f s", self.limit_s)
+
+
+def _cut(fd: int) -> None:
+    with contextlib.suppress(OSError):
+        sock = socket.socket(fileno=os.dup(fd))  # a duplicate: closing it leaves libpq's fd open
+        try:
+            sock.shutdown(socket.SHUT_RDWR)
+        finally:
+            sock.close()
+
+
+class _WatchedPool(ConnectionPool):
+    """The pool whose connection checks (at checkout and in check()) are watched: a check on a silent
+    network is cut like any call, instead of holding the connection out of the pool for good."""
+
+    def __init__(self, watchdog: _Watchdog, *args: Any, **kwargs: Any):
+        self._watchdog = watchdog
+        super().__init__(*args, **kwargs)
+
+    def check_connection(self, conn: psycopg.Connection[Any]) -> None:  # type: ignore[override]
+        with self._watchdog.watching(conn):
+            ConnectionPool.check_connection(conn)
+
+
 class _KeyRace(Exception):
     """A concurrent creation stored the same idempotency key first: roll back and read its answer."""
 
@@ -246,11 +326,13 @@ class PostgresStore:
         pool_size: int = 8,
         pool_timeout_s: float = POOL_TIMEOUT_S,
         connect_timeout_s: int = CONNECT_TIMEOUT_S,
+        operation_timeout_s: float = OPERATION_TIMEOUT_S,
     ):
         if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 1:
             raise ValueError(f"pool_size must be an integer >= 1, got {pool_size!r}")
         self.schema = schema
         self._timeout = pool_timeout_s
+        self._watchdog = _Watchdog(operation_timeout_s)
         q = f'"{schema}".' if schema else ""
         self._ddl = _schema_ddl(q, schema)
         self._ddl_lock_key = f"packing-store-schema:{schema or ''}"
@@ -329,7 +411,8 @@ class PostgresStore:
             kwargs["connect_timeout"] = connect_timeout_s
         if "application_name" not in params:
             kwargs["application_name"] = "packing-service"
-        self._pool = ConnectionPool(
+        self._pool = _WatchedPool(
+            self._watchdog,
             conninfo,
             kwargs=kwargs,
             min_size=pool_size,
@@ -342,25 +425,41 @@ class PostgresStore:
             open=False,
         )
         self._pool.open(wait=False)
+        self._sweeping = threading.Lock()  # held while a background check of the idle connections runs
         self._schema_lock = threading.Lock()
         self._schema_ready = False
 
     # -- connections -------------------------------------------------------------------------------
 
     def _check_connection(self, conn: psycopg.Connection[Any]) -> None:
-        """The pool's checkout check. When a connection is found dead, the server has likely dropped
-        them all (a restart, a failover): test every idle one now, so that the pool replaces them at once.
-        Else the checkout would meet them one by one and back off between them (the pool's first
-        back-off is 1 s), far past the bounded pool wait."""
+        """The pool's checkout check (watched). When a connection is found dead, the server has likely
+        dropped them all (a restart, a failover, a partition): test every idle one now, so that the pool
+        replaces them at once. Else the checkout would meet them one by one and back off between them
+        (the pool's first back-off is 1 s), far past the bounded pool wait. The sweep runs in a thread
+        of its own: on a silent network each of its checks takes the watchdog's limit, which the
+        request must not wait for (it meets the bounded pool wait instead)."""
         try:
-            ConnectionPool.check_connection(conn)
+            self._pool.check_connection(conn)
         except Exception:
-            self._pool.check()
+            if self._sweeping.acquire(blocking=False):
+                threading.Thread(target=self._sweep, name="packing-store-sweep", daemon=True).start()
             raise
+
+    def _sweep(self) -> None:
+        try:
+            self._pool.check()
+        except Exception as exc:  # the pool closing meanwhile: nothing left to sweep
+            log.debug("idle connection sweep stopped: %s", exc)
+        finally:
+            self._sweeping.release()
 
     @contextmanager
     def _connection(self, timeout: float | None = None) -> Iterator[psycopg.Connection[Any]]:
-        with _translated(), self._pool.connection(timeout=timeout or self._timeout) as conn:
+        with (
+            _translated(),
+            self._pool.connection(timeout=timeout or self._timeout) as conn,
+            self._watchdog.watching(conn),
+        ):
             self._ensure_schema(conn)
             yield conn
 
@@ -518,4 +617,5 @@ class PostgresStore:
         self._read(lambda conn: conn.execute("SELECT 1").fetchone(), timeout=min(PING_TIMEOUT_S, self._timeout))
 
     def close(self) -> None:
+        self._watchdog.close()
         self._pool.close()

@@ -3,6 +3,8 @@
 `TcpProxy(target_port)` listens on a free local port and forwards every connection to the target.
 `down()` closes the listening socket and every forwarded connection (the service sees its server
 vanish: reset connections, refused connects); `up()` listens again on the same port.
+`stall()` is a silent partition: connections stay open and new ones are accepted, but every byte is
+dropped in both directions (nothing is refused, nothing answers); `resume()` forwards again.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ class TcpProxy:
         self._lock = threading.Lock()
         self._open: list[socket.socket] = []
         self._listener: socket.socket | None = None
+        self.stalled = threading.Event()
         probe = socket.socket()
         probe.bind(("127.0.0.1", 0))
         self.port: int = probe.getsockname()[1]
@@ -60,13 +63,20 @@ class TcpProxy:
                     return
                 self._open += [client, server]
             for a, b in ((client, server), (server, client)):
-                threading.Thread(target=_pump, args=(a, b), daemon=True).start()
+                threading.Thread(target=_pump, args=(a, b, self.stalled), daemon=True).start()
+
+    def stall(self) -> None:
+        self.stalled.set()
+
+    def resume(self) -> None:
+        self.stalled.clear()
 
 
-def _pump(src: socket.socket, dst: socket.socket) -> None:
+def _pump(src: socket.socket, dst: socket.socket, stalled: threading.Event) -> None:
     try:
         while data := src.recv(65536):
-            dst.sendall(data)
+            if not stalled.is_set():  # stalled: the bytes are lost, as on a partition dropping packets
+                dst.sendall(data)
     except OSError:
         pass
     _close(src)

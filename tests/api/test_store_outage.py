@@ -1,5 +1,7 @@
 """PostgreSQL made unreachable under a real server process: every store call answers 503 problem+json
-with Retry-After within 1 s, /livez stays up, and placing resumes without loss once it is back."""
+with Retry-After within 1 s, /livez stays up, and placing resumes without loss once it is back. And
+PostgreSQL gone silent (a partition dropping every packet, connections left open): a call is cut
+after PACKING_DB_OPERATION_TIMEOUT_S and answers 503, and placing resumes once packets flow again."""
 
 from __future__ import annotations
 
@@ -68,6 +70,52 @@ def test_postgres_down_answers_503_within_a_second(
             detail = c.get(f"/v1/shipments/{sid}").json()
             assert [p["box_id"] for p in detail["placements"]] == ["a", "b"]
             assert detail["closed"] is False
+    finally:
+        proxy.down()
+        _drop_schema(schema)
+
+
+def test_a_silent_postgres_is_cut_off_and_placing_resumes(
+    pg_problem: str | None, start_server: Callable[..., Server]
+) -> None:
+    if pg_problem is not None:
+        pytest.skip(pg_problem)
+    target = urlsplit(PG_BASE)
+    proxy = TcpProxy(target.port or 5432)
+    schema = f"api_{uuid.uuid4().hex[:12]}"
+    url = f"postgresql://{target.username}@127.0.0.1:{proxy.port}{target.path}?schema={schema}"
+    limit = 1.0
+    try:
+        server = start_server(url, PACKING_DB_OPERATION_TIMEOUT_S=str(limit))
+        with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=30) as c:
+            sid = c.post("/v1/shipments", json={"container": CONTAINER}).json()["id"]
+            placed = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "a", **BOX})
+            assert placed.status_code == 201
+            proxy.stall()
+            calls: dict[str, Callable[[], httpx.Response]] = {
+                "place": lambda: c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "b", **BOX}),
+                "read": lambda: c.get(f"/v1/shipments/{sid}?fresh"),
+                "create": lambda: c.post("/v1/shipments", json={"container": CONTAINER}),
+                "readyz": lambda: c.get("/readyz"),
+            }
+            for name, call in calls.items():
+                r, took = _timed(call)
+                assert r.status_code == 503, (name, r.text)
+                # the limit, plus the pool's bounded wait when the cut connections are not replaced yet
+                assert took < limit + 1.5, (name, took)
+            assert c.get("/livez").status_code == 200
+            proxy.resume()
+            deadline = time.monotonic() + 30
+            while c.get("/readyz").status_code != 200:
+                assert time.monotonic() < deadline, "the store did not come back"
+                time.sleep(0.1)
+            again = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "a", **BOX})
+            assert again.status_code == 200 and again.json() == placed.json()
+            b = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "b", **BOX})
+            assert b.status_code in (200, 201)  # 200: the cut call had committed before its answer was lost
+            detail = c.get(f"/v1/shipments/{sid}").json()
+            assert [p["box_id"] for p in detail["placements"]] == ["a", "b"]
+        assert "no answer within 1.0 s" in server.log_path.read_text()
     finally:
         proxy.down()
         _drop_schema(schema)
