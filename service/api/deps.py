@@ -23,7 +23,7 @@ from service.store import PlacementRow
 
 from .guard import TENANT_KEY
 from .problems import Problem, ProblemType
-from .schemas import PlacementOut, Point, ShipmentDetail, ShipmentOut, Size
+from .schemas import ContainerLoadOut, PlacementOut, Point, Point3, ShipmentDetail, ShipmentOut, Size
 
 BEARER_SCHEME = {
     "type": "http",
@@ -122,6 +122,7 @@ def _shipment_fields(snap: Snapshot) -> dict[str, Any]:
         "id": row.id,
         "reference": row.reference,
         "container": Size(length=row.container.length, width=row.container.width, height=row.container.height),
+        "max_weight": row.container.max_weight,
         "max_containers": row.max_containers,
         "policy": row.policy,
         "model": row.model,
@@ -131,6 +132,16 @@ def _shipment_fields(snap: Snapshot) -> dict[str, Any]:
         "fill": snap.fill,
         "closed": row.closed,
         "created_at": row.created_at,
+        "loads": [
+            ContainerLoadOut(
+                container=c,
+                weight=load.weight,
+                centre_of_gravity=None if load.centre_of_gravity is None else Point3(
+                    x=load.centre_of_gravity[0], y=load.centre_of_gravity[1], z=load.centre_of_gravity[2]
+                ),
+            )
+            for c, load in enumerate(snap.loads)
+        ],
     }
 
 

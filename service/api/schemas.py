@@ -14,6 +14,10 @@ Decisions where the contract is silent:
   service.policies.POLICY_NAMES, supports in service.engine.SUPPORT_NAMES, dimensions in DIMENSIONS.
 - `model` is only for policy "packman"; with it null the registry's default model is used, and
   the shipment records the resolved model id (the model version is pinned per shipment).
+- Weights are kilograms, finite numbers (NaN and Infinity, which Python's JSON reader accepts, are
+  refused): a box's `weight` >= 0 (absent: 0, weightless), its `max_load` >= 0 (absent: unlimited),
+  `fragile: true` = max_load 0 (with a max_load above 0 it is a contradiction: 422), a container's
+  `max_weight` > 0 (absent: no payload limit).
 - The configurable upper limits (side, cells, max_containers) are checked by the API layer
   (service.api.limits) and patched into the OpenAPI schema, not fixed here.
 """
@@ -24,7 +28,7 @@ import re
 from datetime import datetime
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
 from service.engine import DIMENSIONS, SUPPORT_NAMES, Box, Support
 from service.policies import DEFAULT_POLICY, POLICY_NAMES
@@ -38,6 +42,8 @@ def _integral(value: object) -> object:
 
 
 StrictPositive = Annotated[int, Field(strict=True, ge=1), BeforeValidator(_integral)]
+Kilograms = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+"""A weight in kg: finite, >= 0."""
 
 PRINTABLE = r"^[^\x00-\x1f\x7f-\x9f]*$"
 """The schema's pattern of box_id, reference and model: no control characters."""
@@ -73,6 +79,9 @@ class Size(_Strict):
 
 class ShipmentCreate(_Strict):
     container: Size
+    max_weight: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    """The container's payload, kg: a box that would take a container's load of boxes over it goes
+    elsewhere; null: no limit."""
     max_containers: StrictPositive = 16
     policy: PolicyName = DEFAULT_POLICY
     support: SupportName = Support.CORNERS.label
@@ -101,11 +110,27 @@ class UpcomingBox(_Strict):
 
     size: Size
     vertical: Annotated[list[Dimension], Field(min_length=1, max_length=3)] = list(DIMENSIONS)
+    weight: Kilograms | None = None
+    """kg; null: weightless (it loads no box under it and no payload)."""
+    max_load: Kilograms | None = None
+    """kg the box may carry on its top, directly and through the boxes stacked on it; null: unlimited."""
+    fragile: Annotated[bool, Field(strict=True)] = False
+    """True: nothing with a weight may rest on it (max_load 0)."""
+
+    @model_validator(mode="after")
+    def _fragile_carries_nothing(self) -> UpcomingBox:
+        if self.fragile and self.max_load is not None and self.max_load > 0:
+            raise ValueError(f"a fragile box carries nothing: max_load {self.max_load:g} contradicts fragile: true")
+        return self
 
     def box(self) -> Box:
         """The engine's box: validated here, so the layers below take it as it is."""
         s = self.size
-        return Box(s.length, s.width, s.height, vertical=frozenset(self.vertical))
+        max_load = 0.0 if self.fragile else self.max_load
+        return Box(
+            s.length, s.width, s.height, vertical=frozenset(self.vertical), weight=self.weight or 0.0,
+            max_load=max_load,
+        )
 
 
 class BoxIn(UpcomingBox):
@@ -175,6 +200,14 @@ class Point(BaseModel):
     z: int
 
 
+class Point3(BaseModel):
+    """A point in cells that need not lie on the grid (a centre of gravity)."""
+
+    x: float
+    y: float
+    z: float
+
+
 class PlacementOut(BaseModel):
     box_id: str
     seq: int
@@ -208,10 +241,22 @@ class _ShipmentFacts(BaseModel):
     id: str
     reference: str | None
     container: Size
+    max_weight: float | None = None
+    """The container's payload, kg; null: no limit."""
     max_containers: int
     policy: str
     model: str | None
     support: str
+
+
+class ContainerLoadOut(BaseModel):
+    container: int
+    """0-based index, as in placements."""
+    weight: float
+    """kg of boxes in it."""
+    centre_of_gravity: Point3 | None
+    """Where its weight is centred, cells from its origin corner (x along length, y width, z up);
+    null when it holds no weight."""
 
 
 class ShipmentOut(_ShipmentFacts):
@@ -219,6 +264,9 @@ class ShipmentOut(_ShipmentFacts):
     boxes_placed: int
     fill: float
     """Packed box volume / (containers used x container volume); 0 before the first box."""
+    loads: list[ContainerLoadOut] = []
+    """Each open container's weight and centre of gravity; empty when no box has a weight and the
+    container no max_weight."""
     closed: bool
     created_at: datetime
 

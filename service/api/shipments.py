@@ -71,7 +71,7 @@ async def create_shipment(
     ctx = context(request)
     check_shipment(body, ctx.settings)
     c = body.container
-    container = ContainerSpec(c.length, c.width, c.height)
+    container = ContainerSpec(c.length, c.width, c.height, body.max_weight)
     keyed = None if idempotency_key is None else (_idempotency_key(idempotency_key), _fingerprint(body))
     snap = await run_in_threadpool(
         ctx.packer.create,
@@ -151,8 +151,14 @@ def _idempotency_key(value: str) -> str:
     return value[1:-1] if len(value) >= 3 and value[0] == value[-1] == '"' else value
 
 
+_ADDED_FIELDS = {"max_weight"}
+"""Fields added after the first contract: left out of a fingerprint while unset, so a retry across the
+upgrade of a request that did not send them still matches its key."""
+
+
 def _fingerprint(body: ShipmentCreate) -> str:
-    canonical = json.dumps(body.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    unset = {name for name in _ADDED_FIELDS if getattr(body, name) is None}
+    canonical = json.dumps(body.model_dump(mode="json", exclude=unset), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
@@ -162,6 +168,7 @@ def _summary(row: ShipmentRow) -> ShipmentSummary:
         id=row.id,
         reference=row.reference,
         container=Size(length=c.length, width=c.width, height=c.height),
+        max_weight=c.max_weight,
         max_containers=row.max_containers,
         policy=row.policy,
         model=row.model,

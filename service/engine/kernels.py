@@ -223,6 +223,83 @@ def candidate_score(
     return s
 
 
+LOAD_TOLERANCE = 1e-6
+"""kg: a load or payload may exceed its limit by this much (float sums of shares are not exact)."""
+
+
+@njit(cache=True, nogil=True)
+def _spread(limits: tuple, c: int, x: int, y: int, dx: int, dy: int, z: int, hm: np.ndarray, commit: bool) -> bool:
+    """The load-bearing rule of `admissible` (see there); `commit` also takes what each box receives off
+    its spare capacity (the placement is being applied: the caller checked it first)."""
+    weight, _room, bearing, owners, sup_ptr, sup_idx, sup_frac, spare, delta = limits
+    if not bearing or weight <= 0.0 or z == 0:
+        return True
+    own = owners[c]
+    contact = 0
+    for i in range(x, x + dx):
+        for j in range(y, y + dy):
+            if hm[i, j] == z and own[i, j] >= 0:
+                contact += 1
+    if contact == 0:
+        return True
+    share = weight / contact
+    hi = -1
+    lo = delta.shape[0]
+    for i in range(x, x + dx):
+        for j in range(y, y + dy):
+            if hm[i, j] == z:
+                b = own[i, j]
+                if b >= 0:
+                    delta[b] += share
+                    hi = max(hi, b)
+                    lo = min(lo, b)
+    ok = True
+    # what rests on a box was placed after it (a box rests on what is under it): one sweep downwards
+    # by placement index reaches every box below after all its loads from above are summed
+    b = hi
+    while b >= lo:
+        d = delta[b]
+        if d != 0.0:
+            if not commit and d > spare[b] + LOAD_TOLERANCE:
+                ok = False
+                break
+            if commit:
+                spare[b] -= d
+            for s in range(sup_ptr[b], sup_ptr[b + 1]):
+                t = sup_idx[s]
+                delta[t] += d * sup_frac[s]
+                lo = min(lo, t)
+        b -= 1
+    for t in range(lo, hi + 1):
+        delta[t] = 0.0
+    return ok
+
+
+@njit(cache=True, nogil=True)
+def admissible(limits: tuple, c: int, x: int, y: int, dx: int, dy: int, z: int, hm: np.ndarray) -> bool:
+    """Whether a geometrically feasible placement (resting at z in container c) keeps the weight rules.
+
+    `limits` is ShipmentState.limits(box): (weight, room, bearing, owners, sup_ptr, sup_idx, sup_frac,
+    spare, delta).
+    - payload: weight <= room[c] (the container's payload minus what it holds) + LOAD_TOLERANCE;
+    - load bearing (when `bearing`): the box's weight is split among the boxes its bottom touches (the
+      footprint cells at level z; owners[c] says whose top each cell is, -1 the floor) in proportion to
+      the contact cells, and each of those passes what it receives on to the boxes under it in the
+      proportions of its own contact (sup_ptr / sup_idx / sup_frac: CSR rows by placement index). No
+      box may receive more than its spare capacity (max_load minus its load) + LOAD_TOLERANCE.
+    `delta` is scratch of one float per placement, all zero, and is left all zero.
+    """
+    if limits[0] > limits[1][c] + LOAD_TOLERANCE:
+        return False
+    return _spread(limits, c, x, y, dx, dy, z, hm, False)
+
+
+@njit(cache=True, nogil=True)
+def carry(limits: tuple, c: int, x: int, y: int, dx: int, dy: int, z: int, hm: np.ndarray) -> None:
+    """Apply an admissible placement's weight to the boxes under it (their spare capacity shrinks)."""
+    _spread(limits, c, x, y, dx, dy, z, hm, True)
+
+
 @njit(cache=True, nogil=True)
 def _push_topk(
     k: int,
@@ -291,6 +368,7 @@ def rank_points(
     k: int,
     out_s: np.ndarray,
     out_i: np.ndarray,
+    limits: tuple,
 ) -> int:
     """Ranking over the seed's search space: every point (c, px, py) and orientation, at the anchors
     (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many.
@@ -320,7 +398,7 @@ def rank_points(
                 for sy in range(-1, 2):
                     y = py + sy * dy
                     z = rest_level(hm, x, y, dx, dy, dz, height, support)
-                    if z < 0:
+                    if z < 0 or not admissible(limits, c, x, y, dx, dy, z, hm):
                         continue
                     s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
@@ -421,6 +499,7 @@ def rank_cells(
     k: int,
     out_s: np.ndarray,
     out_i: np.ndarray,
+    limits: tuple,
 ) -> int:
     """Ranking over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
     n = 0
@@ -437,7 +516,7 @@ def rank_cells(
             for x in range(levels.shape[0]):
                 for y in range(levels.shape[1]):
                     z = levels[x, y]
-                    if z < 0:
+                    if z < 0 or not admissible(limits, c, x, y, dx, dy, z, hm):
                         continue
                     s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
@@ -464,6 +543,7 @@ def scan(
     support: int,
     mode: int,
     out: np.ndarray,
+    limits: tuple,
 ) -> bool:
     """The baselines' scan over every anchor. out <- (c, x, y, z, o) of the chosen one.
 
@@ -497,12 +577,13 @@ def scan(
         dy = ext[o, 1]
         dz = ext[o, 2]
         for c in range(c_lo, c_hi):
-            levels = level_map(heights[c], dx, dy, dz, height, support)
+            hm = heights[c]
+            levels = level_map(hm, dx, dy, dz, height, support)
             sat = sats[c - c_lo] if mode == MODE_HM else sats[0]
             for y in range(levels.shape[1]):
                 for x in range(levels.shape[0]):
                     z = levels[x, y]
-                    if z < 0:
+                    if z < 0 or not admissible(limits, c, x, y, dx, dy, z, hm):
                         continue
                     if mode == MODE_FIRST:
                         out[0], out[1], out[2], out[3], out[4] = c, x, y, z, o
@@ -586,6 +667,18 @@ def update_points(
     return m
 
 
+def unlimited(room: np.ndarray) -> tuple:
+    """The `limits` of a box when no load bearing is tracked: the payload room per container only, and
+    placeholder arrays of the right types for the rest (one compiled specialisation serves both)."""
+    return (0.0, room, False, _NO_OWNERS, _NO_PTR, _NO_IDX, _NO_FLOAT, _NO_FLOAT, _NO_FLOAT)
+
+
+_NO_OWNERS = np.full((1, 1, 1), -1, dtype=np.int32)
+_NO_PTR = np.zeros(1, dtype=np.int64)
+_NO_IDX = np.zeros(0, dtype=np.int64)
+_NO_FLOAT = np.zeros(0, dtype=np.float64)
+
+
 def warm_up() -> None:
     """Compile (or load from cache) every kernel with the argument types used at run time."""
     heights = np.zeros((2, 6, 5), dtype=np.int32)
@@ -598,11 +691,20 @@ def warm_up() -> None:
     out = np.empty(5, dtype=np.int64)
     n = update_points(points, 1, 0, 0, 0, 2, 2, 6, 5)
     apply_box(heights[0], 0, 0, 2, 2, 2)
+    room = np.full(2, np.inf, dtype=np.float64)
+    lim = unlimited(room)
+    owners = np.full((2, 6, 5), -1, dtype=np.int32)
+    owners[0, :2, :2] = 0
+    ptr = np.zeros(2, dtype=np.int64)
+    one = np.ones(1, dtype=np.float64)
+    bearing = (1.0, room, True, owners, ptr, _NO_IDX, _NO_FLOAT, one, np.zeros(1, dtype=np.float64))
+    admissible(bearing, 0, 0, 0, 2, 2, 2, heights[0])
+    carry(bearing, 0, 0, 0, 2, 2, 2, heights[0])
     for support in (NONE, CORNERS, FULL):
         rest_level(heights[0], 0, 0, 2, 2, 2, 9, support)
         for in_order in (False, True):
             for scorer, w in ((SCORE_STABILITY, alphas), (SCORE_FEATURES, weights)):
-                rank_points(heights, 9, points, n, ext, support, scorer, w, in_order, 4, out_s, out_i)
-                rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, out_s, out_i)
+                rank_points(heights, 9, points, n, ext, support, scorer, w, in_order, 4, out_s, out_i, lim)
+                rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, out_s, out_i, lim)
         for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST, MODE_DBL, MODE_HM):
-            scan(heights, 0, 2, 9, ext, support, mode, out)
+            scan(heights, 0, 2, 9, ext, support, mode, out, lim)

@@ -6,10 +6,91 @@ environments step. It never chooses anything: policies do (service/policies/).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import kernels
 from .world import Box, ContainerSpec, InvalidInput, Placement, Support
+
+WEIGHTLESS = Box(1, 1, 1)
+"""What `check` and `place` assume when no box is given: 0 kg, unlimited max_load."""
+
+
+class _Bearing:
+    """Load-bearing bookkeeping, kept from the first placed box with a max_load on (before it, nothing
+    could overload anything: loads only go down, onto boxes placed earlier).
+
+    owners: int32 like heights: the index (into placements) of the box whose top each cell is, -1 floor.
+    sup_ptr / sup_idx / sup_frac: CSR rows by placement index, the boxes each one rests on and the share
+        of its contact cells on each (summing to 1; empty on the floor and for boxes placed before the
+        bookkeeping started, whose supports carry no limit).
+    spare: kg each placed box may still carry (max_load - load; inf when unlimited).
+    delta: zero scratch for kernels.admissible, one float per placement.
+    """
+
+    def __init__(self, n_rows: int, length: int, width: int):
+        self.owners = np.full((n_rows, length, width), -1, dtype=np.int32)
+        self.sup_ptr = np.zeros(17, dtype=np.int64)
+        self.sup_idx = np.zeros(16, dtype=np.int64)
+        self.sup_frac = np.zeros(16, dtype=np.float64)
+        self.spare = np.zeros(16, dtype=np.float64)
+        self.delta = np.zeros(16, dtype=np.float64)
+        self.n = 0
+
+    def copy(self) -> _Bearing:
+        other = _Bearing.__new__(_Bearing)
+        other.owners = self.owners.copy()
+        other.sup_ptr = self.sup_ptr.copy()
+        other.sup_idx = self.sup_idx.copy()
+        other.sup_frac = self.sup_frac.copy()
+        other.spare = self.spare.copy()
+        other.delta = self.delta.copy()  # all zero, but a roll-out in another thread must not share it
+        other.n = self.n
+        return other
+
+    def grow_rows(self, n_rows: int) -> None:
+        if self.owners.shape[0] < n_rows:
+            grown = np.full((n_rows, *self.owners.shape[1:]), -1, dtype=np.int32)
+            grown[: self.owners.shape[0]] = self.owners
+            self.owners = grown
+
+    def _next(self) -> int:
+        n = self.n
+        if n + 1 >= self.spare.shape[0]:
+            size = 2 * self.spare.shape[0]
+            self.spare = np.resize(self.spare, size)
+            self.delta = np.zeros(size, dtype=np.float64)
+            self.sup_ptr = np.resize(self.sup_ptr, size + 1)
+        return n
+
+    def cover(self, p: Placement) -> None:
+        """Record a placement made before the bookkeeping started: unlimited, no supports (see the class)."""
+        n = self._next()
+        self.sup_ptr[n + 1] = self.sup_ptr[n]
+        self.spare[n] = math.inf
+        self.owners[p.container][p.x : p.x + p.dx, p.y : p.y + p.dy] = n
+        self.n = n + 1
+
+    def add(self, p: Placement, capacity: float, hm: np.ndarray) -> None:
+        """Record placement number self.n (resting on `hm`, the heightmap before it) and cover its footprint."""
+        n = self._next()
+        start = int(self.sup_ptr[n])
+        foot = (slice(p.x, p.x + p.dx), slice(p.y, p.y + p.dy))
+        below = self.owners[p.container][foot]
+        touching = below[(hm[foot] == p.z) & (below >= 0)] if p.z > 0 else below[:0]
+        idx, counts = np.unique(touching, return_counts=True)
+        end = start + len(idx)
+        if end > self.sup_idx.shape[0]:
+            size = max(end, 2 * self.sup_idx.shape[0])
+            self.sup_idx = np.resize(self.sup_idx, size)
+            self.sup_frac = np.resize(self.sup_frac, size)
+        self.sup_idx[start:end] = idx
+        self.sup_frac[start:end] = counts / counts.sum() if len(idx) else counts
+        self.sup_ptr[n + 1] = end
+        self.spare[n] = capacity
+        self.owners[p.container][foot] = n
+        self.n = n + 1
 
 
 class ShipmentState:
@@ -19,6 +100,9 @@ class ShipmentState:
         n_open (when below max_containers) is an all-zero container ready to be opened.
     points: int32 (capacity, 3) rows (c, x, y): the WallE search space, first n_points rows valid,
         grouped by ascending container.
+    Weights (kg): `weight[c]` is what container c holds, `moment[c]` the sum of weight x box centre
+        (x, y, z, cells) for its centre of gravity, `room[c]` its payload minus its weight (inf without
+        a payload). Load bearing is tracked from the first box with a max_load (_Bearing).
     """
 
     def __init__(self, container: ContainerSpec, max_containers: int = 16, support: Support | str = Support.CORNERS):
@@ -34,6 +118,10 @@ class ShipmentState:
         self.n_points = 0
         self.placements: list[Placement] = []
         self.packed_volume = np.zeros(max_containers, dtype=np.int64)
+        self.weight = np.zeros(max_containers, dtype=np.float64)
+        self.moment = np.zeros((max_containers, 3), dtype=np.float64)
+        self.room = np.full(max_containers, container.payload, dtype=np.float64)
+        self._bearing: _Bearing | None = None
         # Orientation-extent sets (as bytes) known to fit no open container. A cache, not state:
         # valid until the next placement, which clears it. Repeated misfits of one box type (BR's
         # skip-and-continue protocol, repeated 422s) then skip the full every-cell search.
@@ -55,6 +143,10 @@ class ShipmentState:
         other.n_points = self.n_points
         other.placements = list(self.placements)
         other.packed_volume = self.packed_volume.copy()
+        other.weight = self.weight.copy()
+        other.moment = self.moment.copy()
+        other.room = self.room.copy()
+        other._bearing = None if self._bearing is None else self._bearing.copy()
         other._unfit_open = set(self._unfit_open)
         return other
 
@@ -88,18 +180,42 @@ class ShipmentState:
         """Orientations of `box` that fit this container type (InvalidInput if none)."""
         return box.fitting_extents(self.container)
 
-    def known_unfit(self, ext: np.ndarray) -> bool:
-        """Whether a full search already found no open container that takes any of these extents."""
-        return ext.tobytes() in self._unfit_open
+    def known_unfit(self, ext: np.ndarray, weight: float = 0.0) -> bool:
+        """Whether a full search already found no open container that takes any of these extents (for a
+        box of this weight: a heavier one is refused where a lighter one fits)."""
+        return _unfit_key(ext, weight) in self._unfit_open
 
-    def note_unfit(self, ext: np.ndarray) -> None:
+    def note_unfit(self, ext: np.ndarray, weight: float = 0.0) -> None:
         """Record that a full search of every open container found no feasible anchor for `ext`."""
-        self._unfit_open.add(ext.tobytes())
+        self._unfit_open.add(_unfit_key(ext, weight))
+
+    @property
+    def bearing(self) -> bool:
+        """Whether load bearing is tracked (some placed box has a max_load)."""
+        return self._bearing is not None
+
+    def limits(self, box: Box) -> tuple:
+        """The weight rules' input to the kernels for `box` (kernels.admissible's `limits`)."""
+        b = self._bearing
+        if b is None or box.weight <= 0.0:
+            if box.weight <= 0.0:
+                return kernels.unlimited(self.room)
+            return (box.weight, *kernels.unlimited(self.room)[1:])
+        return (box.weight, self.room, True, b.owners, b.sup_ptr, b.sup_idx, b.sup_frac, b.spare, b.delta)
+
+    def centre_of_gravity(self, c: int) -> tuple[float, float, float] | None:
+        """Container c's centre of gravity (x, y, z in cells from its origin corner); None when it holds
+        no weight."""
+        w = float(self.weight[c])
+        if w <= 0.0:
+            return None
+        mx, my, mz = (float(v) / w for v in self.moment[c])
+        return (mx, my, mz)
 
     # -- the rule ----------------------------------------------------------------------------------
 
-    def check(self, p: Placement) -> str | None:
-        """Why `p` is infeasible in the current state, or None when it is feasible."""
+    def check(self, p: Placement, box: Box = WEIGHTLESS) -> str | None:
+        """Why `p` (of `box`, for its weight) is infeasible in the current state, or None when it is feasible."""
         spec = self.container
         for name in ("container", "x", "y", "z", "dx", "dy", "dz"):
             value = getattr(p, name)
@@ -123,6 +239,13 @@ class ShipmentState:
             return f"footprint is not supported under the {self.support.label!r} rule"
         if z != p.z:
             return f"box must rest at z={z}, not z={p.z}"
+        if box.weight > self.room[p.container] + kernels.LOAD_TOLERANCE:
+            return (
+                f"container {p.container} holds {self.weight[p.container]:g} kg: {box.weight:g} kg more is over "
+                f"its payload of {spec.payload:g} kg"
+            )
+        if not kernels.admissible(self.limits(box), p.container, p.x, p.y, p.dx, p.dy, p.z, hm):
+            return f"{box.weight:g} kg there would overload a box below it (max_load)"
         return None
 
     def _heights_for(self, c: int) -> np.ndarray:
@@ -132,18 +255,30 @@ class ShipmentState:
 
     # -- changing ----------------------------------------------------------------------------------
 
-    def place(self, p: Placement) -> None:
-        """Apply a feasible placement (opening container n_open if p.container == n_open).
+    def place(self, p: Placement, box: Box = WEIGHTLESS) -> None:
+        """Apply a feasible placement of `box` (opening container n_open if p.container == n_open).
 
         Raises InvalidInput, leaving the state unchanged, when the placement breaks a rule.
         """
-        reason = self.check(p)
+        reason = self.check(p, box)
         if reason is not None:
             raise InvalidInput(f"infeasible placement {p}: {reason}")
         if p.container == self.n_open:
             self._open()
         self._grow_points(self.n_points + 4)
-        kernels.apply_box(self.heights[p.container], p.x, p.y, p.dx, p.dy, p.z + p.dz)
+        hm = self.heights[p.container]
+        if self._bearing is None and box.max_load is not None:
+            self._start_bearing()
+        if self._bearing is not None:
+            if box.weight > 0.0:
+                kernels.carry(self.limits(box), p.container, p.x, p.y, p.dx, p.dy, p.z, hm)
+            self._bearing.add(p, box.capacity, hm)
+        if box.weight > 0.0:
+            c = p.container
+            self.weight[c] += box.weight
+            self.room[c] = self.container.payload - self.weight[c]
+            self.moment[c] += box.weight * np.array((p.x + p.dx / 2, p.y + p.dy / 2, p.z + p.dz / 2))
+        kernels.apply_box(hm, p.x, p.y, p.dx, p.dy, p.z + p.dz)
         self.n_points = kernels.update_points(
             self.points,
             self.n_points,
@@ -159,6 +294,13 @@ class ShipmentState:
         self.placements.append(p)
         self._unfit_open.clear()
 
+    def _start_bearing(self) -> None:
+        """Begin load-bearing bookkeeping: who tops each cell, from the placements so far (in order)."""
+        b = _Bearing(self.heights.shape[0], self.container.length, self.container.width)
+        for p in self.placements:
+            b.cover(p)
+        self._bearing = b
+
     def _open(self) -> None:
         c = self.n_open
         need = min(c + 2, self.max_containers)  # keep an empty row for the next container
@@ -167,6 +309,8 @@ class ShipmentState:
             grown = np.zeros((new_cap, self.container.length, self.container.width), dtype=np.int32)
             grown[: self.heights.shape[0]] = self.heights
             self.heights = grown
+            if self._bearing is not None:
+                self._bearing.grow_rows(new_cap)
         self.n_open += 1
         self._grow_points(self.n_points + 1)
         self.points[self.n_points] = (c, 0, 0)
@@ -177,3 +321,8 @@ class ShipmentState:
             grown = np.zeros((max(need, 2 * self.points.shape[0]), 3), dtype=np.int32)
             grown[: self.n_points] = self.points[: self.n_points]
             self.points = grown
+
+
+def _unfit_key(ext: np.ndarray, weight: float) -> bytes:
+    key = ext.tobytes()
+    return key if weight <= 0.0 else key + np.float64(weight).tobytes()

@@ -1,12 +1,14 @@
 """Value types of the packing world: containers, boxes, orientations, placements.
 
-Units: every size and coordinate is an integer number of grid cells (1 cell = 1 cm).
+Units: every size and coordinate is an integer number of grid cells (1 cell = 1 cm); weights and
+loads are kilograms (floats).
 Axes: x along the container's length, y along its width, z up.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Collection
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -72,17 +74,38 @@ def _check_side(name: str, value: object) -> int:
     return int(value)
 
 
+def _check_kg(name: str, value: object, positive: bool = False) -> float:
+    # bool is an int subclass: true as a weight is a client bug, not 1 kg
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidInput(f"{name} must be a number of kilograms, got {value!r}")
+    kg = float(value)
+    if not math.isfinite(kg):
+        raise InvalidInput(f"{name} must be a finite number of kilograms, got {value!r}")
+    if kg < 0 or (positive and kg == 0):
+        raise InvalidInput(f"{name} must be {'> 0' if positive else '>= 0'} kg, got {value!r}")
+    return kg
+
+
 @dataclass(frozen=True)
 class ContainerSpec:
-    """A container type. length (x), width (y), height (z), in grid cells."""
+    """A container type. length (x), width (y), height (z), in grid cells; max_weight: its payload, kg
+    (None: no limit)."""
 
     length: int
     width: int
     height: int
+    max_weight: float | None = None
 
     def __post_init__(self) -> None:
         for name in DIMENSIONS:
             object.__setattr__(self, name, _check_side(f"container {name}", getattr(self, name)))
+        if self.max_weight is not None:
+            object.__setattr__(self, "max_weight", _check_kg("container max_weight", self.max_weight, positive=True))
+
+    @property
+    def payload(self) -> float:
+        """max_weight, or infinity when there is no limit."""
+        return math.inf if self.max_weight is None else self.max_weight
 
     @property
     def volume(self) -> int:
@@ -114,12 +137,17 @@ class Box:
 
     Each allowed up-dimension gives two orientations (the other two sides swapped); duplicates
     from equal sides are removed, so a box has 1 to 6 distinct orientations.
+    weight: kg (0: weightless, the default, so boxes without a weight change no load or payload);
+    max_load: kg it may carry on its top, directly and through the boxes above it (None: unlimited;
+    0: fragile, nothing with a weight may rest on it).
     """
 
     length: int
     width: int
     height: int
     vertical: frozenset[str] = field(default=frozenset(DIMENSIONS))
+    weight: float = 0.0
+    max_load: float | None = None
     _fits: dict[ContainerSpec, tuple[np.ndarray, np.ndarray]] = field(
         default_factory=dict, init=False, repr=False, compare=False, hash=False
     )
@@ -141,10 +169,18 @@ class Box:
         if unknown:
             raise InvalidInput(f"vertical has unknown dimensions {unknown}; allowed: length, width, height")
         object.__setattr__(self, "vertical", vertical)
+        object.__setattr__(self, "weight", _check_kg("box weight", self.weight))
+        if self.max_load is not None:
+            object.__setattr__(self, "max_load", _check_kg("box max_load", self.max_load))
 
     @property
     def volume(self) -> int:
         return self.length * self.width * self.height
+
+    @property
+    def capacity(self) -> float:
+        """max_load, or infinity when unlimited."""
+        return math.inf if self.max_load is None else self.max_load
 
     @property
     def sides(self) -> tuple[int, int, int]:
@@ -183,11 +219,17 @@ class Box:
     def fitting_extents(self, container: ContainerSpec) -> tuple[np.ndarray, np.ndarray]:
         """Extents of the orientations that fit an empty container, and their indices.
 
-        Raises InvalidInput when no orientation fits: the box is larger than the container.
+        Raises InvalidInput when no orientation fits: the box is larger than the container, or heavier
+        than its payload.
         """
         cached = self._fits.get(container)
         if cached is not None:
             return cached
+        if self.weight > container.payload + kernels.LOAD_TOLERANCE:
+            raise InvalidInput(
+                f"box {self.length}x{self.width}x{self.height} weighs {self.weight:g} kg, over the payload of "
+                f"container {container.length}x{container.width}x{container.height} ({container.payload:g} kg)"
+            )
         ext = self.extents
         ok = (ext[:, 0] <= container.length) & (ext[:, 1] <= container.width) & (ext[:, 2] <= container.height)
         if not ok.any():

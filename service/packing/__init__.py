@@ -29,6 +29,7 @@ from .errors import (
 from .packer import (
     MAX_ATTEMPTS,
     SEQUENCES,
+    ContainerLoad,
     NoEvents,
     OrderResult,
     Packer,
@@ -43,6 +44,7 @@ __all__ = [
     "SEQUENCES",
     "BoxIdReused",
     "BoxTooLarge",
+    "ContainerLoad",
     "IdempotencyKeyReused",
     "InvalidRequest",
     "ModelNotServable",

@@ -8,7 +8,7 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
-from service.engine import ShipmentState
+from service.engine import Box, ShipmentState
 from service.store import PlacementRow, ShipmentRow
 
 ROW_BYTES = 512
@@ -43,9 +43,17 @@ class LiveShipment:
     def apply(self, prow: PlacementRow) -> None:
         if prow.seq != self.last_seq + 1:
             raise RuntimeError(f"log of {prow.shipment_id} jumps from seq {self.last_seq} to {prow.seq}")
-        self.state.place(prow.placement)
+        if prow.weight > 0.0 or prow.max_load is not None:
+            self.state.place(prow.placement, row_box(prow))
+        else:  # weightless, unlimited: the state's default box
+            self.state.place(prow.placement)
         self.rows.append(prow)
         self.by_box[prow.box_id] = prow
+
+
+def row_box(prow: PlacementRow) -> Box:
+    """The box of a log row, as the client sent it."""
+    return Box(*prow.size, vertical=frozenset(prow.vertical), weight=prow.weight, max_load=prow.max_load)
 
 
 class LiveCache:

@@ -121,6 +121,18 @@ class Snapshot:
     placements: tuple[PlacementRow, ...]
     created: bool = True
     """False when an idempotency key answered an earlier creation."""
+    loads: tuple[ContainerLoad, ...] = ()
+    """Per open container, its weight and centre of gravity (empty when no box has a weight)."""
+
+
+@dataclass(frozen=True)
+class ContainerLoad:
+    """What one container holds by weight."""
+
+    weight: float
+    """kg of boxes in it."""
+    centre_of_gravity: tuple[float, float, float] | None
+    """(x, y, z) in cells from the container's origin corner; None when it holds no weight."""
 
 
 @dataclass(frozen=True)
@@ -428,7 +440,11 @@ class Packer:
     def _check_fit(self, live: LiveShipment, labelled: Iterable[tuple[str, Box]], with_vertical: bool = False) -> None:
         """BoxTooLarge (counted as a rejection) for the first labelled box that fits the container in no
         allowed orientation; `with_vertical` also names the sides it may stand on."""
+        payload = live.state.container.payload
         for label, box in labelled:
+            if box.weight > payload:
+                self.events.rejected(live.row.policy, "box-too-large")
+                raise BoxTooLarge(f"{label} weighs {box.weight:g} kg, over the container's payload of {payload:g} kg")
             if not _fits_empty(live, box):
                 self.events.rejected(live.row.policy, "box-too-large")
                 length, width, height = box.sides
@@ -533,6 +549,8 @@ class Packer:
             vertical=box.vertical_ordered,
             placement=_finite_score(choice),
             created_at=datetime.now(UTC),
+            weight=box.weight,
+            max_load=box.max_load,
         )
 
     # -- the log and the cache ---------------------------------------------------------------------
@@ -576,23 +594,37 @@ class Packer:
 
 
 def _snapshot(live: LiveShipment, with_placements: bool) -> Snapshot:
+    state = live.state
+    weighed = bool(state.weight[: state.n_open].any()) or state.container.max_weight is not None
+    loads = tuple(
+        ContainerLoad(float(state.weight[c]), state.centre_of_gravity(c)) for c in range(state.n_open)
+    )
     return Snapshot(
         row=live.row,
-        containers_used=live.state.n_open,
-        boxes_placed=live.state.boxes_placed,
-        fill=live.state.fill,
+        containers_used=state.n_open,
+        boxes_placed=state.boxes_placed,
+        fill=state.fill,
         placements=tuple(live.rows) if with_placements else (),
+        loads=loads if weighed else (),
     )
 
 
 def _same_box(known: PlacementRow, box: Box) -> PlacementRow:
     size, vertical = box.sides, box.vertical_ordered
-    if known.size == size and known.vertical == vertical:
+    same_weights = (known.weight, known.max_load) == (box.weight, box.max_load)
+    if known.size == size and known.vertical == vertical and same_weights:
         return known
     raise BoxIdReused(
         f"box_id {known.box_id!r} was placed as {known.size[0]}x{known.size[1]}x{known.size[2]} "
-        f"(vertical {list(known.vertical)}), not {size[0]}x{size[1]}x{size[2]} (vertical {list(vertical)})"
+        f"(vertical {list(known.vertical)}{_weights(known.weight, known.max_load)}), not "
+        f"{size[0]}x{size[1]}x{size[2]} (vertical {list(vertical)}{_weights(box.weight, box.max_load)})"
     )
+
+
+def _weights(weight: float, max_load: float | None) -> str:
+    """", 12 kg, max_load 30 kg" for a retry's refusal; empty for a box without weights (as before them)."""
+    text = f", {weight:g} kg" if weight > 0 or max_load is not None else ""
+    return text + (f", max_load {max_load:g} kg" if max_load is not None else "")
 
 
 def _order_result(

@@ -95,7 +95,7 @@ def _rollout(policy: Policy, state: ShipmentState, boxes: Sequence[Box], score: 
             continue
         if p is None:
             continue
-        state.place(p)
+        state.place(p, box)
         score += _score(p)
     return int(state.packed_volume.sum()), -state.n_open, score
 
@@ -116,7 +116,7 @@ def lookahead(
     best, best_value = ranked[0], None
     for p in ranked:
         trial = state.copy()
-        trial.place(p)
+        trial.place(p, box)
         value = _rollout(policy, trial, future, _score(p))
         if best_value is None or value > best_value:
             best, best_value = p, value
@@ -155,7 +155,7 @@ def pick(
         _, i, p = option
         rest = [b for j, b in enumerate(boxes) if j != i] + list(upcoming)
         trial = state.copy()
-        trial.place(p)
+        trial.place(p, boxes[i])
         value = _rollout(policy, trial, rest[:depth], _score(p))
         if best_value is None or value > best_value:
             best, best_value = option, value
@@ -221,7 +221,7 @@ def _place_in_order(
         if p is None:
             unplaced.append(i)
             continue
-        trial.place(p)
+        trial.place(p, boxes[i])
         steps.append((i, p))
     return Plan(tuple(steps), tuple(sorted(unplaced)), trial)
 

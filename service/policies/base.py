@@ -41,9 +41,11 @@ def rank_candidates(
 ) -> list[Placement]:
     """The k best feasible placements by a kernel score (kernels.SCORE_*), best first.
 
-    search "points": the seed's search space, then every cell of the open containers when it holds
-    no feasible anchor, so "a new container only when no open one has a feasible position" holds
-    exactly; "cells": every anchor. A new container is ranked only when no open one takes the box.
+    Feasible includes the weight rules (payload, load bearing: kernels.admissible), so every policy
+    built on this ranking or on scan_choose keeps them. search "points": the seed's search space, then
+    every cell of the open containers when it holds no feasible anchor, so "a new container only when
+    no open one has a feasible position" holds exactly; "cells": every anchor. A new container is
+    ranked only when no open one takes the box.
     """
     if k < 1:
         raise ValueError("k must be >= 1")
@@ -51,29 +53,31 @@ def rank_candidates(
     out_s = np.empty(k, dtype=np.float64)
     out_i = np.empty((k, 5), dtype=np.int64)
     height, support = state.container.height, int(state.support)
+    limits = state.limits(box)
     n = 0
-    if state.n_open and not state.known_unfit(ext):
+    if state.n_open and not state.known_unfit(ext, box.weight):
         if search == "points":
             n = kernels.rank_points(
                 state.heights, height, state.points, state.n_points, ext, support, scorer, weights, in_order, k,
-                out_s, out_i,
+                out_s, out_i, limits,
             )
         if n == 0:
             n = kernels.rank_cells(
-                state.heights, 0, state.n_open, height, ext, support, scorer, weights, in_order, k, out_s, out_i
+                state.heights, 0, state.n_open, height, ext, support, scorer, weights, in_order, k, out_s, out_i,
+                limits,
             )
         if n == 0:
-            state.note_unfit(ext)
+            state.note_unfit(ext, box.weight)
     if n == 0 and state.can_open:
         c = state.n_open
         if search == "points":
             start = np.array([[c, 0, 0]], dtype=np.int32)
             n = kernels.rank_points(
-                state.heights, height, start, 1, ext, support, scorer, weights, in_order, k, out_s, out_i
+                state.heights, height, start, 1, ext, support, scorer, weights, in_order, k, out_s, out_i, limits
             )
         else:
             n = kernels.rank_cells(
-                state.heights, c, c + 1, height, ext, support, scorer, weights, in_order, k, out_s, out_i
+                state.heights, c, c + 1, height, ext, support, scorer, weights, in_order, k, out_s, out_i, limits
             )
     return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(n)]
 
@@ -83,10 +87,12 @@ def scan_choose(state: ShipmentState, box: Box, mode: int) -> Placement | None:
     ext, orient_idx = state.fitting_extents(box)
     out = np.empty(5, dtype=np.int64)
     height, support = state.container.height, int(state.support)
-    if state.n_open and not state.known_unfit(ext):
-        if kernels.scan(state.heights, 0, state.n_open, height, ext, support, mode, out):
+    limits = state.limits(box)
+    if state.n_open and not state.known_unfit(ext, box.weight):
+        if kernels.scan(state.heights, 0, state.n_open, height, ext, support, mode, out, limits):
             return placement_from(box, orient_idx, out)
-        state.note_unfit(ext)
-    if state.can_open and kernels.scan(state.heights, state.n_open, state.n_open + 1, height, ext, support, mode, out):
+        state.note_unfit(ext, box.weight)
+    c = state.n_open
+    if state.can_open and kernels.scan(state.heights, c, c + 1, height, ext, support, mode, out, limits):
         return placement_from(box, orient_idx, out)
     return None

@@ -32,6 +32,9 @@ class Column:
     primary_key: bool = False
     references: str | None = None
     """"table (column)": a foreign key, ON DELETE CASCADE."""
+    added: bool = False
+    """Added after the table's first version: nullable, and added to an existing table by
+    Dialect.add_columns (a database created before it gets it on the next start)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,8 @@ SHIPMENTS = Table(
         Column("model", "text", nullable=True),
         Column("support", "text", check="IN (" + ", ".join(f"'{name}'" for name in SUPPORT_NAMES) + ")"),
         Column("closed", "bool"),
+        # the container's payload, kg; NULL: no limit (and the rows of a database from before weights)
+        Column("max_weight", "float", nullable=True, check="> 0", added=True),
         Column("created_at", "time"),
     ),
     indexes=(
@@ -112,6 +117,10 @@ PLACEMENTS = Table(
         Column("dz", "int"),
         Column("orientation", "text"),
         Column("score", "float", nullable=True),
+        # kg; NULL (rows from before weights) reads as 0, weightless
+        Column("box_weight", "float", nullable=True, check=">= 0", added=True),
+        # kg the box may carry; NULL: unlimited
+        Column("box_max_load", "float", nullable=True, check=">= 0", added=True),
         Column("created_at", "time"),
     ),
     keys=(
@@ -147,6 +156,8 @@ RATE_BUCKETS = Table(
 """One token bucket of placements per tenant, shared by every worker and replica of the store."""
 
 TABLES = (SHIPMENTS, PLACEMENTS, IDEMPOTENCY_KEYS, RATE_BUCKETS)
+ADDED_COLUMNS: tuple[tuple[Table, Column], ...] = tuple((t, c) for t in TABLES for c in t.columns if c.added)
+"""The columns a database created before them lacks; each backend adds them when it starts."""
 """In creation order (a table after those it references)."""
 
 SHIPMENT_COLUMNS = SHIPMENTS.column_names
@@ -192,6 +203,11 @@ class Dialect:
     def create_index(self, table: Table, index: Index, qualifier: str = "") -> str:
         return f"CREATE INDEX IF NOT EXISTS {index.name} ON {qualifier}{table.name} ({', '.join(index.columns)});"
 
+    def add_column(self, table: Table, column: Column, qualifier: str = "", if_not_exists: bool = False) -> str:
+        """ALTER TABLE ... ADD COLUMN for a column of a table created before it (Column.added)."""
+        guard = "IF NOT EXISTS " if if_not_exists else ""
+        return f"ALTER TABLE {qualifier}{table.name} ADD COLUMN {guard}{self.column_sql(column, qualifier)};"
+
     def create_schema(self, qualifier: str = "") -> str:
         """Every table (TABLES order: shipments first, the others reference it), then the indexes."""
         statements = [self.create_table(t, qualifier) for t in TABLES]
@@ -213,17 +229,21 @@ def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:
         row.model,
         row.support,
         row.closed,
+        c.max_weight,
         row.created_at,
     )
 
 
 def shipment_from(values: Sequence[Any]) -> ShipmentRow:
-    (id_, tenant, reference, length, width, height, max_containers, policy, model, support, closed, created_at) = values
+    (
+        id_, tenant, reference, length, width, height, max_containers, policy, model, support, closed, max_weight,
+        created_at,
+    ) = values
     return ShipmentRow(
         id=id_,
         tenant=tenant,
         reference=reference,
-        container=ContainerSpec(length, width, height),
+        container=ContainerSpec(length, width, height, max_weight),
         max_containers=max_containers,
         policy=policy,
         model=model,
@@ -251,12 +271,17 @@ def placement_values(row: PlacementRow) -> tuple[Any, ...]:
         int(p.dz),
         p.orientation,
         None if p.score is None else float(p.score),
+        float(row.weight),
+        None if row.max_load is None else float(row.max_load),
         row.created_at,
     )
 
 
 def placement_from(values: Sequence[Any]) -> PlacementRow:
-    (shipment_id, seq, box_id, bl, bw, bh, vertical, c, x, y, z, dx, dy, dz, orientation, score, created_at) = values
+    (
+        shipment_id, seq, box_id, bl, bw, bh, vertical, c, x, y, z, dx, dy, dz, orientation, score, weight, max_load,
+        created_at,
+    ) = values
     return PlacementRow(
         shipment_id=shipment_id,
         seq=seq,
@@ -265,6 +290,8 @@ def placement_from(values: Sequence[Any]) -> PlacementRow:
         vertical=decode_vertical(vertical),
         placement=Placement(c, x, y, z, dx, dy, dz, orientation, score),
         created_at=created_at,
+        weight=0.0 if weight is None else weight,
+        max_load=max_load,
     )
 
 

@@ -70,6 +70,7 @@ import psycopg.errors
 from psycopg_pool import ConnectionPool, PoolClosed, PoolTimeout
 
 from .columns import (
+    ADDED_COLUMNS,
     PLACEMENT_COLUMNS,
     PLACEMENTS,
     SHIPMENT_COLUMNS,
@@ -155,7 +156,8 @@ POSTGRES = Dialect(
 
 def _schema_ddl(q: str, schema: str | None) -> str:
     create_schema = f'CREATE SCHEMA IF NOT EXISTS "{schema}";' if schema else ""
-    return f"{create_schema}\n{POSTGRES.create_schema(q)}\n"
+    added = "\n".join(POSTGRES.add_column(t, c, q, if_not_exists=True) for t, c in ADDED_COLUMNS)
+    return f"{create_schema}\n{POSTGRES.create_schema(q)}\n{added}\n"
 
 
 _PLACEMENT_SQL_TYPES = {c.name: POSTGRES.types[c.kind] for c in PLACEMENTS.columns}

@@ -42,6 +42,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from .columns import (
+    ADDED_COLUMNS,
     PLACEMENT_COLUMNS,
     SHIPMENT_COLUMNS,
     Dialect,
@@ -123,6 +124,19 @@ def sqlite_path(url: str) -> str:
 
 # created_at is the last column of both tables (see columns.py): stored as ISO-8601 text in UTC,
 # always with microseconds, so that text order is time order.
+def _missing_columns(conn: sqlite3.Connection) -> str:
+    """ADD COLUMN statements for the columns a database from before them lacks (SQLite has no ADD COLUMN IF
+    NOT EXISTS); empty for a new database, whose CREATE TABLE has them. Read inside BEGIN IMMEDIATE's
+    script is too late, so read here: a second process adding them at the same moment fails its ALTER,
+    and its next start finds them."""
+    statements = []
+    for table, column in ADDED_COLUMNS:
+        present = {r[1] for r in conn.execute(f"PRAGMA table_info({table.name})")}
+        if present and column.name not in present:
+            statements.append(SQLITE.add_column(table, column) + "\n")
+    return "".join(statements)
+
+
 def _to_db(values: tuple[Any, ...]) -> tuple[Any, ...]:
     return (*values[:-1], _iso(values[-1]))
 
@@ -244,7 +258,7 @@ class SqliteStore:
         with self._schema_lock:
             if not self._schema_ready:
                 # BEGIN IMMEDIATE: two processes creating the schema at once take turns
-                conn.executescript(f"BEGIN IMMEDIATE;\n{SCHEMA}\nCOMMIT;")
+                conn.executescript(f"BEGIN IMMEDIATE;\n{SCHEMA}\n{_missing_columns(conn)}COMMIT;")
                 self._schema_ready = True
 
     @contextmanager
