@@ -194,7 +194,7 @@ def test_limits_are_settings(client_for: Any, db_url: str) -> None:
         {"box_id": "b", "size": BOX["size"], "vertical": "height"},
         {"box_id": "b", "size": BOX["size"], "vertical": ["up"]},
         {"box_id": "b", "size": BOX["size"], "vertical": ["height"] * 4},
-        {"box_id": "b", "size": BOX["size"], "weight": 3},
+        {"box_id": "b", "size": BOX["size"], "colour": "red"},
         {"box_id": "\ud800", "size": BOX["size"]},
     ],
 )
