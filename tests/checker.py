@@ -12,7 +12,12 @@ Rules checked for each placement, in order:
   "none" -> nothing more;
 - no voxel of the box is already occupied (no 3D overlap), which also proves nothing went under a
   placed box;
-- where the box is given, the extent is one of its allowed orientations (an allowed dimension up).
+- where the box is given, the extent is one of its allowed orientations (an allowed dimension up);
+- weights (kg, where boxes are given): a container's boxes weigh at most `max_weight` (its payload);
+  and no box carries more than its max_load. What a box carries is recomputed from scratch after every
+  placement, from the voxels: a box rests on the boxes owning the voxels right under its bottom, its
+  weight and everything it carries split among them in proportion to those voxels, boxes taken from
+  the top of the log down (a box is only ever above boxes placed before it).
 """
 
 from __future__ import annotations
@@ -42,6 +47,13 @@ class GivenBox:
     width: int
     height: int
     vertical: frozenset[str] = frozenset(SIDES)
+    weight: float = 0.0
+    max_load: float | None = None  # None: unlimited; 0: fragile
+
+
+TOLERANCE_KG = 1e-5
+"""A load may be over its limit by this much before the checker calls it broken: float sums of shares
+done in another order differ in the last bits (the engine allows 1e-6 kg)."""
 
 
 def allowed_extents(box: GivenBox) -> set[tuple[int, int, int]]:
@@ -64,10 +76,16 @@ def replay(
     support: str = "corners",
     max_containers: int | None = None,
     boxes: Sequence[GivenBox | None] | None = None,
+    max_weight: float | None = None,
 ) -> list[np.ndarray]:
     """Replay placements; raise ReplayError at the first broken rule. Returns the voxel grids."""
     length, width, height = container
     grids: list[np.ndarray] = []
+    owners: list[np.ndarray] = []  # per container: which placement fills each voxel, -1 none
+    rests_on: list[dict[int, float]] = []  # per placement: placement -> share of its bottom's contact
+    weights: list[float] = []
+    limits: list[float | None] = []
+    held: list[float] = []  # kg per container
     for n, raw in enumerate(placements):
         p = raw if isinstance(raw, Placed) else Placed(*(int(v) for v in raw))
         where = f"placement #{n} {p}"
@@ -75,6 +93,8 @@ def replay(
             if max_containers is not None and len(grids) >= max_containers:
                 raise ReplayError(f"{where}: opens container {p.container} beyond max_containers={max_containers}")
             grids.append(np.zeros((length, width, height), dtype=bool))
+            owners.append(np.full((length, width, height), -1, dtype=np.int64))
+            held.append(0.0)
         elif not 0 <= p.container < len(grids):
             raise ReplayError(f"{where}: container {p.container} is neither open nor the next one ({len(grids)})")
         if min(p.dx, p.dy, p.dz) < 1:
@@ -106,8 +126,45 @@ def replay(
             assert box is not None
             if (p.dx, p.dy, p.dz) not in allowed_extents(box):
                 raise ReplayError(f"{where}: extent is not an allowed orientation of {box}")
+        given = boxes[n] if boxes is not None and n < len(boxes) else None
+        weight = 0.0 if given is None else float(given.weight)
+        held[p.container] += weight
+        if max_weight is not None and held[p.container] > max_weight + TOLERANCE_KG:
+            raise ReplayError(
+                f"{where}: container {p.container} holds {held[p.container]} kg, over its payload {max_weight} kg"
+            )
+        under: dict[int, int] = {}
+        if p.z > 0:
+            layer = owners[p.container][p.x : p.x + p.dx, p.y : p.y + p.dy, p.z - 1]
+            for owner in layer[layer >= 0].tolist():
+                under[owner] = under.get(owner, 0) + 1
+        touching = sum(under.values())
+        rests_on.append({o: cells / touching for o, cells in under.items()})
+        weights.append(weight)
+        limits.append(None if given is None else given.max_load)
+        _check_loads(where, rests_on, weights, limits)
         block[...] = True
+        owners[p.container][p.x : p.x + p.dx, p.y : p.y + p.dy, p.z : p.z + p.dz] = n
     return grids
+
+
+def loads(rests_on: Sequence[dict[int, float]], weights: Sequence[float]) -> list[float]:
+    """What each placed box carries (kg): the weight of everything above it, passed down by contact."""
+    carried = [0.0] * len(weights)
+    for i in range(len(weights) - 1, -1, -1):
+        total = weights[i] + carried[i]
+        for j, share in rests_on[i].items():
+            assert j < i, "a box rests on a box placed after it"
+            carried[j] += total * share
+    return carried
+
+
+def _check_loads(
+    where: str, rests_on: Sequence[dict[int, float]], weights: Sequence[float], limits: Sequence[float | None]
+) -> None:
+    for j, (load, limit) in enumerate(zip(loads(rests_on, weights), limits, strict=True)):
+        if limit is not None and load > limit + TOLERANCE_KG:
+            raise ReplayError(f"{where}: placement #{j} carries {load} kg, over its max_load {limit} kg")
 
 
 def packed_volume(grids: list[np.ndarray]) -> int:

@@ -15,7 +15,11 @@ numpy and sharing no code with service/engine:
 - the stability score S uses the same operation order as the documented formula, so that equal
   scores are equal floats here and in the engine and tie-breaks can be compared exactly;
 - the WallE search space is a set of (c, x, y) points kept by the rule in kernels.update_points'
-  docstring (the test of update_points checks that rule on hand cases; here it is re-derived).
+  docstring (the test of update_points checks that rule on hand cases; here it is re-derived);
+- the weight rules (payload, load bearing) filter the anchors for the box being decided (`weight`):
+  the share matrix A (A[i, j]: the share of box i's bottom contact on box j) gives every load at once,
+  weights @ A @ (I - A)^-1, and what a new box adds, w * s @ (I - A)^-1 for its contact shares s
+  (the engine sweeps placement indices instead; the checker recomputes loads from its voxels).
 
 Units: grid cells. Arrays are indexed [x, y] like the engine's heightmaps.
 """
@@ -71,13 +75,61 @@ class Candidate:
 class Oracle:
     """The shipment, tracked independently: one int64 (L, W) column-height map per opened container."""
 
-    def __init__(self, container: tuple[int, int, int], max_containers: int, support: str):
+    def __init__(
+        self, container: tuple[int, int, int], max_containers: int, support: str, max_weight: float | None = None
+    ):
         self.length, self.width, self.height = container
         self.max_containers = max_containers
         self.support = support
         self.cols: list[np.ndarray] = []
         self.points: set[tuple[int, int, int]] = set()
         """The WallE search space (c, x, y)."""
+        self.max_weight = np.inf if max_weight is None else max_weight
+        self.weight = 0.0
+        """kg of the box being decided: anchors that would break a weight rule are infeasible."""
+        self.owner_cols: list[np.ndarray] = []
+        """Per container: which placement's top each column is (-1: the floor)."""
+        self.rests: list[dict[int, float]] = []
+        self.weights: list[float] = []
+        self.limits: list[float] = []
+        self.held: list[float] = []
+
+    def _spread(self) -> tuple[np.ndarray, np.ndarray]:
+        """((I - A)^-1, spare capacity per placed box)."""
+        n = len(self.weights)
+        a = np.zeros((n, n))
+        for i, rest in enumerate(self.rests):
+            for j, share in rest.items():
+                a[i, j] = share
+        through = np.linalg.inv(np.eye(n) - a)
+        load = np.asarray(self.weights) @ a @ through
+        return through, np.asarray(self.limits) - load
+
+    def admissible_mask(self, c: int, extent: Extent, z: np.ndarray) -> np.ndarray:
+        """Which anchors of `z` (levels, -1 infeasible) keep the weight rules for a box of self.weight kg."""
+        ok = z >= 0
+        if self.weight <= 0.0 or not ok.any():
+            return ok
+        held = self.held[c] if c < self.n_open else 0.0
+        if held + self.weight > self.max_weight + 1e-6:
+            return np.zeros_like(ok)
+        if c >= self.n_open or not self.weights:
+            return ok
+        dx, dy, _ = extent
+        through, spare = self._spread()
+        cols, owners = self.cols[c], self.owner_cols[c]
+        for x, y in zip(*np.nonzero(ok), strict=True):
+            level = int(z[x, y])
+            if level == 0:
+                continue
+            foot = (slice(x, x + dx), slice(y, y + dy))
+            touching = owners[foot][(cols[foot] == level) & (owners[foot] >= 0)]
+            if touching.size == 0:
+                continue
+            s = np.bincount(touching, minlength=len(self.weights)) / touching.size
+            if (self.weight * (s @ through) > spare + 1e-6).any():
+                ok[x, y] = False
+        return ok
 
     @property
     def n_open(self) -> int:
@@ -112,7 +164,8 @@ class Oracle:
             ok &= windows.min(axis=(2, 3)) == z
         elif self.support != "none":
             raise ValueError(self.support)
-        return np.where(ok, z, -1)
+        z = np.where(ok, z, -1)
+        return np.where(self.admissible_mask(c, extent, z), z, -1)
 
     def rest(self, c: int, x: int, y: int, extent: Extent) -> int:
         """Resting level of one anchor, -1 if infeasible (outside, too tall or unsupported)."""
@@ -250,13 +303,26 @@ class Oracle:
 
     # -- changing -----------------------------------------------------------------------------------
 
-    def apply(self, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int) -> None:
+    def apply(
+        self, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int, weight: float = 0.0,
+        max_load: float | None = None,
+    ) -> None:
         """Record a placement: open container c if it is the next one, raise its footprint to z + dz,
         and update the search space (points strictly under the box go, except its own corner;
         its four corners come in where inside the container, far walls included)."""
         if c == self.n_open:
             self.cols.append(np.zeros((self.length, self.width), dtype=np.int64))
+            self.owner_cols.append(np.full((self.length, self.width), -1, dtype=np.int64))
+            self.held.append(0.0)
             self.points.add((c, 0, 0))
+        foot = (slice(x, x + dx), slice(y, y + dy))
+        touching = self.owner_cols[c][foot][(self.cols[c][foot] == z) & (self.owner_cols[c][foot] >= 0)]
+        owners, counts = np.unique(touching, return_counts=True) if z > 0 else (touching[:0], touching[:0])
+        self.rests.append({int(o): int(n) / int(counts.sum()) for o, n in zip(owners, counts, strict=True)})
+        self.weights.append(weight)
+        self.limits.append(np.inf if max_load is None else max_load)
+        self.held[c] += weight
+        self.owner_cols[c][foot] = len(self.weights) - 1
         self.cols[c][x : x + dx, y : y + dy] = z + dz
         self.points = {
             (pc, px, py)

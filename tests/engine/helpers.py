@@ -54,7 +54,7 @@ def replayed(
 
 
 def given(box: Box) -> GivenBox:
-    return GivenBox(box.length, box.width, box.height, frozenset(box.vertical))
+    return GivenBox(box.length, box.width, box.height, frozenset(box.vertical), box.weight, box.max_load)
 
 
 def as_row(p: Placement) -> tuple[int, int, int, int, int, int, int]:

@@ -13,7 +13,10 @@ oracle (tests/engine/brute_force.py, no engine code) checks each decision:
   feature_score's weighted features, with their tie-breaks and search spaces);
 - WallE.rank: best first, sorted by the documented key, no duplicates, scores equal to S,
   exactly min(k, number of candidates) entries;
-- the engine's heightmaps and search points equal the oracle's, and the checker's voxel columns.
+- the engine's heightmaps and search points equal the oracle's, and the checker's voxel columns;
+- with weights (test_weighted_decisions_follow_the_rules): all of the above with the weight rules in
+  "feasible" (the container's payload, every box's max_load, fragile boxes), the oracle filtering the
+  anchors by its own load computation and the checker replaying payload and loads on its own.
 
 Some examples start from a few boxes placed by hand into container 0 (anywhere feasible), so the
 policies also meet layouts they would not build themselves (WallE's fallback from the search
@@ -67,6 +70,8 @@ class Instance:
     preplaced: tuple[tuple[int, int, int, int, int], ...] = ()
     """(x, y, dx, dy, dz) tries placed into container 0 by hand before the policy runs (kept where
     feasible): layouts no policy would build, e.g. a first box away from the origin."""
+    max_weight: float | None = None
+    """The container's payload, kg."""
 
 
 @st.composite
@@ -81,6 +86,23 @@ def instances(draw: st.DrawFn) -> Instance:
     tries = st.tuples(st.integers(0, length - 1), st.integers(0, width - 1), side, side, side)
     preplaced = draw(st.lists(tries, max_size=4))
     return Instance((length, width, height), draw(st.integers(1, 3)), tuple(boxes), tuple(preplaced))
+
+
+KILOS = st.sampled_from([0.0, 0.5, 1.0, 2.0, 3.0, 4.5, 8.0])
+"""Weights and limits on a half-kilo grid: loads then land exactly on a limit often."""
+
+
+@st.composite
+def weighted_instances(draw: st.DrawFn) -> Instance:
+    """Small containers, boxes with weights, some max_loads (fragile among them), maybe a payload."""
+    length, width, height = (draw(st.integers(3, 8)) for _ in range(3))
+    side = st.integers(1, max(1, max(length, width, height) // 2))
+    vertical = st.frozensets(st.sampled_from(DIMENSIONS), min_size=1)
+    limit = st.one_of(st.none(), st.none(), KILOS)
+    count = draw(st.integers(1, 24))
+    boxes = [draw(st.builds(Box, side, side, side, vertical, KILOS, limit)) for _ in range(count)]
+    max_weight = draw(st.one_of(st.none(), st.sampled_from([4.0, 10.0, 25.0])))
+    return Instance((length, width, height), draw(st.integers(1, 3)), tuple(boxes), (), max_weight)
 
 
 def expected_choice(
@@ -116,7 +138,8 @@ def expected_choice(
 
 
 def oracle_spec(oracle: bf.Oracle) -> ContainerSpec:
-    return ContainerSpec(oracle.length, oracle.width, oracle.height)
+    return ContainerSpec(oracle.length, oracle.width, oracle.height, None if np.isinf(oracle.max_weight) else
+                         oracle.max_weight)
 
 
 def check_rank(
@@ -136,9 +159,9 @@ def check_rank(
 
 
 def run_shipment(policy: Policy, inst: Instance, support: str) -> None:
-    spec = ContainerSpec(*inst.container)
+    spec = ContainerSpec(*inst.container, inst.max_weight)
     state = ShipmentState(spec, inst.max_containers, support)
-    oracle = bf.Oracle(inst.container, inst.max_containers, support)
+    oracle = bf.Oracle(inst.container, inst.max_containers, support, inst.max_weight)
     rows: list[tuple[int, ...]] = []
     placed_boxes: list[GivenBox | None] = []
     for x, y, dx, dy, dz in inst.preplaced:
@@ -151,12 +174,19 @@ def run_shipment(policy: Policy, inst: Instance, support: str) -> None:
     for box in inst.boxes:
         extents = [e for e in bf.orientations(box.length, box.width, box.height, box.vertical) if oracle.fits_empty(e)]
         before = snapshot(state)
+        if inst.max_weight is not None and box.weight > inst.max_weight:
+            with pytest.raises(InvalidInput, match="over the payload"):
+                policy.choose(state, box)
+            assert_unchanged(state, before)
+            event("box heavier than the payload")
+            continue
         if not extents:
             with pytest.raises(InvalidInput, match="does not fit container"):
                 policy.choose(state, box)
             assert_unchanged(state, before)
             event("box fits no empty container")
             continue
+        oracle.weight = box.weight
         choice = policy.choose(state, box)
         assert_unchanged(state, before)
         feasible_open = oracle.candidates(extents, range(oracle.n_open))
@@ -174,12 +204,16 @@ def run_shipment(policy: Policy, inst: Instance, support: str) -> None:
         if isinstance(policy, WallE | FeatureScore):
             assert choice.score == best.score
             check_rank(policy, state, box, found, key)
-        state.place(choice)
-        oracle.apply(*as_row(choice))
+        state.place(choice, box)
+        oracle.apply(*as_row(choice), box.weight, box.max_load)
+        oracle.weight = 0.0
         rows.append(as_row(choice))
         placed_boxes.append(given_box(box))
         assert {tuple(int(v) for v in p) for p in search_points(state)} == oracle.points
-    grids = replay(inst.container, rows, support=support, max_containers=inst.max_containers, boxes=placed_boxes)
+    grids = replay(
+        inst.container, rows, support=support, max_containers=inst.max_containers, boxes=placed_boxes,
+        max_weight=inst.max_weight,
+    )
     assert state.n_open == oracle.n_open == len(grids)
     for c, grid in enumerate(grids):
         voxel_columns = np.where(grid.any(axis=2), grid.shape[2] - np.argmax(grid[:, :, ::-1], axis=2), 0)
@@ -194,6 +228,14 @@ def run_shipment(policy: Policy, inst: Instance, support: str) -> None:
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(inst=instances())
 def test_policy_decisions_follow_the_rules(policy_name: str, support: str, inst: Instance) -> None:
+    run_shipment(POLICIES[policy_name](), inst, support)
+
+
+@pytest.mark.parametrize("support", SUPPORTS)
+@pytest.mark.parametrize("policy_name", list(POLICIES))
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(inst=weighted_instances())
+def test_weighted_decisions_follow_the_rules(policy_name: str, support: str, inst: Instance) -> None:
     run_shipment(POLICIES[policy_name](), inst, support)
 
 
