@@ -42,7 +42,7 @@ def _integral(value: object) -> object:
 
 
 StrictPositive = Annotated[int, Field(strict=True, ge=1), BeforeValidator(_integral)]
-Kilograms = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Kilograms = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
 """A weight in kg: finite, >= 0."""
 
 PRINTABLE = r"^[^\x00-\x1f\x7f-\x9f]*$"
@@ -79,7 +79,7 @@ class Size(_Strict):
 
 class ShipmentCreate(_Strict):
     container: Size
-    max_weight: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    max_weight: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] | None = None
     """The container's payload, kg: a box that would take a container's load of boxes over it goes
     elsewhere; null: no limit."""
     max_containers: StrictPositive = 16
