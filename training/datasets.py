@@ -139,6 +139,48 @@ def parcel_episodes(
         yield Episode(f"parcels-{seed}-{e}", container, max_containers, tuple(boxes))
 
 
+PALLET_PAYLOAD = 150.0
+"""kg a weighted parcel pallet may hold: chosen to bind (the parcels, packed without weights, put about 150 kg on
+each of their pallets)."""
+WEIGHTED_PARCELS = {
+    "parcels-weighted": (True, True, 0.15),
+    "parcels-payload": (True, False, 0.0),
+    "parcels-bearing": (False, True, 0.0),
+    "parcels-fragile": (False, True, 0.15),
+}
+"""Dataset name -> (payload, max_loads, fragile share) of weighted_parcel_episodes."""
+
+
+def weighted_parcel_episodes(
+    episodes: int,
+    seed: int = 0,
+    payload: bool = True,
+    max_loads: bool = True,
+    fragile_share: float = 0.15,
+    label: str = "parcels-weighted",
+) -> Iterator[Episode]:
+    """The parcels episodes (the same sizes, in the same order) with weights, and optionally a pallet
+    payload of PALLET_PAYLOAD kg, max_loads and a share of fragile boxes, all drawn from a stream of
+    their own: weight = volume x a density uniform in 50..400 kg/m^3 (a 30 x 25 x 20 cm parcel: 0.75
+    to 6 kg); max_load = footprint (length x width, cm^2) x a strength uniform in 0.01..0.05 kg/cm^2
+    (that parcel carries 7.5 to 37.5 kg); a share `fragile_share` of the parcels is fragile (max_load 0)."""
+    for parcels in parcel_episodes(episodes, seed):
+        e = int(parcels.name.rsplit("-", 1)[1])
+        rng = np.random.default_rng([seed, e, 3])
+        boxes = []
+        for b in parcels.boxes:
+            weight = round(b.volume * float(rng.uniform(50, 400)) / 1e6, 3)
+            strength = float(rng.uniform(0.01, 0.05))
+            fragile = rng.random() < fragile_share
+            max_load = (0.0 if fragile else round(b.length * b.width * strength, 3)) if max_loads else None
+            boxes.append(Box(b.length, b.width, b.height, b.vertical, weight=weight, max_load=max_load))
+        container = (
+            ContainerSpec(PALLET.length, PALLET.width, PALLET.height, PALLET_PAYLOAD) if payload else parcels.container
+        )
+        name = parcels.name.replace("parcels", label, 1)
+        yield Episode(name, container, parcels.max_containers, tuple(boxes))
+
+
 BR_CONTAINER = ContainerSpec(587, 233, 220)
 """Bischoff & Ratcliff's container, cm."""
 
@@ -243,7 +285,9 @@ def thpack_episodes(
         yield Episode(f"thpack{file}-{p.number}", p.container, limit, tuple(boxes[i] for i in order))
 
 
-DATASETS = ("cut", "rs", "rs-upright", "parcels", "br-like", "imm", "thpack1..thpack9", "br1..br7")
+DATASETS = (
+    "cut", "rs", "rs-upright", "parcels", *WEIGHTED_PARCELS, "br-like", "imm", "thpack1..thpack9", "br1..br7"
+)
 """The dataset names `episodes` takes (imm = thpack9, the Ivancic multi-container problems)."""
 
 
@@ -257,6 +301,9 @@ def episodes(name: str, count: int, seed: int = 0) -> Iterator[Episode]:
         return rs_episodes(count, seed, vertical=frozenset({"height"}))
     if name == "parcels":
         return parcel_episodes(count, seed)
+    if name in WEIGHTED_PARCELS:
+        payload, max_loads, fragile_share = WEIGHTED_PARCELS[name]
+        return weighted_parcel_episodes(count, seed, payload, max_loads, fragile_share, name)
     if name == "br-like":
         return br_like_episodes(count, seed)
     if name == "imm":

@@ -13,9 +13,9 @@ table, writes `results.json` and `chart.png` into --out.
 Protocol, per policy and episode: a fresh ShipmentState(ep.container, ep.max_containers, support)
 and a fresh policy from its factory; for each box in arrival order, `policy.choose(state, box)` is
 timed with time.perf_counter (the decision time: nothing else is inside the timed span) and its
-answer applied with `state.place`, which is the only feasibility check made here (the engine
-refuses an infeasible placement; an evaluation that meets one stops with PolicyError instead of
-counting it). Correctness proofs belong to tests/checker.py, in the tests.
+answer applied with `state.place(p, box)` (the box for its weight), which is the only feasibility
+check made here (the engine refuses an infeasible placement; an evaluation that meets one stops
+with PolicyError instead of counting it). Correctness proofs belong to tests/checker.py, in the tests.
 
 Decisions made where the task is silent:
 - A box the policy answers None for is "unplaced". With `ep.stop_at_first_unplaced` (rs, the PCT
@@ -273,7 +273,7 @@ def run_episode(
     def apply(n: int, p: Placement) -> None:
         try:
             _check_orientation(boxes[n], p)
-            state.place(p)
+            state.place(p, boxes[n])
         except (InvalidInput, PolicyError) as exc:
             raise PolicyError(f"policy {policy.name!r}, episode {episode.name}, box #{n}: {exc}") from exc
         placed_indices.append(n)

@@ -46,6 +46,7 @@ SUITES: tuple[Suite, ...] = (
     Suite("rs_upright", "RS upright %", "rs-upright", 100, Support.CORNERS, "fill"),
     *(Suite(f"br{n}", f"BR{n} %", f"br{n}", 100, Support.CORNERS, "fill") for n in range(1, 8)),
     Suite("parcels", "parcels %", "parcels", 20, Support.CORNERS, "fill"),
+    Suite("parcels_weighted", "weighted parcels %", "parcels-weighted", 20, Support.CORNERS, "fill"),
     Suite("imm", "IMM total", "imm", 47, Support.CORNERS, "containers"),
 )
 """Every reported suite, in table order. RS: PCT's setting (one 10^3 bin, sides 1..5, the episode
@@ -53,7 +54,9 @@ ends at the first box that fits nowhere), 6 rotations with support none and corn
 upright (height vertical) with corners. BR: all 100 problems of thpack1..7, one 587 x 233 x 220
 container, boxes in a seeded random order, a box that fits nowhere is rejected and the next one
 comes. IMM: thpack9's 47 problems, each with its container type, total containers used. parcels:
-mixed parcels on 120 x 80 x 150 pallets, 30 % of them this side up."""
+mixed parcels on 120 x 80 x 150 pallets, 30 % of them this side up; weighted parcels: the same parcels
+with weights, a 150 kg payload per pallet, max_loads and 15 % of them fragile
+(training.datasets.weighted_parcel_episodes)."""
 
 SUITE_NAMES = tuple(s.name for s in SUITES)
 

@@ -16,7 +16,8 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
   placed greedily with the policy; the best by the roll-out value is kept. The first ordering always
   runs to the end; a further one only when the time it took so far says it fits the budget
-  (free_budget). The returned steps are in loading order and were applied in that order by the
+  (free_budget). Where boxes have weights or max_loads, BEARING_ORDERING is tried first. The returned
+  steps are in loading order and were applied in that order by the
   engine, so every box rests only on boxes loaded before it.
 """
 
@@ -193,6 +194,13 @@ FREE_ORDERINGS: tuple[tuple[str, Callable[[Box], tuple[int, ...]]], ...] = (
 )
 """The sort keys a free order tries, in turn (each descending)."""
 
+BEARING_ORDERING: tuple[str, Callable[[Box], tuple[float, ...]]] = (
+    "sturdy and heavy first", lambda b: (b.capacity, b.weight, b.volume)
+)
+"""Tried first in a free order where some box has a weight or a max_load: boxes that carry more go in
+first (unlimited ones before any with a max_load, fragile ones last), heavier before lighter, so what
+may not carry much ends up on top. Orders without weights try FREE_ORDERINGS alone, as before."""
+
 
 def free_budget(n_boxes: int) -> float:
     """Seconds a free order of n boxes may spend trying orderings (ORDER_FREE_SECONDS)."""
@@ -242,7 +250,11 @@ def plan_free(
     started = time.perf_counter()
     best: Plan | None = None
     tried = 0
-    for _, key in FREE_ORDERINGS:
+    weighed = any(b.weight > 0 or b.max_load is not None for b in boxes)
+    orderings: Sequence[tuple[str, Callable[[Box], tuple[float, ...]]]] = (
+        (BEARING_ORDERING, *FREE_ORDERINGS) if weighed else FREE_ORDERINGS
+    )
+    for _, key in orderings:
         elapsed = time.perf_counter() - started
         if tried and elapsed * (tried + 1) / tried > budget:
             break
