@@ -218,3 +218,32 @@ def test_br_like_is_shaped_like_the_br_files() -> None:
         assert 0.85 < e.box_volume / e.container.volume < 1.15
         counts = Counter(e.boxes).values()
         assert max(counts) <= 2.5 * min(counts)  # about as many boxes of each type
+
+
+# -- weighted parcels ------------------------------------------------------------------------------
+
+
+def test_weighted_parcels_are_the_parcels_with_weights() -> None:
+    plain = list(episodes("parcels", 2, seed=5))
+    weighted = list(episodes("parcels-weighted", 2, seed=5))
+    assert [_sides(e) for e in weighted] == [_sides(e) for e in plain]
+    assert [e.boxes[0].vertical for e in weighted] == [e.boxes[0].vertical for e in plain]
+    boxes = [b for e in weighted for b in e.boxes]
+    assert all(b.weight > 0 for b in boxes)
+    fragile = sum(b.max_load == 0 for b in boxes) / len(boxes)
+    assert 0.10 < fragile < 0.20
+    assert all(e.container.max_weight == 150.0 for e in weighted)
+    assert [_sides(e) for e in episodes("parcels-weighted", 2, seed=5)] == [_sides(e) for e in weighted]
+
+
+@pytest.mark.parametrize(
+    ("name", "payload", "limited", "fragile"),
+    [("parcels-payload", True, False, False), ("parcels-bearing", False, True, False),
+     ("parcels-fragile", False, True, True)],
+)
+def test_weighted_parcel_variants(name: str, payload: bool, limited: bool, fragile: bool) -> None:
+    (ep,) = episodes(name, 1)
+    assert (ep.container.max_weight is not None) == payload
+    assert any(b.max_load is not None for b in ep.boxes) == limited
+    assert any(b.max_load == 0 for b in ep.boxes) == fragile
+    assert ep.name.startswith(name)

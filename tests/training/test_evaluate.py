@@ -3,6 +3,7 @@ episode protocol (stop at the first unplaced box or go on) holds, and the CLI wr
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -11,9 +12,9 @@ import numpy as np
 import pytest
 
 from service.engine import Box, ContainerSpec, Placement, ShipmentState
-from service.policies import WallE
+from service.policies import WallE, make_policy
 from tests.checker import GivenBox, replay
-from training.datasets import Episode, cut_episodes, rs_episodes
+from training.datasets import Episode, cut_episodes, episodes, rs_episodes
 from training.evaluate import (
     EpisodeResult,
     PolicyError,
@@ -238,3 +239,19 @@ def test_cli_renders_each_final_container(tmp_path: Path) -> None:
     # the drawings go with a dataset run only
     assert main(["--suites", "cut", "--render", str(tmp_path / "no"), "--no-progress"]) == 2
     assert not (tmp_path / "no").exists()
+
+
+@pytest.mark.parametrize("mode", ["online", "lookahead:3", "buffer:3", "order-free"])
+def test_a_weighted_parcel_episode_keeps_payload_and_loads(mode: str) -> None:
+    """The evaluation's weighted parcels, replayed by the checker with their weights and payload."""
+    (ep,) = episodes("parcels-weighted", 1)
+    ep = dataclasses.replace(ep, boxes=ep.boxes[:90])
+    result, _ = run_episode(make_policy("feature_score"), ep, keep_placements=True, mode=mode)
+    assert result.boxes_placed > 60
+    boxes = [ep.boxes[n] for n in result.placed_indices]
+    replay(
+        (ep.container.length, ep.container.width, ep.container.height),
+        [(p.container, p.x, p.y, p.z, p.dx, p.dy, p.dz) for p in result.placements],
+        boxes=[GivenBox(*b.sides, b.vertical, b.weight, b.max_load) for b in boxes],
+        max_weight=ep.container.max_weight,
+    )
