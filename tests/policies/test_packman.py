@@ -17,7 +17,7 @@ from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry
 from service.policies.packman import PackMan
 from tests.checker import replay
 from tests.engine.helpers import as_row, given, replayed
-from training.datasets import cut_episodes, thpack_episodes
+from training.datasets import cut_episodes, episodes, thpack_episodes
 
 
 def lined_up(state: ShipmentState) -> np.ndarray:
@@ -163,6 +163,28 @@ def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry, m
         "corners",
         ep.max_containers,
         [given(b) for b in ep.boxes],
+    )
+
+
+def test_packman_keeps_payload_and_loads(registry: ModelRegistry) -> None:
+    """Its candidates come from the constrained ranking: weighted parcels replay with their loads."""
+    policy = PackMan(registry, registry.resolve(None))
+    (ep,) = episodes("parcels-weighted", 1)
+    state = ShipmentState(ep.container, ep.max_containers)
+    placed = []
+    for box in ep.boxes[:120]:
+        p = policy.choose(state, box)
+        if p is not None:
+            state.place(p, box)
+            placed.append(box)
+    assert len(placed) > 100
+    replay(
+        (ep.container.length, ep.container.width, ep.container.height),
+        [as_row(p) for p in state.placements],
+        "corners",
+        ep.max_containers,
+        [given(b) for b in placed],
+        max_weight=ep.container.max_weight,
     )
 
 
