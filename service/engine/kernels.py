@@ -276,6 +276,18 @@ def _spread(limits: tuple, c: int, x: int, y: int, dx: int, dy: int, z: int, hm:
 
 
 @njit(cache=True, nogil=True)
+def has_room(limits: tuple, c: int) -> bool:
+    """The payload part of `admissible`: whether container c takes the box's weight at all."""
+    return limits[0] <= limits[1][c] + LOAD_TOLERANCE
+
+
+@njit(cache=True, nogil=True)
+def bears(limits: tuple) -> bool:
+    """Whether the load-bearing part of `admissible` can refuse anything (a weight, loads tracked)."""
+    return limits[2] and limits[0] > 0.0
+
+
+@njit(cache=True, nogil=True)
 def admissible(limits: tuple, c: int, x: int, y: int, dx: int, dy: int, z: int, hm: np.ndarray) -> bool:
     """Whether a geometrically feasible placement (resting at z in container c) keeps the weight rules.
 
@@ -289,9 +301,7 @@ def admissible(limits: tuple, c: int, x: int, y: int, dx: int, dy: int, z: int, 
       box may receive more than its spare capacity (max_load minus its load) + LOAD_TOLERANCE.
     `delta` is scratch of one float per placement, all zero, and is left all zero.
     """
-    if limits[0] > limits[1][c] + LOAD_TOLERANCE:
-        return False
-    return _spread(limits, c, x, y, dx, dy, z, hm, False)
+    return has_room(limits, c) and _spread(limits, c, x, y, dx, dy, z, hm, False)
 
 
 @njit(cache=True, nogil=True)
@@ -380,12 +390,15 @@ def rank_points(
     n = 0
     prev_c = -1
     scratch = np.empty(N_FEATURES, dtype=np.float64)
+    weighed = bears(limits)
     for p in range(n_points):
         c = points[p, 0]
         if c != prev_c:
             if in_order and n >= k:
                 break
             prev_c = c
+        if not has_room(limits, c):
+            continue
         px = points[p, 1]
         py = points[p, 2]
         hm = heights[c]
@@ -398,7 +411,7 @@ def rank_points(
                 for sy in range(-1, 2):
                     y = py + sy * dy
                     z = rest_level(hm, x, y, dx, dy, dz, height, support)
-                    if z < 0 or not admissible(limits, c, x, y, dx, dy, z, hm):
+                    if z < 0 or (weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False)):
                         continue
                     s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
@@ -504,9 +517,12 @@ def rank_cells(
     """Ranking over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
     n = 0
     scratch = np.empty(N_FEATURES, dtype=np.float64)
+    weighed = bears(limits)
     for c in range(c_lo, c_hi):
         if in_order and n >= k:
             break  # later containers cannot displace a full top-k (kernels docstring)
+        if not has_room(limits, c):
+            continue
         hm = heights[c]
         for o in range(ext.shape[0]):
             dx = ext[o, 0]
@@ -516,7 +532,7 @@ def rank_cells(
             for x in range(levels.shape[0]):
                 for y in range(levels.shape[1]):
                     z = levels[x, y]
-                    if z < 0 or not admissible(limits, c, x, y, dx, dy, z, hm):
+                    if z < 0 or (weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False)):
                         continue
                     s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
@@ -558,6 +574,7 @@ def scan(
     increase of the top view's sum, dx * dy * (z + dz) - sum(footprint): the box's volume plus the
     void it traps under itself.
     """
+    weighed = bears(limits)
     found = False
     best_z = 0
     best_c = 0
@@ -577,13 +594,15 @@ def scan(
         dy = ext[o, 1]
         dz = ext[o, 2]
         for c in range(c_lo, c_hi):
+            if not has_room(limits, c):
+                continue
             hm = heights[c]
             levels = level_map(hm, dx, dy, dz, height, support)
             sat = sats[c - c_lo] if mode == MODE_HM else sats[0]
             for y in range(levels.shape[1]):
                 for x in range(levels.shape[0]):
                     z = levels[x, y]
-                    if z < 0 or not admissible(limits, c, x, y, dx, dy, z, hm):
+                    if z < 0 or (weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False)):
                         continue
                     if mode == MODE_FIRST:
                         out[0], out[1], out[2], out[3], out[4] = c, x, y, z, o

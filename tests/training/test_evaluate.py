@@ -14,7 +14,8 @@ import pytest
 from service.engine import Box, ContainerSpec, Placement, ShipmentState
 from service.policies import WallE, make_policy
 from tests.checker import GivenBox, replay
-from training.datasets import Episode, cut_episodes, episodes, rs_episodes
+from training.datasets import Episode, cut_episodes, rs_episodes
+from training.datasets import episodes as dataset
 from training.evaluate import (
     EpisodeResult,
     PolicyError,
@@ -244,7 +245,7 @@ def test_cli_renders_each_final_container(tmp_path: Path) -> None:
 @pytest.mark.parametrize("mode", ["online", "lookahead:3", "buffer:3", "order-free"])
 def test_a_weighted_parcel_episode_keeps_payload_and_loads(mode: str) -> None:
     """The evaluation's weighted parcels, replayed by the checker with their weights and payload."""
-    (ep,) = episodes("parcels-weighted", 1)
+    (ep,) = dataset("parcels-weighted", 1)
     ep = dataclasses.replace(ep, boxes=ep.boxes[:90])
     result, _ = run_episode(make_policy("feature_score"), ep, keep_placements=True, mode=mode)
     assert result.boxes_placed > 60
