@@ -25,7 +25,18 @@ from service.store import PlacementRow, ShipmentRow
 
 from .guard import TENANT_KEY
 from .problems import Problem, ProblemType
-from .schemas import Cells, InUnit, PlacementOut, Point, PointInUnit, ShipmentDetail, ShipmentOut, Size
+from .schemas import (
+    Cells,
+    ContainerLoadOut,
+    InUnit,
+    PlacementOut,
+    Point,
+    Point3,
+    PointInUnit,
+    ShipmentDetail,
+    ShipmentOut,
+    Size,
+)
 
 BEARER_SCHEME = {
     "type": "http",
@@ -140,6 +151,16 @@ def _shipment_fields(snap: Snapshot) -> dict[str, Any]:
         "fill": snap.fill,
         "closed": snap.row.closed,
         "created_at": snap.row.created_at,
+        "loads": [
+            ContainerLoadOut(
+                container=c,
+                weight=load.weight,
+                centre_of_gravity=None if load.centre_of_gravity is None else Point3(
+                    x=load.centre_of_gravity[0], y=load.centre_of_gravity[1], z=load.centre_of_gravity[2]
+                ),
+            )
+            for c, load in enumerate(snap.loads)
+        ],
     }
 
 
@@ -154,6 +175,7 @@ def shipment_facts(row: ShipmentRow) -> dict[str, Any]:
         "unit": grid.unit,
         "resolution": plain(grid.resolution),
         "container_cells": Cells(length=c.length, width=c.width, height=c.height),
+        "max_weight": c.max_weight,
         "max_containers": row.max_containers,
         "policy": row.policy,
         "model": row.model,

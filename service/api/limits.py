@@ -54,7 +54,8 @@ def shipment_grid(body: ShipmentCreate, settings: Settings) -> tuple[Grid, Conta
             ProblemType.INVALID_INPUT,
             f"max_containers {body.max_containers} is over the limit of {settings.max_containers}",
         )
-    return grid, ContainerSpec(*cells)
+    length, width, height = cells
+    return grid, ContainerSpec(length, width, height, body.max_weight)
 
 
 def measured_box(box: UpcomingBox, grid: Grid, settings: Settings, what: str = "box") -> Box:
@@ -67,7 +68,10 @@ def measured_box(box: UpcomingBox, grid: Grid, settings: Settings, what: str = "
             ("length", "width", "height"), (s.length, s.width, s.height), strict=True)]
     _over(grid, what, cells, settings.max_side)
     length, width, height = cells
-    return Box(length, width, height, vertical=frozenset(box.vertical))
+    return Box(
+        length, width, height, vertical=frozenset(box.vertical), weight=box.weight or 0.0,
+        max_load=0.0 if box.fragile else box.max_load,
+    )
 
 
 def checked_boxes(boxes: Sequence[BoxIn], grid: Grid, settings: Settings) -> list[tuple[str, Box]]:

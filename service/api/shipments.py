@@ -168,10 +168,15 @@ def _idempotency_key(value: str) -> str:
     return value[1:-1] if len(value) >= 3 and value[0] == value[-1] == '"' else value
 
 
+_ADDED_FIELDS = {"max_weight"}
+"""Fields added after the first contract: left out of a fingerprint while unset, so a retry across the
+upgrade of a request that did not send them still matches its key."""
+
+
 def _fingerprint(body: ShipmentCreate) -> str:
-    request = body.model_dump(mode="json")
-    # fields added since keys were first stored count only when not at their default, so a retry
-    # straddling an upgrade still matches its key
+    unset = {name for name in _ADDED_FIELDS if getattr(body, name) is None}
+    request = body.model_dump(mode="json", exclude=unset)
+    # unit and resolution count only when not at their defaults, for the same reason
     for name, default in (("unit", "cm"), ("resolution", None)):
         if request[name] == default:
             del request[name]

@@ -99,6 +99,8 @@ SHIPMENTS = Table(
         Column("container_length_in_unit", "float", nullable=True, added=True),
         Column("container_width_in_unit", "float", nullable=True, added=True),
         Column("container_height_in_unit", "float", nullable=True, added=True),
+        # the container's payload, kg; NULL: no limit (and the rows of a database from before weights)
+        Column("max_weight", "float", nullable=True, check="> 0", added=True),
         Column("created_at", "time"),
     ),
     indexes=(
@@ -127,6 +129,10 @@ PLACEMENTS = Table(
         Column("dz", "int"),
         Column("orientation", "text"),
         Column("score", "float", nullable=True),
+        # kg; NULL (rows from before weights) reads as 0, weightless
+        Column("box_weight", "float", nullable=True, check=">= 0", added=True),
+        # kg the box may carry; NULL: unlimited
+        Column("box_max_load", "float", nullable=True, check=">= 0", added=True),
         Column("created_at", "time"),
     ),
     keys=(
@@ -163,6 +169,8 @@ RATE_BUCKETS = Table(
 
 TABLES = (SHIPMENTS, PLACEMENTS, IDEMPOTENCY_KEYS, RATE_BUCKETS)
 """In creation order (a table after those it references)."""
+ADDED_COLUMNS: tuple[tuple[Table, Column], ...] = tuple((t, c) for t in TABLES for c in t.columns if c.added)
+"""The columns a database created before them lacks; each backend adds them when it starts."""
 
 SHIPMENT_COLUMNS = SHIPMENTS.column_names
 PLACEMENT_COLUMNS = PLACEMENTS.column_names
@@ -221,11 +229,6 @@ class Dialect:
         return "\n".join(statements)
 
 
-def added_columns(table: Table) -> tuple[Column, ...]:
-    """The columns of `table` added after its first release, in order."""
-    return tuple(c for c in table.columns if c.added)
-
-
 def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:
     c = row.container
     given = row.container_size
@@ -244,6 +247,7 @@ def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:
         row.grid.unit,
         float(row.grid.resolution),
         *((None, None, None) if given is None else (float(v) for v in given)),
+        c.max_weight,
         row.created_at,
     )
 
@@ -253,14 +257,16 @@ def _given(value: float | None) -> int | float | None:
 
 
 def shipment_from(values: Sequence[Any]) -> ShipmentRow:
-    (id_, tenant, reference, length, width, height, max_containers, policy, model, support, closed, unit, resolution,
-     given_length, given_width, given_height, created_at) = values
+    (
+        id_, tenant, reference, length, width, height, max_containers, policy, model, support, closed, unit,
+        resolution, given_length, given_width, given_height, max_weight, created_at,
+    ) = values
     given = (_given(given_length), _given(given_width), _given(given_height))
     return ShipmentRow(
         id=id_,
         tenant=tenant,
         reference=reference,
-        container=ContainerSpec(length, width, height),
+        container=ContainerSpec(length, width, height, max_weight),
         max_containers=max_containers,
         policy=policy,
         model=model,
@@ -290,12 +296,17 @@ def placement_values(row: PlacementRow) -> tuple[Any, ...]:
         int(p.dz),
         p.orientation,
         None if p.score is None else float(p.score),
+        float(row.weight),
+        None if row.max_load is None else float(row.max_load),
         row.created_at,
     )
 
 
 def placement_from(values: Sequence[Any]) -> PlacementRow:
-    (shipment_id, seq, box_id, bl, bw, bh, vertical, c, x, y, z, dx, dy, dz, orientation, score, created_at) = values
+    (
+        shipment_id, seq, box_id, bl, bw, bh, vertical, c, x, y, z, dx, dy, dz, orientation, score, weight, max_load,
+        created_at,
+    ) = values
     return PlacementRow(
         shipment_id=shipment_id,
         seq=seq,
@@ -304,6 +315,8 @@ def placement_from(values: Sequence[Any]) -> PlacementRow:
         vertical=decode_vertical(vertical),
         placement=Placement(c, x, y, z, dx, dy, dz, orientation, score),
         created_at=created_at,
+        weight=0.0 if weight is None else weight,
+        max_load=max_load,
     )
 
 

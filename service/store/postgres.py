@@ -81,12 +81,11 @@ import psycopg.errors
 from psycopg_pool import ConnectionPool, PoolClosed, PoolTimeout
 
 from .columns import (
+    ADDED_COLUMNS,
     PLACEMENT_COLUMNS,
     PLACEMENTS,
     SHIPMENT_COLUMNS,
-    TABLES,
     Dialect,
-    added_columns,
     page_where,
     placement_from,
     placement_values,
@@ -168,9 +167,8 @@ POSTGRES = Dialect(
 
 def _schema_ddl(q: str, schema: str | None) -> str:
     create_schema = f'CREATE SCHEMA IF NOT EXISTS "{schema}";' if schema else ""
-    # a store created by an earlier release gains the columns added since (a no-op on a new one)
-    added = [POSTGRES.add_column(t, c, q, if_not_exists=True) for t in TABLES for c in added_columns(t)]
-    return "\n".join([create_schema, POSTGRES.create_schema(q), *added]) + "\n"
+    added = "\n".join(POSTGRES.add_column(t, c, q, if_not_exists=True) for t, c in ADDED_COLUMNS)
+    return f"{create_schema}\n{POSTGRES.create_schema(q)}\n{added}\n"
 
 
 _PLACEMENT_SQL_TYPES = {c.name: POSTGRES.types[c.kind] for c in PLACEMENTS.columns}

@@ -42,11 +42,10 @@ from datetime import UTC, datetime
 from typing import Any
 
 from .columns import (
+    ADDED_COLUMNS,
     PLACEMENT_COLUMNS,
     SHIPMENT_COLUMNS,
-    TABLES,
     Dialect,
-    added_columns,
     page_where,
     placement_from,
     placement_values,
@@ -95,11 +94,10 @@ def _add_missing_columns(conn: sqlite3.Connection) -> None:
     EXISTS): looked up and added in one write transaction, so two processes take turns."""
     conn.execute("BEGIN IMMEDIATE")
     try:
-        for table in TABLES:
+        for table, column in ADDED_COLUMNS:
             have = {r[1] for r in conn.execute(f"PRAGMA table_info({table.name})")}
-            for column in added_columns(table):
-                if column.name not in have:
-                    conn.execute(SQLITE.add_column(table, column))
+            if column.name not in have:
+                conn.execute(SQLITE.add_column(table, column))
         conn.execute("COMMIT")
     except BaseException:
         conn.execute("ROLLBACK")

@@ -11,7 +11,7 @@ from tests.api.helpers import AUTH_A, AUTH_B, CONTAINER, assert_problem, new_shi
 
 SHIPMENT_FIELDS = {
     "id", "reference", "container", "unit", "resolution", "container_cells", "max_containers", "policy", "model",
-    "support", "containers_used", "boxes_placed", "fill", "closed", "created_at",
+    "support", "containers_used", "boxes_placed", "fill", "closed", "created_at", "max_weight", "loads",
 }
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from service.engine import ContainerSpec, Grid
 from service.store import open_store
-from service.store.columns import SHIPMENTS, TABLES, Table, added_columns
+from service.store.columns import ADDED_COLUMNS, TABLES, Table
 from service.store.postgres import POSTGRES
 from service.store.sqlite import SQLITE
 from tests.store.factories import placement_row, shipment_row
@@ -34,7 +34,7 @@ OLD_SHIPMENT = (OLD_ID, "tenant-a", "PO-1", 80, 45, 60, 3, "walle", None, "corne
 @pytest.fixture(params=("sqlite", "postgres"))
 def old_store_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     """A store URL whose tables are the old ones, holding one old shipment."""
-    columns = ", ".join(before_units(SHIPMENTS).column_names)
+    columns = ", ".join(before_units(TABLES[0]).column_names)
     if request.param == "sqlite":
         path = tmp_path / "old.db"
         with sqlite3.connect(path) as conn:
@@ -58,7 +58,7 @@ def old_store_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[st
 
 
 def test_an_old_store_gains_the_added_columns_and_keeps_its_shipments(old_store_url: str) -> None:
-    assert added_columns(SHIPMENTS), "the test needs a column added since the first release"
+    assert ADDED_COLUMNS, "the test needs a column added since the first release"
     store = open_store(old_store_url)
     try:
         old = store.get_shipment("tenant-a", OLD_ID)
