@@ -120,7 +120,8 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         fallback = not 0 <= a < len(self._candidates)
         p = self._candidates[0 if fallback else a]
         before = state.heights[p.container].copy() if p.container < state.n_open else None
-        state.place(p)
+        assert self.episode is not None
+        state.place(p, self.episode.boxes[self._box])  # the box for its weight
         if before is None:
             before = np.zeros_like(state.heights[p.container])
         reward = step_reward(before, state, p, self.weights)

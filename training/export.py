@@ -103,7 +103,7 @@ def real_rows(reduction: str, k: int, decisions: int = 60) -> np.ndarray:
         if not cands:
             continue
         out.append(features.candidate_features(state, box, cands, features.check_reduction(reduction), k))
-        state.place(cands[0])
+        state.place(cands[0], box)
     return np.concatenate(out)
 
 

@@ -376,7 +376,7 @@ def walle_episode(episode: Episode) -> ShipmentState:
     for box in episode.boxes:
         p = walle.choose(state, box)
         if p is not None:
-            state.place(p)
+            state.place(p, box)
     return state
 
 

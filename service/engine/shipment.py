@@ -194,6 +194,15 @@ class ShipmentState:
         """Whether load bearing is tracked (some placed box has a max_load)."""
         return self._bearing is not None
 
+    @property
+    def bearing_nbytes(self) -> int:
+        """Bytes of the load-bearing bookkeeping (0 until it starts), for the service's cache budget."""
+        b = self._bearing
+        if b is None:
+            return 0
+        arrays = (b.owners, b.sup_ptr, b.sup_idx, b.sup_frac, b.spare, b.delta)
+        return int(sum(a.nbytes for a in arrays))
+
     def limits(self, box: Box) -> tuple:
         """The weight rules' input to the kernels for `box` (kernels.admissible's `limits`)."""
         b = self._bearing

@@ -38,7 +38,9 @@ class LiveShipment:
 
     @property
     def nbytes(self) -> int:
-        return int(self.state.heights.nbytes + self.state.points.nbytes) + ROW_BYTES * len(self.rows)
+        state = self.state
+        arrays = int(state.heights.nbytes + state.points.nbytes + state.bearing_nbytes)
+        return arrays + ROW_BYTES * len(self.rows)
 
     def apply(self, prow: PlacementRow) -> None:
         if prow.seq != self.last_seq + 1:

@@ -11,6 +11,7 @@ from service.policies import WallESeed, features
 from tests.checker import replay
 from tests.engine.helpers import as_row, given
 from training.datasets import Episode, cut_episodes
+from training.datasets import episodes as dataset
 from training.env import PackingEnv
 from training.seeds import EVAL_SEED, TRAIN_SEED_MIN, SeedOverlap, training_episode
 
@@ -59,6 +60,26 @@ def test_episode_runs_to_the_end_and_is_legal() -> None:
     replay((20, 15, 15), [as_row(p) for p in state.placements], "corners", 4, [given(b) for b in ep.boxes])
     with pytest.raises(RuntimeError, match="reset"):
         env.step(0)
+
+
+def test_a_weighted_episode_keeps_payload_and_loads() -> None:
+    """Random actions among the constrained candidates; the checker replays the weights."""
+    (ep,) = dataset("parcels-weighted", 1)
+    ep = Episode(ep.name, ep.container, ep.max_containers, ep.boxes[:80])
+    env = PackingEnv(k=10)
+    obs, _ = env.reset(seed=0, options={"episode": ep})
+    rng = np.random.default_rng(1)
+    done = False
+    placed: list[Box] = []
+    while not done:
+        box = ep.boxes[env._box]  # the box the candidates are for
+        obs, _, done, _, _ = env.step(int(rng.integers(0, int(obs["mask"].sum()))))
+        placed.append(box)
+    state = env.state
+    assert state is not None and state.boxes_placed == len(placed) > 60
+    c = ep.container
+    replay((c.length, c.width, c.height), [as_row(p) for p in state.placements], "corners", ep.max_containers,
+           [given(b) for b in placed], max_weight=c.max_weight)
 
 
 def test_masked_action_falls_back_to_walle() -> None:
