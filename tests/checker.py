@@ -77,10 +77,15 @@ def replay(
     max_containers: int | None = None,
     boxes: Sequence[GivenBox | None] | None = None,
     max_weight: float | None = None,
+    kinds: Sequence[tuple[int, int, int, float | None]] | None = None,
 ) -> list[np.ndarray]:
-    """Replay placements; raise ReplayError at the first broken rule. Returns the voxel grids."""
-    length, width, height = container
+    """Replay placements; raise ReplayError at the first broken rule. Returns the voxel grids.
+
+    kinds: per container (by index) its own (length, width, height, max_weight), for a shipment of several
+    container types; `container` and `max_weight` then go unused."""
     grids: list[np.ndarray] = []
+    sizes: list[tuple[int, int, int]] = []
+    payloads: list[float | None] = []
     owners: list[np.ndarray] = []  # per container: which placement fills each voxel, -1 none
     rests_on: list[dict[int, float]] = []  # per placement: placement -> share of its bottom's contact
     weights: list[float] = []
@@ -92,15 +97,25 @@ def replay(
         if p.container == len(grids):
             if max_containers is not None and len(grids) >= max_containers:
                 raise ReplayError(f"{where}: opens container {p.container} beyond max_containers={max_containers}")
-            grids.append(np.zeros((length, width, height), dtype=bool))
-            owners.append(np.full((length, width, height), -1, dtype=np.int64))
+            if kinds is not None:
+                if p.container >= len(kinds):
+                    raise ReplayError(f"{where}: container {p.container} has no type")
+                *size, payload = kinds[p.container]
+                sizes.append((int(size[0]), int(size[1]), int(size[2])))
+                payloads.append(payload)
+            else:
+                sizes.append(container)
+                payloads.append(max_weight)
+            grids.append(np.zeros(sizes[-1], dtype=bool))
+            owners.append(np.full(sizes[-1], -1, dtype=np.int64))
             held.append(0.0)
         elif not 0 <= p.container < len(grids):
             raise ReplayError(f"{where}: container {p.container} is neither open nor the next one ({len(grids)})")
         if min(p.dx, p.dy, p.dz) < 1:
             raise ReplayError(f"{where}: empty extent")
+        length, width, height = sizes[p.container]
         if p.x < 0 or p.y < 0 or p.z < 0 or p.x + p.dx > length or p.y + p.dy > width or p.z + p.dz > height:
-            raise ReplayError(f"{where}: outside the container {container}")
+            raise ReplayError(f"{where}: outside the container {sizes[p.container]}")
         grid = grids[p.container]
         # column heights from the voxels: one past the highest occupied voxel
         cols = grid[p.x : p.x + p.dx, p.y : p.y + p.dy, :]
@@ -129,9 +144,10 @@ def replay(
         given = boxes[n] if boxes is not None and n < len(boxes) else None
         weight = 0.0 if given is None else float(given.weight)
         held[p.container] += weight
-        if max_weight is not None and held[p.container] > max_weight + TOLERANCE_KG:
+        payload = payloads[p.container]
+        if payload is not None and held[p.container] > payload + TOLERANCE_KG:
             raise ReplayError(
-                f"{where}: container {p.container} holds {held[p.container]} kg, over its payload {max_weight} kg"
+                f"{where}: container {p.container} holds {held[p.container]} kg, over its payload {payload} kg"
             )
         under: dict[int, int] = {}
         if p.z > 0:

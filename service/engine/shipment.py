@@ -7,6 +7,7 @@ environments step. It never chooses anything: policies do (service/policies/).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -103,11 +104,35 @@ class ShipmentState:
     Weights (kg): `weight[c]` is what container c holds, `moment[c]` the sum of weight x box centre
         (x, y, z, cells) for its centre of gravity, `room[c]` its payload minus its weight (inf without
         a payload). Load bearing is tracked from the first box with a max_load (_Bearing).
+    Container types (`types`, several): each container has its own type, `kinds[c]` (an index into
+        `types`), chosen when it opens (new_type). The arrays are padded to the largest length and
+        width of the types, `container` then being that frame (no payload, no cost): container c uses
+        heights[c, :L, :W] of its own type's L x W, and the kernels search each container on a copy of
+        exactly that (base.py). With one type everything is as it always was.
     """
 
-    def __init__(self, container: ContainerSpec, max_containers: int = 16, support: Support | str = Support.CORNERS):
+    def __init__(
+        self,
+        container: ContainerSpec,
+        max_containers: int = 16,
+        support: Support | str = Support.CORNERS,
+        types: Sequence[ContainerSpec] = (),
+        sequence: Sequence[int] = (),
+    ):
         if isinstance(max_containers, bool) or not isinstance(max_containers, int) or max_containers < 1:
             raise InvalidInput(f"max_containers must be an integer >= 1, got {max_containers!r}")
+        self.types: tuple[ContainerSpec, ...] = tuple(types) if types else (container,)
+        if len(self.types) > 1:
+            container = ContainerSpec(
+                max(t.length for t in self.types), max(t.width for t in self.types), max(t.height for t in self.types)
+            )
+        if any(not 0 <= t < len(self.types) for t in sequence):
+            raise InvalidInput(f"the container sequence names types 0..{len(self.types) - 1} only, got {sequence!r}")
+        self.sequence: tuple[int, ...] = tuple(sequence)
+        """Declared types of the first containers, in order; after it, new_type's rule."""
+        self.prefer: int | None = None
+        """A type new containers take where it holds the box, instead of the cheapest (planners' trials)."""
+        self.kinds: list[int] = []
         self.container = container
         self.max_containers = max_containers
         self.support = Support.parse(support)
@@ -120,7 +145,7 @@ class ShipmentState:
         self.packed_volume = np.zeros(max_containers, dtype=np.int64)
         self.weight = np.zeros(max_containers, dtype=np.float64)
         self.moment = np.zeros((max_containers, 3), dtype=np.float64)
-        self.room = np.full(max_containers, container.payload, dtype=np.float64)
+        self.room = np.full(max_containers, self.types[0].payload, dtype=np.float64)
         self._bearing: _Bearing | None = None
         # Orientation-extent sets (as bytes) known to fit no open container. A cache, not state:
         # valid until the next placement, which clears it. Repeated misfits of one box type (BR's
@@ -134,6 +159,10 @@ class ShipmentState:
         list of the same (immutable) Placement values.
         """
         other = ShipmentState.__new__(ShipmentState)
+        other.types = self.types
+        other.sequence = self.sequence
+        other.prefer = self.prefer
+        other.kinds = list(self.kinds)
         other.container = self.container
         other.max_containers = self.max_containers
         other.support = self.support
@@ -170,15 +199,76 @@ class ShipmentState:
         """Packed box volume / (containers used x container volume); 0 with no container open."""
         if self.n_open == 0:
             return 0.0
-        return float(self.packed_volume[: self.n_open].sum()) / (self.n_open * self.container.volume)
+        if self.uniform:
+            return float(self.packed_volume[: self.n_open].sum()) / (self.n_open * self.container.volume)
+        return float(self.packed_volume[: self.n_open].sum()) / sum(self.types[k].volume for k in self.kinds)
+
+    @property
+    def uniform(self) -> bool:
+        """One container type (the state as it always was)."""
+        return len(self.types) == 1
+
+    @property
+    def cost(self) -> float:
+        """What the open containers cost, by their types."""
+        return float(sum(self.types[k].cost for k in self.kinds))
+
+    def spec_of(self, c: int) -> ContainerSpec:
+        """Container c's type (an open one)."""
+        return self.types[self.kinds[c]] if not self.uniform else self.container
+
+    def new_type(self, box: Box) -> int | None:
+        """The type the next container takes for `box`, None when none may: the declared sequence's entry
+        (if it holds the box), else `prefer` where it holds the box, else the cheapest type that holds
+        it (ties: the larger volume, then the earlier listed)."""
+        if self.uniform:
+            return 0
+        n = self.n_open
+        if n < len(self.sequence):
+            t = self.sequence[n]
+            return t if self.types[t].holds(box) else None
+        if self.prefer is not None and self.types[self.prefer].holds(box):
+            return self.prefer
+        holding = [t for t, spec in enumerate(self.types) if spec.holds(box)]
+        if not holding:
+            return None
+        return min(holding, key=lambda t: (self.types[t].cost, -self.types[t].volume, t))
+
+    def stack_of(self, c: int, spec: ContainerSpec) -> np.ndarray:
+        """Container c's heights at its type's size, (1, L, W), a contiguous copy (zeros for the next one)."""
+        if c < self.n_open:
+            return np.ascontiguousarray(self.heights[c : c + 1, : spec.length, : spec.width])
+        return np.zeros((1, spec.length, spec.width), dtype=np.int32)
+
+    def limits_of(self, box: Box, c: int, spec: ContainerSpec) -> tuple:
+        """`limits(box)` for container c alone, at its type's size (it is index 0 of stack_of)."""
+        room = self.room[c : c + 1].copy() if c < self.n_open else np.array([spec.payload], dtype=np.float64)
+        lim = self.limits(box)
+        if not lim[2] or c >= self.n_open:
+            return (lim[0], room, False, *lim[3:])
+        owners = np.ascontiguousarray(lim[3][c : c + 1, : spec.length, : spec.width])
+        return (lim[0], room, True, owners, *lim[4:])
 
     def open_heights(self) -> np.ndarray:
         """heights[:n_open], the open containers' top views."""
         return self.heights[: self.n_open]
 
     def fitting_extents(self, box: Box) -> tuple[np.ndarray, np.ndarray]:
-        """Orientations of `box` that fit this container type (InvalidInput if none)."""
-        return box.fitting_extents(self.container)
+        """Orientations of `box` that fit this container type (InvalidInput if none); with several types,
+        those that fit some type (InvalidInput when no type holds the box)."""
+        if self.uniform:
+            return box.fitting_extents(self.container)
+        found: set[int] = set()
+        refusals = []
+        for spec in self.types:
+            try:
+                found.update(int(i) for i in box.fitting_extents(spec)[1])
+            except InvalidInput as exc:
+                refusals.append(str(exc))
+        if not found:
+            raise InvalidInput(f"no container type holds the box: {'; '.join(refusals)}")
+        idx = np.array(sorted(found), dtype=np.int64)
+        return np.ascontiguousarray(box.extents[idx]), idx
 
     def known_unfit(self, ext: np.ndarray, weight: float = 0.0) -> bool:
         """Whether a full search already found no open container that takes any of these extents (for a
@@ -223,8 +313,10 @@ class ShipmentState:
 
     # -- the rule ----------------------------------------------------------------------------------
 
-    def check(self, p: Placement, box: Box = WEIGHTLESS) -> str | None:
-        """Why `p` (of `box`, for its weight) is infeasible in the current state, or None when it is feasible."""
+    def check(self, p: Placement, box: Box = WEIGHTLESS, kind: int | None = None) -> str | None:
+        """Why `p` (of `box`, for its weight) is infeasible in the current state, or None when it is feasible.
+
+        `kind`: the type of the container `p` opens (several types; default new_type(box))."""
         spec = self.container
         for name in ("container", "x", "y", "z", "dx", "dy", "dz"):
             value = getattr(p, name)
@@ -237,9 +329,23 @@ class ShipmentState:
             return f"container {p.container} cannot be opened before container {self.n_open}"
         if min(p.dx, p.dy, p.dz) < 1:
             return "extent must be >= 1 on every axis"
+        at = p.container  # the container's index in `limits` (0 in a single container's own limits)
+        if self.uniform:
+            hm = self._heights_for(p.container)
+            limits = self.limits(box)
+        else:
+            if p.container < self.n_open:
+                spec = self.spec_of(p.container)
+            else:
+                t = self.new_type(box) if kind is None else kind
+                if t is None or not 0 <= t < len(self.types):
+                    return "no container type may be opened for this box"
+                spec = self.types[t]
+            hm = self.stack_of(p.container, spec)[0]
+            limits = self.limits_of(box, p.container, spec)
+            at = 0
         if p.x < 0 or p.y < 0 or p.x + p.dx > spec.length or p.y + p.dy > spec.width:
             return "footprint is not inside the container"
-        hm = self._heights_for(p.container)
         z = kernels.rest_level(hm, p.x, p.y, p.dx, p.dy, p.dz, spec.height, int(self.support))
         if z < 0:
             top = int(hm[p.x : p.x + p.dx, p.y : p.y + p.dy].max())
@@ -248,12 +354,12 @@ class ShipmentState:
             return f"footprint is not supported under the {self.support.label!r} rule"
         if z != p.z:
             return f"box must rest at z={z}, not z={p.z}"
-        if box.weight > self.room[p.container] + kernels.LOAD_TOLERANCE:
+        if box.weight > limits[1][at] + kernels.LOAD_TOLERANCE:
             return (
                 f"container {p.container} holds {self.weight[p.container]:g} kg: {box.weight:g} kg more is over "
                 f"its payload of {spec.payload:g} kg"
             )
-        if not kernels.admissible(self.limits(box), p.container, p.x, p.y, p.dx, p.dy, p.z, hm):
+        if not kernels.admissible(limits, at, p.x, p.y, p.dx, p.dy, p.z, hm):
             return f"{box.weight:g} kg there would overload a box below it (max_load)"
         return None
 
@@ -264,28 +370,36 @@ class ShipmentState:
 
     # -- changing ----------------------------------------------------------------------------------
 
-    def place(self, p: Placement, box: Box = WEIGHTLESS) -> None:
-        """Apply a feasible placement of `box` (opening container n_open if p.container == n_open).
+    def place(self, p: Placement, box: Box = WEIGHTLESS, kind: int | None = None) -> None:
+        """Apply a feasible placement of `box` (opening container n_open if p.container == n_open, of type
+        `kind` where given, else new_type(box)).
 
         Raises InvalidInput, leaving the state unchanged, when the placement breaks a rule.
         """
-        reason = self.check(p, box)
+        reason = self.check(p, box, kind)
         if reason is not None:
             raise InvalidInput(f"infeasible placement {p}: {reason}")
         if p.container == self.n_open:
-            self._open()
+            t = self.new_type(box) if kind is None else kind
+            assert t is not None  # check() said some type opens
+            self._open(t)
+        spec = self.spec_of(p.container)
         self._grow_points(self.n_points + 4)
         hm = self.heights[p.container]
         if self._bearing is None and box.max_load is not None:
             self._start_bearing()
         if self._bearing is not None:
             if box.weight > 0.0:
-                kernels.carry(self.limits(box), p.container, p.x, p.y, p.dx, p.dy, p.z, hm)
+                if self.uniform:
+                    kernels.carry(self.limits(box), p.container, p.x, p.y, p.dx, p.dy, p.z, hm)
+                else:
+                    own = self.stack_of(p.container, spec)[0]
+                    kernels.carry(self.limits_of(box, p.container, spec), 0, p.x, p.y, p.dx, p.dy, p.z, own)
             self._bearing.add(p, box.capacity, hm)
         if box.weight > 0.0:
             c = p.container
             self.weight[c] += box.weight
-            self.room[c] = self.container.payload - self.weight[c]
+            self.room[c] = spec.payload - self.weight[c]
             self.moment[c] += box.weight * np.array((p.x + p.dx / 2, p.y + p.dy / 2, p.z + p.dz / 2))
         kernels.apply_box(hm, p.x, p.y, p.dx, p.dy, p.z + p.dz)
         self.n_points = kernels.update_points(
@@ -296,8 +410,8 @@ class ShipmentState:
             p.y,
             p.dx,
             p.dy,
-            self.container.length,
-            self.container.width,
+            spec.length,
+            spec.width,
         )
         self.packed_volume[p.container] += p.volume
         self.placements.append(p)
@@ -310,8 +424,10 @@ class ShipmentState:
             b.cover(p)
         self._bearing = b
 
-    def _open(self) -> None:
+    def _open(self, kind: int = 0) -> None:
         c = self.n_open
+        self.kinds.append(kind)
+        self.room[c] = self.types[kind].payload
         need = min(c + 2, self.max_containers)  # keep an empty row for the next container
         if self.heights.shape[0] < need:
             new_cap = min(max(need, 2 * self.heights.shape[0]), self.max_containers)

@@ -89,18 +89,35 @@ def _check_kg(name: str, value: object, positive: bool = False) -> float:
 @dataclass(frozen=True)
 class ContainerSpec:
     """A container type. length (x), width (y), height (z), in grid cells; max_weight: its payload, kg
-    (None: no limit)."""
+    (None: no limit); name and cost: what a shipment choosing among several types knows it by and pays
+    per container of it (any unit, the same for every type of a shipment)."""
 
     length: int
     width: int
     height: int
     max_weight: float | None = None
+    name: str = ""
+    cost: float = 0.0
 
     def __post_init__(self) -> None:
         for name in DIMENSIONS:
             object.__setattr__(self, name, _check_side(f"container {name}", getattr(self, name)))
         if self.max_weight is not None:
             object.__setattr__(self, "max_weight", _check_kg("container max_weight", self.max_weight, positive=True))
+        if not isinstance(self.name, str):
+            raise InvalidInput(f"container name must be a string, got {self.name!r}")
+        cost = self.cost
+        if isinstance(cost, bool) or not isinstance(cost, (int, float)) or not math.isfinite(cost) or cost < 0:
+            raise InvalidInput(f"container cost must be a finite number >= 0, got {cost!r}")
+        object.__setattr__(self, "cost", float(cost))
+
+    def holds(self, box: Box) -> bool:
+        """Whether an empty container of this type takes `box` (in some allowed orientation, by weight)."""
+        try:
+            box.fitting_extents(self)
+        except InvalidInput:
+            return False
+        return True
 
     @property
     def payload(self) -> float:

@@ -6,7 +6,7 @@ from typing import Protocol
 
 import numpy as np
 
-from service.engine import Box, Placement, ShipmentState, kernels
+from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
 
 
 class Policy(Protocol):
@@ -49,6 +49,8 @@ def rank_candidates(
     """
     if k < 1:
         raise ValueError("k must be >= 1")
+    if not state.uniform:
+        return _rank_mixed(state, box, k, scorer, weights, in_order, search)
     ext, orient_idx = state.fitting_extents(box)
     out_s = np.empty(k, dtype=np.float64)
     out_i = np.empty((k, 5), dtype=np.int64)
@@ -84,6 +86,8 @@ def rank_candidates(
 
 def scan_choose(state: ShipmentState, box: Box, mode: int) -> Placement | None:
     """Run the baselines' full scan over the open containers, then over a new one if allowed."""
+    if not state.uniform:
+        return _scan_mixed(state, box, mode)
     ext, orient_idx = state.fitting_extents(box)
     out = np.empty(5, dtype=np.int64)
     height, support = state.container.height, int(state.support)
@@ -96,3 +100,127 @@ def scan_choose(state: ShipmentState, box: Box, mode: int) -> Placement | None:
     if state.can_open and kernels.scan(state.heights, c, c + 1, height, ext, support, mode, out, limits):
         return placement_from(box, orient_idx, out)
     return None
+
+
+# -- several container types: each container searched alone, at its own type's size -------------------
+#
+# The kernels take one heightmap size and one height; with several types each container is searched on
+# a copy of its own heights (ShipmentState.stack_of, as container 0 of a one-container stack) and the
+# results are merged by the same keys the kernels use across containers (kernels docstring). Scores
+# differ from a one-type shipment's only in the "ij" term, which counts x + y within each container
+# (i.e. WallE's "lined_up" compares containers by their own i + j).
+
+Row = tuple[float, int, int, int, int, int]
+"""(score, c, x, y, z, o) of one candidate."""
+
+
+def _open_kinds(state: ShipmentState, box: Box) -> list[tuple[int, ContainerSpec]]:
+    return [(c, state.spec_of(c)) for c in range(state.n_open)]
+
+
+def _new_kind(state: ShipmentState, box: Box) -> tuple[int, ContainerSpec] | None:
+    if not state.can_open:
+        return None
+    t = state.new_type(box)
+    return None if t is None else (state.n_open, state.types[t])
+
+
+def _container_points(state: ShipmentState, c: int) -> np.ndarray:
+    pts = state.points[: state.n_points]
+    own = np.ascontiguousarray(pts[pts[:, 0] == c])
+    own[:, 0] = 0
+    return own
+
+
+def _rank_one(
+    state: ShipmentState, box: Box, c: int, spec: ContainerSpec, ext: np.ndarray, k: int, scorer: int,
+    weights: np.ndarray, in_order: bool, points: np.ndarray | None,
+) -> list[Row]:
+    out_s = np.empty(k, dtype=np.float64)
+    out_i = np.empty((k, 5), dtype=np.int64)
+    stack = state.stack_of(c, spec)
+    limits = state.limits_of(box, c, spec)
+    support = int(state.support)
+    if points is not None:
+        n = kernels.rank_points(
+            stack, spec.height, points, len(points), ext, support, scorer, weights, in_order, k, out_s, out_i, limits
+        )
+    else:
+        n = kernels.rank_cells(
+            stack, 0, 1, spec.height, ext, support, scorer, weights, in_order, k, out_s, out_i, limits
+        )
+    rows: list[Row] = []
+    for t in range(n):
+        x, y, z, o = (int(v) for v in out_i[t, 1:5])
+        rows.append((float(out_s[t]), c, x, y, z, o))
+    return rows
+
+
+def _rank_mixed(
+    state: ShipmentState, box: Box, k: int, scorer: int, weights: np.ndarray, in_order: bool, search: str
+) -> list[Placement]:
+    ext, orient_idx = state.fitting_extents(box)
+    rows: list[Row] = []
+    if state.n_open and not state.known_unfit(ext, box.weight):
+        if search == "points":
+            for c, spec in _open_kinds(state, box):
+                rows += _rank_one(state, box, c, spec, ext, k, scorer, weights, in_order, _container_points(state, c))
+        if not rows:
+            for c, spec in _open_kinds(state, box):
+                rows += _rank_one(state, box, c, spec, ext, k, scorer, weights, in_order, None)
+        if not rows:
+            state.note_unfit(ext, box.weight)
+    if not rows:
+        new = _new_kind(state, box)
+        if new is not None:
+            c, spec = new
+            start = np.zeros((1, 3), dtype=np.int32) if search == "points" else None
+            rows = _rank_one(state, box, c, spec, ext, k, scorer, weights, in_order, start)
+    if in_order:
+        rows.sort(key=lambda r: (r[1], -r[0], r[2], r[3], r[5]))
+    else:
+        rows.sort(key=lambda r: (-r[0], r[1], r[2], r[3], r[5]))
+    return [placement_from(box, orient_idx, np.array(r[1:]), r[0]) for r in rows[:k]]
+
+
+def _scan_mixed(state: ShipmentState, box: Box, mode: int) -> Placement | None:
+    ext, orient_idx = state.fitting_extents(box)
+    if state.n_open and not state.known_unfit(ext, box.weight):
+        found = _scan_containers(state, box, ext, mode, _open_kinds(state, box))
+        if found is not None:
+            return placement_from(box, orient_idx, found)
+        state.note_unfit(ext, box.weight)
+    new = _new_kind(state, box)
+    if new is None:
+        return None
+    found = _scan_containers(state, box, ext, mode, [new])
+    return None if found is None else placement_from(box, orient_idx, found)
+
+
+def _scan_containers(
+    state: ShipmentState, box: Box, ext: np.ndarray, mode: int, containers: list[tuple[int, ContainerSpec]]
+) -> np.ndarray | None:
+    """kernels.scan's choice over `containers`, each scanned alone; its row (c, x, y, z, o) or None."""
+    out = np.empty(5, dtype=np.int64)
+    support = int(state.support)
+    if mode == kernels.MODE_FIRST:  # orientation outermost, then container (kernels.scan)
+        for o in range(len(ext)):
+            for c, spec in containers:
+                one = np.ascontiguousarray(ext[o : o + 1])
+                limits = state.limits_of(box, c, spec)
+                if kernels.scan(state.stack_of(c, spec), 0, 1, spec.height, one, support, mode, out, limits):
+                    return np.array([c, out[1], out[2], out[3], o], dtype=np.int64)
+        return None
+    best: tuple[tuple[int, ...], np.ndarray] | None = None
+    for c, spec in containers:
+        limits = state.limits_of(box, c, spec)
+        if not kernels.scan(state.stack_of(c, spec), 0, 1, spec.height, ext, support, mode, out, limits):
+            continue
+        row = np.array([c, out[1], out[2], out[3], out[4]], dtype=np.int64)
+        if mode in (kernels.MODE_DBL, kernels.MODE_HM):
+            return row  # the container comes first in their keys: the earliest container with a fit
+        z, x, y, o = int(out[3]), int(out[1]), int(out[2]), int(out[4])
+        key = (z if mode == kernels.MODE_LOWEST else -z, c, y, x, o)
+        if best is None or key < best[0]:
+            best = (key, row)
+    return None if best is None else best[1]
