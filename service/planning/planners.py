@@ -16,7 +16,10 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
   placed greedily with the policy; the best by the roll-out value is kept. The first ordering always
   runs to the end; a further one only when the time it took so far says it fits the budget
-  (free_budget). Where boxes have weights or max_loads, BEARING_ORDERING is tried first. The returned
+  (free_budget). Where boxes have weights or max_loads, BEARING_ORDERING is tried first. With several
+  container types, the first ordering is also tried with each type preferred for every new container
+  (where it holds the box; state.prefer), after the cheapest-type rule; the value then puts the lower
+  total cost before fewer containers: (placed volume, -cost, -containers). The returned
   steps are in loading order and were applied in that order by the
   engine, so every box rests only on boxes loaded before it.
 """
@@ -234,12 +237,18 @@ def _place_in_order(
     return Plan(tuple(steps), tuple(sorted(unplaced)), trial)
 
 
-def _greedy(policy: Policy, state: ShipmentState, boxes: Sequence[Box], order: Sequence[int]) -> Plan:
+def _greedy(
+    policy: Policy, state: ShipmentState, boxes: Sequence[Box], order: Sequence[int], prefer: int | None = None
+) -> Plan:
+    if prefer is not None:
+        state = state.copy()
+        state.prefer = prefer
     return _place_in_order(state, boxes, order, lambda trial, i: policy.choose(trial, boxes[i]))
 
 
-def _value(plan: Plan) -> tuple[int, int]:
-    return int(plan.state.packed_volume.sum()), -plan.state.n_open
+def _value(plan: Plan) -> tuple[int, float, int]:
+    """Placed volume, then the lower cost of the containers (container types), then fewer containers."""
+    return int(plan.state.packed_volume.sum()), -plan.state.cost, -plan.state.n_open
 
 
 def plan_free(
@@ -254,12 +263,16 @@ def plan_free(
     orderings: Sequence[tuple[str, Callable[[Box], tuple[float, ...]]]] = (
         (BEARING_ORDERING, *FREE_ORDERINGS) if weighed else FREE_ORDERINGS
     )
-    for _, key in orderings:
+    trials: list[tuple[Callable[[Box], tuple[float, ...]], int | None]] = [(key, None) for _, key in orderings]
+    if not state.uniform and len(state.sequence) < state.max_containers:
+        # container types: the first ordering again with each type preferred for new containers
+        trials[1:1] = [(orderings[0][1], t) for t in range(len(state.types))]
+    for key, prefer in trials:
         elapsed = time.perf_counter() - started
         if tried and elapsed * (tried + 1) / tried > budget:
             break
         order = sorted(range(len(boxes)), key=lambda i: key(boxes[i]), reverse=True)
-        plan = _greedy(policy, state, boxes, order)
+        plan = _greedy(policy, state, boxes, order, prefer)
         tried += 1
         if best is None or _value(plan) > _value(best):
             best = plan

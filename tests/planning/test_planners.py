@@ -10,7 +10,7 @@ import pytest
 from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, warm_up
 from service.planning import LOOKAHEAD_K, candidates, lookahead, pick, plan_free, plan_given
 from service.planning.planners import FREE_ORDERINGS, _greedy, _rollout, _value
-from service.policies import DeepestBottomLeft, FeatureScore, FirstFit, Policy, WallE
+from service.policies import DeepestBottomLeft, FeatureScore, FirstFit, Policy, WallE, make_policy
 from tests.checker import GivenBox, replay
 from tests.engine.helpers import as_row, assert_unchanged, snapshot
 from training.datasets import cut_episodes
@@ -154,3 +154,28 @@ def test_a_free_order_is_the_best_of_its_orderings() -> None:
     quick = plan_free(policy, state, bs, seconds=0.0)
     assert quick.orderings_tried == 1 and len(quick.steps) + len(quick.unplaced) == len(bs)
     assert np.isfinite(quick.fill)
+
+
+def test_a_free_order_minimises_the_cost_of_container_types() -> None:
+    """16 boxes of 2x2x4: the cheapest type that holds a box (a 4x4x4 carton at 1) would take four cartons
+    (cost 4); one 8x8x4 crate at 1.5 takes them all. The free order tries each type preferred."""
+    carton = ContainerSpec(4, 4, 4, name="carton", cost=1.0)
+    crate = ContainerSpec(8, 8, 4, name="crate", cost=1.5)
+    state = ShipmentState(carton, 8, types=(carton, crate))
+    boxes = [Box(2, 2, 4, vertical=frozenset({"height"})) for _ in range(16)]
+    greedy = plan_given(make_policy("feature_score"), state, boxes)
+    assert [greedy.state.types[k].name for k in greedy.state.kinds] == ["carton"] * 4
+    plan = plan_free(make_policy("feature_score"), state, boxes, seconds=30)
+    assert not plan.unplaced
+    assert [plan.state.types[k].name for k in plan.state.kinds] == ["crate"] and plan.state.cost == 1.5
+    assert state.n_open == 0  # planned on copies
+
+
+def test_a_declared_sequence_is_kept_by_every_plan() -> None:
+    carton = ContainerSpec(4, 4, 4, name="carton", cost=1.0)
+    crate = ContainerSpec(8, 8, 4, name="crate", cost=1.5)
+    state = ShipmentState(carton, 8, types=(carton, crate), sequence=(1, 0))
+    boxes = [Box(2, 2, 4, vertical=frozenset({"height"})) for _ in range(24)]
+    plan = plan_free(make_policy("first_fit"), state, boxes, seconds=30)
+    assert [plan.state.types[k].name for k in plan.state.kinds][:2] == ["crate", "carton"]
+    assert not plan.unplaced
