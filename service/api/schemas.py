@@ -15,9 +15,9 @@ Decisions where the contract is silent:
 - `model` is only for policy "packman"; with it null the registry's default model is used, and
   the shipment records the resolved model id (the model version is pinned per shipment).
 - Weights are kilograms, finite numbers (NaN and Infinity, which Python's JSON reader accepts, are
-  refused): a box's `weight` >= 0 (absent: 0, weightless), its `max_load` >= 0 (absent: unlimited),
-  `fragile: true` = max_load 0 (with a max_load above 0 it is a contradiction: 422), a container's
-  `max_weight` > 0 (absent: no payload limit).
+  refused) up to MAX_KG: a box's `weight` >= 0 (absent: 0, weightless), its `max_load` >= 0 (absent:
+  unlimited), `fragile: true` = max_load 0 (it wins over a max_load sent with it: the schema cannot say
+  "not both", and a fragile mark is the safer reading), a container's `max_weight` > 0 (absent: no limit).
 - The configurable upper limits (side, cells, max_containers) are checked by the API layer
   (service.api.limits) and patched into the OpenAPI schema, not fixed here.
 """
@@ -28,7 +28,7 @@ import re
 from datetime import datetime
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 from service.engine import DIMENSIONS, SUPPORT_NAMES, Box, Support
 from service.policies import DEFAULT_POLICY, POLICY_NAMES
@@ -42,8 +42,10 @@ def _integral(value: object) -> object:
 
 
 StrictPositive = Annotated[int, Field(strict=True, ge=1), BeforeValidator(_integral)]
-Kilograms = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
-"""A weight in kg: finite, >= 0."""
+MAX_KG = 1_000_000.0
+"""The largest weight, max_load or payload taken, kg (1000 t): sums of them stay far from overflowing."""
+Kilograms = Annotated[float, Field(strict=True, ge=0, le=MAX_KG, allow_inf_nan=False)]
+"""A weight in kg: finite, 0..MAX_KG."""
 
 PRINTABLE = r"^[^\x00-\x1f\x7f-\x9f]*$"
 """The schema's pattern of box_id, reference and model: no control characters."""
@@ -79,7 +81,7 @@ class Size(_Strict):
 
 class ShipmentCreate(_Strict):
     container: Size
-    max_weight: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] | None = None
+    max_weight: Annotated[float, Field(strict=True, gt=0, le=MAX_KG, allow_inf_nan=False)] | None = None
     """The container's payload, kg: a box that would take a container's load of boxes over it goes
     elsewhere; null: no limit."""
     max_containers: StrictPositive = 16
@@ -115,13 +117,7 @@ class UpcomingBox(_Strict):
     max_load: Kilograms | None = None
     """kg the box may carry on its top, directly and through the boxes stacked on it; null: unlimited."""
     fragile: Annotated[bool, Field(strict=True)] = False
-    """True: nothing with a weight may rest on it (max_load 0)."""
-
-    @model_validator(mode="after")
-    def _fragile_carries_nothing(self) -> UpcomingBox:
-        if self.fragile and self.max_load is not None and self.max_load > 0:
-            raise ValueError(f"a fragile box carries nothing: max_load {self.max_load:g} contradicts fragile: true")
-        return self
+    """True: nothing with a weight may rest on it (max_load 0, whatever max_load says)."""
 
     def box(self) -> Box:
         """The engine's box: validated here, so the layers below take it as it is."""

@@ -144,7 +144,7 @@ def test_the_loads_are_rebuilt_from_the_log(db_url: str, client_for: Callable[..
     "bad",
     [
         {"weight": -1}, {"weight": "3"}, {"weight": True}, {"max_load": -0.1}, {"fragile": "yes"},
-        {"fragile": True, "max_load": 5},
+        {"weight": 1e6 + 1}, {"max_load": 2e6},
     ],
 )
 def test_bad_box_weights_are_422_and_change_nothing(client: TestClient, bad: dict[str, Any]) -> None:
@@ -169,7 +169,7 @@ def test_non_finite_weights_are_422(client: TestClient, literal: bytes) -> None:
     assert_problem(client.post("/v1/shipments", content=raw, headers=JSON), 422, "validation-error")
 
 
-@pytest.mark.parametrize("max_weight", [0, -5, "10", False])
+@pytest.mark.parametrize("max_weight", [0, -5, "10", False, 1e7])
 def test_bad_payloads_are_422(client: TestClient, max_weight: Any) -> None:
     body = {"container": SMALL, "max_weight": max_weight}
     assert_problem(client.post("/v1/shipments", content=json.dumps(body), headers=JSON), 422, "validation-error")
