@@ -19,11 +19,20 @@ from pydantic import BaseModel
 
 from service.packing import Packer, Snapshot
 from service.settings import Settings
-from service.store import PlacementRow
+from service.store import PlacementRow, ShipmentRow
 
 from .guard import TENANT_KEY
 from .problems import Problem, ProblemType
-from .schemas import ContainerLoadOut, PlacementOut, Point, Point3, ShipmentDetail, ShipmentOut, Size
+from .schemas import (
+    ContainerLoadOut,
+    ContainerTypeOut,
+    PlacementOut,
+    Point,
+    Point3,
+    ShipmentDetail,
+    ShipmentOut,
+    Size,
+)
 
 BEARER_SCHEME = {
     "type": "http",
@@ -103,8 +112,9 @@ def created(model: type[BaseModel], repeat: str, *statuses: int) -> dict[str, An
     }
 
 
-def placement_view(row: PlacementRow) -> PlacementOut:
+def placement_view(row: PlacementRow, type_names: tuple[str, ...] = ()) -> PlacementOut:
     p = row.placement
+    kind = None if row.container_type is None or not type_names else type_names[row.container_type]
     return PlacementOut(
         box_id=row.box_id,
         seq=row.seq,
@@ -113,6 +123,7 @@ def placement_view(row: PlacementRow) -> PlacementOut:
         extent=Point(x=p.dx, y=p.dy, z=p.dz),
         orientation=p.orientation,
         score=p.score,
+        container_type=kind,
     )
 
 
@@ -123,6 +134,7 @@ def _shipment_fields(snap: Snapshot) -> dict[str, Any]:
         "reference": row.reference,
         "container": Size(length=row.container.length, width=row.container.width, height=row.container.height),
         "max_weight": row.container.max_weight,
+        **type_fields(row),
         "max_containers": row.max_containers,
         "policy": row.policy,
         "model": row.model,
@@ -142,6 +154,20 @@ def _shipment_fields(snap: Snapshot) -> dict[str, Any]:
             )
             for c, load in enumerate(snap.loads)
         ],
+        "container_kinds": [row.types[k].name for k in snap.kinds],
+        "cost": snap.cost,
+    }
+
+
+def type_fields(row: ShipmentRow) -> dict[str, Any]:
+    """container_types and container_sequence of a shipment's answer (empty with one type)."""
+    return {
+        "container_types": [
+            ContainerTypeOut(name=t.name, length=t.length, width=t.width, height=t.height, max_weight=t.max_weight,
+                             cost=t.cost)
+            for t in row.types
+        ],
+        "container_sequence": [row.types[t].name for t in row.sequence],
     }
 
 
@@ -150,4 +176,5 @@ def shipment_view(snap: Snapshot) -> ShipmentOut:
 
 
 def shipment_detail(snap: Snapshot) -> ShipmentDetail:
-    return ShipmentDetail(**_shipment_fields(snap), placements=[placement_view(r) for r in snap.placements])
+    names = tuple(t.name for t in snap.row.types)
+    return ShipmentDetail(**_shipment_fields(snap), placements=[placement_view(r, names) for r in snap.placements])

@@ -22,16 +22,40 @@ def _over(size: Size, limit: int) -> list[str]:
 
 
 def check_shipment(body: ShipmentCreate, settings: Settings) -> None:
-    c = body.container
-    over = _over(c, settings.max_side)
-    if over:
-        raise Problem(ProblemType.INVALID_INPUT, f"container {', '.join(over)} over the limit of {settings.max_side}")
-    cells = c.length * c.width
-    if cells > settings.max_cells:
-        raise Problem(
-            ProblemType.INVALID_INPUT,
-            f"container footprint {c.length}x{c.width} = {cells} cells is over the limit of {settings.max_cells}",
-        )
+    """The settings' limits, and the rules between fields no schema states (one of container and
+    container_types, distinct type names, a sequence of listed names)."""
+    if (body.container is None) == (body.container_types is None):
+        raise Problem(ProblemType.INVALID_INPUT, "give either `container` or `container_types` (2 or more), not both")
+    types = body.container_types or []
+    if types and body.max_weight is not None:
+        raise Problem(ProblemType.INVALID_INPUT, "with container_types each type has its own max_weight")
+    if body.container_sequence and not types:
+        raise Problem(ProblemType.INVALID_INPUT, "container_sequence names container_types; there are none")
+    names = [t.name for t in types]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise Problem(ProblemType.INVALID_INPUT, f"container type names must be distinct: {twice} listed twice")
+    unknown = sorted({n for n in body.container_sequence or () if n not in names})
+    if unknown:
+        raise Problem(ProblemType.INVALID_INPUT, f"container_sequence names unknown types {unknown}; listed: {names}")
+    if len(body.container_sequence or ()) > body.max_containers:
+        raise Problem(ProblemType.INVALID_INPUT, "container_sequence is longer than max_containers")
+    sizes = [(f"container type {t.name!r}", Size(length=t.length, width=t.width, height=t.height)) for t in types]
+    if types:  # the arrays of a shipment of several types are padded to the largest length and width
+        frame = Size(length=max(t.length for t in types), width=max(t.width for t in types), height=1)
+        sizes.append(("the container types' largest length x largest width", frame))
+    if body.container is not None:
+        sizes = [("container", body.container)]
+    for what, c in sizes:
+        over = _over(c, settings.max_side)
+        if over:
+            raise Problem(ProblemType.INVALID_INPUT, f"{what} {', '.join(over)} over the limit of {settings.max_side}")
+        cells = c.length * c.width
+        if cells > settings.max_cells:
+            raise Problem(
+                ProblemType.INVALID_INPUT,
+                f"{what} footprint {c.length}x{c.width} = {cells} cells is over the limit of {settings.max_cells}",
+            )
     if body.max_containers > settings.max_containers:
         raise Problem(
             ProblemType.INVALID_INPUT,

@@ -37,11 +37,12 @@ def container_svg(snap: Snapshot, container: int, upto: int | None) -> str:
         raise Problem(ProblemType.NOT_FOUND, f"no container {container}: the shipment has opened {opened}")
     rows = [r for r in _placed(snap, upto) if r.placement.container == container]
     boxes = [DrawnBox(r.seq, r.box_id, r.placement) for r in rows]
-    spec = snap.row.container
+    spec = snap.spec_of(container)
     fill = sum(b.at.volume for b in boxes) / spec.volume
     name = snap.row.reference or snap.row.id
     after = f", after placement {upto}" if upto is not None else ""
-    title = f"{name}: container {container}, {len(boxes)} boxes, fill {100 * fill:.1f} %{after}"
+    kind = f" ({spec.name})" if snap.kinds else ""
+    title = f"{name}: container {container}{kind}, {len(boxes)} boxes, fill {100 * fill:.1f} %{after}"
     return render_container_svg(spec, boxes, title=title)
 
 
@@ -53,6 +54,12 @@ def viewer_model(snap: Snapshot) -> dict[str, Any]:
         "reference": snap.row.reference,
         "container": {"length": c.length, "width": c.width, "height": c.height},
         "containers_used": snap.containers_used,
+        # per container its type's size and name, where the shipment has several types (the viewer
+        # draws each container at "container"'s size, the largest)
+        "container_kinds": [
+            {"name": t.name, "length": t.length, "width": t.width, "height": t.height}
+            for t in (snap.spec_of(c) for c in range(len(snap.kinds)))
+        ],
         "placements": [
             {
                 "seq": r.seq,

@@ -39,7 +39,7 @@ async def place_box(
     result = await run_in_threadpool(ctx.packer.place, ctx.tenant, sid, body.box_id, body.box(), upcoming)
     if not result.created:
         response.status_code = 200
-    return placement_view(result.row)
+    return placement_view(result.row, result.type_names)
 
 
 @router.post(
@@ -67,7 +67,7 @@ async def pick_box(
     result = await run_in_threadpool(ctx.packer.pick, ctx.tenant, sid, boxes, upcoming)
     if not result.created:
         response.status_code = 200
-    return placement_view(result.row)
+    return placement_view(result.row, result.type_names)
 
 
 @router.post(
@@ -95,8 +95,9 @@ async def load_order(
     if not result.created:
         response.status_code = 200
     return OrderOut(
-        placements=[placement_view(r) for r in result.rows],
+        placements=[placement_view(r, result.type_names) for r in result.rows],
         unplaced=list(result.unplaced),
         containers_used=result.containers_used,
         fill=result.fill,
+        cost=result.cost,
     )

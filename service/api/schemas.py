@@ -79,8 +79,50 @@ class Size(_Strict):
     height: StrictPositive
 
 
+MAX_TYPES = 16
+"""Container types one shipment may list."""
+Payload = Annotated[float, Field(strict=True, gt=0, le=MAX_KG, allow_inf_nan=False)]
+TypeName = Annotated[str, Field(min_length=1, max_length=64, json_schema_extra={"pattern": PRINTABLE})]
+
+
+class ContainerTypeIn(_Strict):
+    """One container type a shipment may open containers of (a carton, a pallet, a truck)."""
+
+    name: TypeName
+    length: StrictPositive
+    width: StrictPositive
+    height: StrictPositive
+    max_weight: Payload | None = None
+    """Its payload, kg; null: no limit."""
+    cost: Annotated[float, Field(strict=True, ge=0, le=1e12, allow_inf_nan=False)]
+    """What one container of this type costs (any unit, the same for every type)."""
+
+    @field_validator("name")
+    @classmethod
+    def _name_printable(cls, v: str) -> str:
+        checked = _printable(v, "container type name")
+        assert checked is not None
+        return checked
+
+
+class ContainerTypeOut(BaseModel):
+    name: str
+    length: int
+    width: int
+    height: int
+    max_weight: float | None
+    cost: float
+
+
 class ShipmentCreate(_Strict):
-    container: Size
+    container: Size | None = None
+    """The one container type; or `container_types`."""
+    container_types: Annotated[list[ContainerTypeIn], Field(min_length=2, max_length=MAX_TYPES)] | None = None
+    """Several container types (2-16, distinct names), instead of `container`: each new container takes the
+    cheapest type that holds the box that opens it (ties: the larger volume, then the earlier listed), or
+    the type `container_sequence` declares for it."""
+    container_sequence: Annotated[list[TypeName], Field(max_length=1024)] | None = None
+    """Type names of the first containers, in order (with container_types); the rule above after it."""
     max_weight: Annotated[float, Field(strict=True, gt=0, le=MAX_KG, allow_inf_nan=False)] | None = None
     """The container's payload, kg: a box that would take a container's load of boxes over it goes
     elsewhere; null: no limit."""
@@ -218,6 +260,8 @@ class PlacementOut(BaseModel):
     """Which box dimension lies along x, y, z: "wlh" = width along x, length along y, height up."""
     score: float | None
     """The policy's score for this choice (WallE's stability score); null for the baselines."""
+    container_type: str | None = None
+    """The name of its container's type (several types; else null)."""
 
 
 class OrderOut(BaseModel):
@@ -229,6 +273,8 @@ class OrderOut(BaseModel):
     """Containers the shipment uses once the order is loaded."""
     fill: float
     """Packed volume / (containers_used x container volume) once the order is loaded."""
+    cost: float | None = None
+    """What the shipment's containers cost once the order is loaded (several types; else null)."""
 
 
 class _ShipmentFacts(BaseModel):
@@ -239,6 +285,10 @@ class _ShipmentFacts(BaseModel):
     container: Size
     max_weight: float | None = None
     """The container's payload, kg; null: no limit."""
+    container_types: list[ContainerTypeOut] = []
+    """The container types, where the shipment has several (then `container` is the largest length,
+    width and height over them)."""
+    container_sequence: list[str] = []
     max_containers: int
     policy: str
     model: str | None
@@ -263,6 +313,10 @@ class ShipmentOut(_ShipmentFacts):
     loads: list[ContainerLoadOut] = []
     """Each open container's weight and centre of gravity; empty when no box has a weight and the
     container no max_weight."""
+    container_kinds: list[str] = []
+    """Each open container's type name, in container order (several types; else empty)."""
+    cost: float | None = None
+    """What the open containers cost by their types (several types; else null)."""
     closed: bool
     created_at: datetime
 

@@ -31,7 +31,18 @@ from starlette.concurrency import run_in_threadpool
 from service.engine import ContainerSpec
 from service.store import ShipmentPage, ShipmentRow
 
-from .deps import BEARER, COMMON, ShipmentPath, checked_id, context, created, problems, shipment_detail, shipment_view
+from .deps import (
+    BEARER,
+    COMMON,
+    ShipmentPath,
+    checked_id,
+    context,
+    created,
+    problems,
+    shipment_detail,
+    shipment_view,
+    type_fields,
+)
 from .limits import check_shipment
 from .problems import Problem, ProblemType
 from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, ShipmentOut, ShipmentSummary, Size
@@ -70,8 +81,17 @@ async def create_shipment(
     """
     ctx = context(request)
     check_shipment(body, ctx.settings)
-    c = body.container
-    container = ContainerSpec(c.length, c.width, c.height, body.max_weight)
+    types = tuple(
+        ContainerSpec(t.length, t.width, t.height, t.max_weight, t.name, t.cost) for t in body.container_types or ()
+    )
+    names = [t.name for t in types]
+    sequence = tuple(names.index(n) for n in body.container_sequence or ())
+    if types:  # the frame the state's arrays are padded to (ShipmentState)
+        container = ContainerSpec(*(max(getattr(t, d) for t in types) for d in ("length", "width", "height")))
+    else:
+        assert body.container is not None  # check_shipment
+        c = body.container
+        container = ContainerSpec(c.length, c.width, c.height, body.max_weight)
     keyed = None if idempotency_key is None else (_idempotency_key(idempotency_key), _fingerprint(body))
     snap = await run_in_threadpool(
         ctx.packer.create,
@@ -83,6 +103,8 @@ async def create_shipment(
         body.support,
         body.reference,
         keyed,
+        types,
+        sequence,
     )
     if not snap.created:
         response.status_code = 200
@@ -151,7 +173,7 @@ def _idempotency_key(value: str) -> str:
     return value[1:-1] if len(value) >= 3 and value[0] == value[-1] == '"' else value
 
 
-_ADDED_FIELDS = {"max_weight"}
+_ADDED_FIELDS = {"max_weight", "container_types", "container_sequence"}
 """Fields added after the first contract: left out of a fingerprint while unset, so a retry across the
 upgrade of a request that did not send them still matches its key."""
 
@@ -169,6 +191,7 @@ def _summary(row: ShipmentRow) -> ShipmentSummary:
         reference=row.reference,
         container=Size(length=c.length, width=c.width, height=c.height),
         max_weight=c.max_weight,
+        **type_fields(row),
         max_containers=row.max_containers,
         policy=row.policy,
         model=row.model,

@@ -30,7 +30,7 @@ class LiveShipment:
     @classmethod
     def empty(cls, row: ShipmentRow) -> LiveShipment:
         """A shipment with nothing replayed yet."""
-        return cls(row, ShipmentState(row.container, row.max_containers, row.support))
+        return cls(row, ShipmentState(row.container, row.max_containers, row.support, row.types, row.sequence))
 
     @property
     def last_seq(self) -> int:
@@ -45,9 +45,9 @@ class LiveShipment:
     def apply(self, prow: PlacementRow) -> None:
         if prow.seq != self.last_seq + 1:
             raise RuntimeError(f"log of {prow.shipment_id} jumps from seq {self.last_seq} to {prow.seq}")
-        if prow.weight > 0.0 or prow.max_load is not None:
-            self.state.place(prow.placement, row_box(prow))
-        else:  # weightless, unlimited: the state's default box
+        if prow.weight > 0.0 or prow.max_load is not None or prow.container_type is not None:
+            self.state.place(prow.placement, row_box(prow), prow.container_type)
+        else:  # weightless, unlimited, one type: the state's default box
             self.state.place(prow.placement)
         self.rows.append(prow)
         self.by_box[prow.box_id] = prow

@@ -123,6 +123,14 @@ class Snapshot:
     """False when an idempotency key answered an earlier creation."""
     loads: tuple[ContainerLoad, ...] = ()
     """Per open container, its weight and centre of gravity (empty when no box has a weight)."""
+    kinds: tuple[int, ...] = ()
+    """Per open container, its type (position in row.types); empty with one type."""
+    cost: float | None = None
+    """What the open containers cost by their types; None with one type."""
+
+    def spec_of(self, c: int) -> ContainerSpec:
+        """Container c's type (the shipment's container with one type)."""
+        return self.row.types[self.kinds[c]] if self.kinds else self.row.container
 
 
 @dataclass(frozen=True)
@@ -164,6 +172,8 @@ class PlaceResult:
     row: PlacementRow
     created: bool
     """False when the box_id was already placed (idempotent repeat)."""
+    type_names: tuple[str, ...] = ()
+    """The shipment's container type names by position (empty with one type), for the answer."""
 
 
 @dataclass(frozen=True)
@@ -178,6 +188,9 @@ class OrderResult:
     """Packed volume / (containers_used x container volume) once the order is loaded."""
     created: bool
     """False for a retry of a committed order (the stored result) and for a dry run."""
+    cost: float | None = None
+    """What the shipment's containers cost once the order is loaded (container types); None with one type."""
+    type_names: tuple[str, ...] = ()
 
 
 SEQUENCES = ("given", "free")
@@ -219,6 +232,8 @@ class Packer:
         support: str,
         reference: str | None,
         idempotency: tuple[str, str] | None = None,
+        types: Sequence[ContainerSpec] = (),
+        sequence: Sequence[int] = (),
     ) -> Snapshot:
         """A new shipment. idempotency: (the client's key, the fingerprint of its request); a key seen
         within key_ttl answers the shipment it created (created=False), or IdempotencyKeyReused."""
@@ -236,6 +251,8 @@ class Packer:
             support=support,
             closed=False,
             created_at=now,
+            types=tuple(types),
+            sequence=tuple(sequence),
         )
         try:
             stored: ShipmentRow = self._store_call(self.store.create_shipment, row, key, self.quotas.open_shipments)
@@ -385,9 +402,12 @@ class Packer:
             raise self._no_fit(live, f"none of the order's {len(boxes)} boxes fits")
         # one created_at for every row of the order: how a retry tells the order's run of the log apart
         stamp = datetime.now(UTC)
+        kinds = plan.state.kinds
         rows = [
-            dataclasses.replace(self._row(live, boxes[i][0], boxes[i][1], p), seq=live.last_seq + 1 + n,
-                                created_at=stamp)
+            dataclasses.replace(
+                self._row(live, boxes[i][0], boxes[i][1], p, kinds[p.container]), seq=live.last_seq + 1 + n,
+                created_at=stamp,
+            )
             for n, (i, p) in enumerate(plan.steps)
         ]
         return rows, tuple(boxes[i][0] for i in plan.unplaced)
@@ -448,6 +468,11 @@ class Packer:
             if not _fits_empty(live, box):
                 self.events.rejected(live.row.policy, "box-too-large")
                 length, width, height = box.sides
+                if live.row.types:
+                    raise BoxTooLarge(
+                        f"{label} ({length}x{width}x{height}, {box.weight:g} kg) fits none of the container types "
+                        "in any allowed orientation (by size and payload)"
+                    )
                 vertical = f", vertical {list(box.vertical_ordered)}" if with_vertical else ""
                 raise BoxTooLarge(
                     f"{label} ({length}x{width}x{height}{vertical}) does not fit the container "
@@ -473,11 +498,11 @@ class Packer:
         def repeat(live: LiveShipment, known: list[tuple[PlacementRow, Box]]) -> PlaceResult:
             for prow, b in known:
                 _same_box(prow, b)
-            return PlaceResult(max((prow for prow, _ in known), key=lambda r: r.seq), created=False)
+            return PlaceResult(max((prow for prow, _ in known), key=lambda r: r.seq), False, _names(live))
 
         def plan(live: LiveShipment) -> _Planned[PlaceResult]:
             prow = self._row(live, *decide(live))
-            return _Planned([prow], lambda: PlaceResult(prow, created=True))
+            return _Planned([prow], lambda: PlaceResult(prow, True, _names(live)))
 
         def append(rows: list[PlacementRow]) -> None:
             self.store.append_placement(rows[0])  # one row: the single append (group-committed on SQLite)
@@ -538,9 +563,17 @@ class Packer:
                 return planned.result()
         raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
 
-    def _row(self, live: LiveShipment, box_id: str, box: Box, choice: Placement) -> PlacementRow:
-        """The decision as the next log row (seq = last + 1)."""
+    def _row(
+        self, live: LiveShipment, box_id: str, box: Box, choice: Placement, kind: int | None = None
+    ) -> PlacementRow:
+        """The decision as the next log row (seq = last + 1); `kind`: its container's type (several types;
+        by default the open container's, or the one a new container takes for the box)."""
         row = live.row
+        state = live.state
+        if state.uniform:
+            kind = None
+        elif kind is None:
+            kind = state.kinds[choice.container] if choice.container < state.n_open else state.new_type(box)
         return PlacementRow(
             shipment_id=row.id,
             seq=live.last_seq + 1,
@@ -551,6 +584,7 @@ class Packer:
             created_at=datetime.now(UTC),
             weight=box.weight,
             max_load=box.max_load,
+            container_type=kind,
         )
 
     # -- the log and the cache ---------------------------------------------------------------------
@@ -593,6 +627,10 @@ class Packer:
             raise _store_down(exc) from None
 
 
+def _names(live: LiveShipment) -> tuple[str, ...]:
+    return tuple(t.name for t in live.row.types)
+
+
 def _snapshot(live: LiveShipment, with_placements: bool) -> Snapshot:
     state = live.state
     weighed = bool(state.weight[: state.n_open].any()) or state.container.max_weight is not None
@@ -606,6 +644,8 @@ def _snapshot(live: LiveShipment, with_placements: bool) -> Snapshot:
         fill=state.fill,
         placements=tuple(live.rows) if with_placements else (),
         loads=loads if weighed else (),
+        kinds=() if state.uniform else tuple(state.kinds),
+        cost=None if state.uniform else state.cost,
     )
 
 
@@ -637,8 +677,18 @@ def _order_result(
     """The result of an order whose rows end `log` (the shipment's log up to the order's last row)."""
     used = 1 + max(r.placement.container for r in log) if log else 0
     volume = sum(r.placement.volume for r in log)
-    fill = volume / (used * live.state.container.volume) if used else 0.0
-    return OrderResult(tuple(rows), unplaced, used, fill, created)
+    types = live.row.types
+    if not types:
+        fill = volume / (used * live.state.container.volume) if used else 0.0
+        return OrderResult(tuple(rows), unplaced, used, fill, created)
+    kinds: dict[int, int] = {}
+    for r in log:
+        if r.container_type is not None:
+            kinds.setdefault(r.placement.container, r.container_type)
+    capacity = sum(types[k].volume for k in kinds.values())
+    cost = float(sum(types[k].cost for k in kinds.values()))
+    fill = volume / capacity if capacity else 0.0
+    return OrderResult(tuple(rows), unplaced, used, fill, created, cost, _names(live))
 
 
 def _fits_empty(live: LiveShipment, box: Box) -> bool:

@@ -12,6 +12,7 @@ differ, and created_at is the last column of both tables so a backend can conver
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -89,6 +90,10 @@ SHIPMENTS = Table(
         Column("closed", "bool"),
         # the container's payload, kg; NULL: no limit (and the rows of a database from before weights)
         Column("max_weight", "float", nullable=True, check="> 0", added=True),
+        # how many rows of container_types the shipment has; NULL: one container type, the columns above
+        Column("container_types", "int", nullable=True, check=">= 2", added=True),
+        # the declared types of its first containers, positions in container_types, comma-joined; NULL: none
+        Column("container_sequence", "text", nullable=True, added=True),
         Column("created_at", "time"),
     ),
     indexes=(
@@ -121,6 +126,8 @@ PLACEMENTS = Table(
         Column("box_weight", "float", nullable=True, check=">= 0", added=True),
         # kg the box may carry; NULL: unlimited
         Column("box_max_load", "float", nullable=True, check=">= 0", added=True),
+        # the type (position in container_types) of the container this box is in; NULL: one type
+        Column("container_type", "int", nullable=True, check=">= 0", added=True),
         Column("created_at", "time"),
     ),
     keys=(
@@ -128,6 +135,23 @@ PLACEMENTS = Table(
         Key("placements_box_key", "UNIQUE", ("shipment_id", "box_id")),
     ),
 )
+
+CONTAINER_TYPES = Table(
+    "container_types",
+    (
+        Column("shipment_id", "text", references="shipments (id)"),
+        Column("position", "int", check=">= 0"),
+        Column("name", "text"),
+        _positive("length"),
+        _positive("width"),
+        _positive("height"),
+        Column("max_weight", "float", nullable=True, check="> 0"),
+        Column("cost", "float", check=">= 0"),
+    ),
+    keys=(Key("container_types_pkey", "PRIMARY KEY", ("shipment_id", "position")),),
+)
+"""The container types a shipment chooses among (only where it has several), in the listed order."""
+CONTAINER_TYPE_COLUMNS = CONTAINER_TYPES.column_names
 
 IDEMPOTENCY_KEYS = Table(
     "idempotency_keys",
@@ -155,7 +179,7 @@ RATE_BUCKETS = Table(
 )
 """One token bucket of placements per tenant, shared by every worker and replica of the store."""
 
-TABLES = (SHIPMENTS, PLACEMENTS, IDEMPOTENCY_KEYS, RATE_BUCKETS)
+TABLES = (SHIPMENTS, PLACEMENTS, CONTAINER_TYPES, IDEMPOTENCY_KEYS, RATE_BUCKETS)
 ADDED_COLUMNS: tuple[tuple[Table, Column], ...] = tuple((t, c) for t in TABLES for c in t.columns if c.added)
 """The columns a database created before them lacks; each backend adds them when it starts."""
 """In creation order (a table after those it references)."""
@@ -230,6 +254,8 @@ def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:
         row.support,
         row.closed,
         c.max_weight,
+        len(row.types) if row.types else None,
+        ",".join(str(t) for t in row.sequence) if row.sequence else None,
         row.created_at,
     )
 
@@ -237,7 +263,7 @@ def shipment_values(row: ShipmentRow) -> tuple[Any, ...]:
 def shipment_from(values: Sequence[Any]) -> ShipmentRow:
     (
         id_, tenant, reference, length, width, height, max_containers, policy, model, support, closed, max_weight,
-        created_at,
+        n_types, sequence, created_at,
     ) = values
     return ShipmentRow(
         id=id_,
@@ -250,7 +276,23 @@ def shipment_from(values: Sequence[Any]) -> ShipmentRow:
         support=support,
         closed=bool(closed),
         created_at=created_at,
+        sequence=tuple(int(t) for t in sequence.split(",")) if sequence else (),
+        n_types=n_types or 0,
     )
+
+
+def type_values(row: ShipmentRow) -> list[tuple[Any, ...]]:
+    """The container_types rows of a shipment (none for one type)."""
+    return [(row.id, n, t.name, t.length, t.width, t.height, t.max_weight, t.cost) for n, t in enumerate(row.types)]
+
+
+def with_types(row: ShipmentRow, values: Sequence[Sequence[Any]]) -> ShipmentRow:
+    """The shipment with its container_types rows (as type_values makes them, in position order)."""
+    types = tuple(ContainerSpec(length, width, height, max_weight, name, cost)
+                  for _, _, name, length, width, height, max_weight, cost in values)
+    if len(types) != row.n_types:
+        raise ValueError(f"shipment {row.id} has {len(types)} container types stored, not {row.n_types}")
+    return dataclasses.replace(row, types=types)
 
 
 def placement_values(row: PlacementRow) -> tuple[Any, ...]:
@@ -273,6 +315,7 @@ def placement_values(row: PlacementRow) -> tuple[Any, ...]:
         None if p.score is None else float(p.score),
         float(row.weight),
         None if row.max_load is None else float(row.max_load),
+        row.container_type,
         row.created_at,
     )
 
@@ -280,7 +323,7 @@ def placement_values(row: PlacementRow) -> tuple[Any, ...]:
 def placement_from(values: Sequence[Any]) -> PlacementRow:
     (
         shipment_id, seq, box_id, bl, bw, bh, vertical, c, x, y, z, dx, dy, dz, orientation, score, weight, max_load,
-        created_at,
+        container_type, created_at,
     ) = values
     return PlacementRow(
         shipment_id=shipment_id,
@@ -292,6 +335,7 @@ def placement_from(values: Sequence[Any]) -> PlacementRow:
         created_at=created_at,
         weight=0.0 if weight is None else weight,
         max_load=max_load,
+        container_type=container_type,
     )
 
 

@@ -71,6 +71,7 @@ from psycopg_pool import ConnectionPool, PoolClosed, PoolTimeout
 
 from .columns import (
     ADDED_COLUMNS,
+    CONTAINER_TYPE_COLUMNS,
     PLACEMENT_COLUMNS,
     PLACEMENTS,
     SHIPMENT_COLUMNS,
@@ -80,6 +81,8 @@ from .columns import (
     placement_values,
     shipment_from,
     shipment_values,
+    type_values,
+    with_types,
 )
 from .errors import BoxIdConflict, ConflictError, QuotaReached, SeqConflict, ShipmentClosed, StoreError
 from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow, check_next_seq, check_run
@@ -279,6 +282,15 @@ class PostgresStore:
             f"RETURNING {', '.join(SHIPMENT_COLUMNS)}"
         )
         self._sql_delete_log = f"DELETE FROM {q}placements WHERE shipment_id = %s"
+        self._sql_delete_types = f"DELETE FROM {q}container_types WHERE shipment_id = %s"
+        self._sql_types_select = (
+            f"SELECT {', '.join(CONTAINER_TYPE_COLUMNS)} FROM {q}container_types "
+            "WHERE shipment_id = %s ORDER BY position"
+        )
+        self._sql_types_insert = (
+            f"INSERT INTO {q}container_types ({', '.join(CONTAINER_TYPE_COLUMNS)}) "
+            f"VALUES ({', '.join(['%s'] * len(CONTAINER_TYPE_COLUMNS))})"
+        )
         self._sql_delete_shipment = f"DELETE FROM {q}shipments WHERE id = %s"
         self._sql_key_find = (
             f"SELECT k.fingerprint, {', '.join('s.' + c for c in SHIPMENT_COLUMNS)} FROM {q}idempotency_keys k "
@@ -303,6 +315,7 @@ class PostgresStore:
         self._sql_purge = (
             f"DELETE FROM {q}placements WHERE shipment_id = ANY(%(ids)s)",
             f"DELETE FROM {q}idempotency_keys WHERE shipment_id = ANY(%(ids)s)",
+            f"DELETE FROM {q}container_types WHERE shipment_id = ANY(%(ids)s)",
             f"DELETE FROM {q}shipments WHERE id = ANY(%(ids)s)",
         )
         self._sql_purge_keys = f"DELETE FROM {q}idempotency_keys WHERE created_at < %s"
@@ -383,8 +396,9 @@ class PostgresStore:
         self, row: ShipmentRow, key: IdempotencyKey | None = None, max_open: int | None = None
     ) -> ShipmentRow:
         if key is None and max_open is None:
-            with self._connection() as conn:
+            with self._connection() as conn, conn.transaction():
                 conn.execute(self._sql_shipment_insert, shipment_values(row))
+                self._insert_types(conn, row)
             return row
         for _ in range(3):
             try:
@@ -402,13 +416,14 @@ class PostgresStore:
             if key is not None:
                 found = conn.execute(self._sql_key_find, (row.tenant, key.key, key.not_before)).fetchone()
                 if found is not None:
-                    return key.answer(found[0], shipment_from(found[1:]))
+                    return key.answer(found[0], self._typed(conn, shipment_from(found[1:])))
             if max_open is not None:
                 counted = conn.execute(self._sql_open_count, (row.tenant,)).fetchone()
                 open_now = 0 if counted is None else int(counted[0])
                 if open_now >= max_open:
                     raise QuotaReached(f"tenant {row.tenant} has {open_now} open shipments (quota {max_open})")
             conn.execute(self._sql_shipment_insert, shipment_values(row))
+            self._insert_types(conn, row)
             if key is not None:
                 stored = conn.execute(
                     self._sql_key_store, (row.tenant, key.key, key.fingerprint, row.id, row.created_at, key.not_before)
@@ -420,8 +435,9 @@ class PostgresStore:
     def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
         where, params = page_where(page, "%s", lambda value: value)
         sql = f"{self._sql_shipment_select} WHERE {where} ORDER BY created_at DESC, id DESC LIMIT %s"
-        rows = self._read(lambda conn: conn.execute(sql, (*params, page.limit)).fetchall())
-        return [shipment_from(r) for r in rows]
+        with self._connection() as conn:
+            rows = conn.execute(sql, (*params, page.limit)).fetchall()
+            return [self._typed(conn, shipment_from(r)) for r in rows]
 
     def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
         shipments = 0
@@ -448,8 +464,20 @@ class PostgresStore:
 
     def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         sql = f"{self._sql_shipment_select} WHERE id = %s AND tenant = %s"
-        found = self._read(lambda conn: conn.execute(sql, (shipment_id, tenant)).fetchone())
-        return shipment_from(found) if found else None
+        with self._connection() as conn:
+            found = conn.execute(sql, (shipment_id, tenant)).fetchone()
+            return self._typed(conn, shipment_from(found)) if found else None
+
+    def _insert_types(self, conn: psycopg.Connection[Any], row: ShipmentRow) -> None:
+        if row.types:
+            with conn.cursor() as cur:
+                cur.executemany(self._sql_types_insert, type_values(row))
+
+    def _typed(self, conn: psycopg.Connection[Any], row: ShipmentRow) -> ShipmentRow:
+        """The row with its container types read (a shipment with several; one query more)."""
+        if not row.n_types:
+            return row
+        return with_types(row, conn.execute(self._sql_types_select, (row.id,)).fetchall())
 
     def placements(self, shipment_id: str, after_seq: int = 0) -> list[PlacementRow]:
         sql = f"{self._sql_placement_select} WHERE shipment_id = %s AND seq > %s ORDER BY seq"
@@ -502,13 +530,14 @@ class PostgresStore:
     def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         with self._connection() as conn:
             found = conn.execute(self._sql_close, (shipment_id, tenant)).fetchone()
-        return shipment_from(found) if found else None
+            return self._typed(conn, shipment_from(found)) if found else None
 
     def delete_shipment(self, tenant: str, shipment_id: str) -> bool:
         with self._connection() as conn, conn.transaction():
             if conn.execute(self._sql_lock_tenant, (shipment_id, tenant)).fetchone() is None:
                 return False
             conn.execute(self._sql_delete_log, (shipment_id,))
+            conn.execute(self._sql_delete_types, (shipment_id,))
             conn.execute(self._sql_delete_shipment, (shipment_id,))
         return True
 

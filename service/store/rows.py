@@ -71,9 +71,25 @@ class ShipmentRow:
     support: str  # one of the engine's SUPPORT_NAMES
     closed: bool
     created_at: datetime  # timezone-aware, normalised to UTC
+    types: tuple[ContainerSpec, ...] = ()  # several container types (then `container` is their frame), or none
+    sequence: tuple[int, ...] = ()  # declared types (positions in `types`) of the first containers
+    n_types: int = 0  # len(types) as stored; the store reads the types when it is 2 or more
 
     def __post_init__(self) -> None:
         _non_empty_str("shipment id", self.id)
+        types = tuple(self.types)
+        if types and len(types) < 2:
+            raise ValueError("types lists two or more container types, or none")
+        if any(not isinstance(t, ContainerSpec) for t in types):
+            raise ValueError("types must be ContainerSpecs")
+        if len({t.name for t in types}) != len(types):
+            raise ValueError("container type names must be distinct")
+        object.__setattr__(self, "types", types)
+        if types:
+            object.__setattr__(self, "n_types", len(types))
+        if any(not 0 <= t < max(self.n_types, 1) for t in self.sequence) or (self.sequence and not self.n_types):
+            raise ValueError(f"sequence must name positions of types, got {self.sequence!r}")
+        object.__setattr__(self, "sequence", tuple(self.sequence))
         if not isinstance(self.tenant, str):
             raise ValueError(f"tenant must be a string, got {self.tenant!r}")
         if not isinstance(self.container, ContainerSpec):
@@ -99,6 +115,7 @@ class PlacementRow:
     created_at: datetime  # timezone-aware, normalised to UTC
     weight: float = 0.0  # the box's weight, kg (0: none given)
     max_load: float | None = None  # kg the box may carry on its top; None: unlimited, 0: fragile
+    container_type: int | None = None  # position of its container's type in the shipment's types; None: one type
 
     def __post_init__(self) -> None:
         _non_empty_str("shipment_id", self.shipment_id)

@@ -43,6 +43,7 @@ from typing import Any
 
 from .columns import (
     ADDED_COLUMNS,
+    CONTAINER_TYPE_COLUMNS,
     PLACEMENT_COLUMNS,
     SHIPMENT_COLUMNS,
     Dialect,
@@ -51,6 +52,8 @@ from .columns import (
     placement_values,
     shipment_from,
     shipment_values,
+    type_values,
+    with_types,
 )
 from .errors import (
     BoxIdConflict,
@@ -89,6 +92,13 @@ SQLITE = Dialect(
 SCHEMA = SQLITE.create_schema()
 
 _SHIPMENT_SELECT = f"SELECT {', '.join(SHIPMENT_COLUMNS)} FROM shipments"
+_TYPES_SELECT = (
+    f"SELECT {', '.join(CONTAINER_TYPE_COLUMNS)} FROM container_types WHERE shipment_id = ? ORDER BY position"
+)
+_TYPES_INSERT = (
+    f"INSERT INTO container_types ({', '.join(CONTAINER_TYPE_COLUMNS)}) "
+    f"VALUES ({', '.join('?' * len(CONTAINER_TYPE_COLUMNS))})"
+)
 _PLACEMENT_SELECT = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM placements"
 _SHIPMENT_INSERT = (
     f"INSERT INTO shipments ({', '.join(SHIPMENT_COLUMNS)}) VALUES ({', '.join('?' * len(SHIPMENT_COLUMNS))})"
@@ -302,12 +312,13 @@ class SqliteStore:
             if key is not None:
                 found = conn.execute(_KEY_FIND, (row.tenant, key.key, _iso(key.not_before))).fetchone()
                 if found is not None:
-                    return key.answer(found[0], shipment_from(_from_db(found[1:])))
+                    return key.answer(found[0], self._typed(shipment_from(_from_db(found[1:])), conn))
             if max_open is not None:
                 count = conn.execute("SELECT count(*) FROM shipments WHERE tenant = ? AND closed = 0", (row.tenant,))
                 if (open_now := count.fetchone()[0]) >= max_open:
                     raise QuotaReached(f"tenant {row.tenant} has {open_now} open shipments (quota {max_open})")
             conn.execute(_SHIPMENT_INSERT, values)
+            conn.executemany(_TYPES_INSERT, type_values(row))
             if key is not None:
                 conn.execute(_KEY_STORE, (row.tenant, key.key, key.fingerprint, row.id, values[-1]))
         return row
@@ -315,7 +326,7 @@ class SqliteStore:
     def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
         where, params = page_where(page, "?", _stored)
         sql = f"{_SHIPMENT_SELECT} WHERE {where} ORDER BY created_at DESC, id DESC LIMIT ?"
-        return [shipment_from(_from_db(r)) for r in self._query(sql, (*params, page.limit))]
+        return [self._typed(shipment_from(_from_db(r))) for r in self._query(sql, (*params, page.limit))]
 
     def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
         cutoff = _iso(closed_before)
@@ -328,6 +339,7 @@ class SqliteStore:
                 marks = ", ".join("?" * len(ids))
                 conn.execute(f"DELETE FROM placements WHERE shipment_id IN ({marks})", ids)
                 conn.execute(f"DELETE FROM idempotency_keys WHERE shipment_id IN ({marks})", ids)
+                conn.execute(f"DELETE FROM container_types WHERE shipment_id IN ({marks})", ids)
                 conn.execute(f"DELETE FROM shipments WHERE id IN ({marks})", ids)
             shipments += len(ids)
         with self._write() as conn:
@@ -352,7 +364,15 @@ class SqliteStore:
 
     def get_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         rows = self._query(f"{_SHIPMENT_SELECT} WHERE id = ? AND tenant = ?", (shipment_id, tenant))
-        return shipment_from(_from_db(rows[0])) if rows else None
+        return self._typed(shipment_from(_from_db(rows[0]))) if rows else None
+
+    def _typed(self, row: ShipmentRow, conn: sqlite3.Connection | None = None) -> ShipmentRow:
+        """The row with its container types read (a shipment with several; one query more)."""
+        if not row.n_types:
+            return row
+        if conn is not None:
+            return with_types(row, conn.execute(_TYPES_SELECT, (row.id,)).fetchall())
+        return with_types(row, self._query(_TYPES_SELECT, (row.id,)))
 
     def placements(self, shipment_id: str, after_seq: int = 0) -> list[PlacementRow]:
         sql = f"{_PLACEMENT_SELECT} WHERE shipment_id = ? AND seq > ? ORDER BY seq"
@@ -398,7 +418,7 @@ class SqliteStore:
         with self._write() as conn:
             conn.execute("UPDATE shipments SET closed = 1 WHERE id = ? AND tenant = ?", (shipment_id, tenant))
             found = conn.execute(f"{_SHIPMENT_SELECT} WHERE id = ? AND tenant = ?", (shipment_id, tenant)).fetchone()
-        return shipment_from(_from_db(found)) if found else None
+        return self._typed(shipment_from(_from_db(found))) if found else None
 
     def delete_shipment(self, tenant: str, shipment_id: str) -> bool:
         with self._write() as conn:
@@ -408,6 +428,7 @@ class SqliteStore:
             # explicit, rather than relying on ON DELETE CASCADE alone: the log must go even if a
             # connection were ever opened without foreign_keys=ON
             conn.execute("DELETE FROM placements WHERE shipment_id = ?", (shipment_id,))
+            conn.execute("DELETE FROM container_types WHERE shipment_id = ?", (shipment_id,))
             conn.execute("DELETE FROM shipments WHERE id = ?", (shipment_id,))
         return True
 

@@ -108,8 +108,8 @@ def test_listing_pages_newest_first_with_filters(client: TestClient) -> None:
     assert [s["id"] for s in only["shipments"]] == [m for m in reversed(made) if m in made[3::2]]
     assert only["next_cursor"] is None
     summary = only["shipments"][0]
-    assert set(summary) == {"id", "reference", "container", "max_weight", "max_containers", "policy", "model",
-                            "support", "closed", "created_at"}
+    assert set(summary) == {"id", "reference", "container", "max_weight", "container_types", "container_sequence",
+                            "max_containers", "policy", "model", "support", "closed", "created_at"}
     shut = client.get("/v1/shipments?status=closed", headers=AUTH_A).json()["shipments"]
     assert [s["id"] for s in shut] == [closed] and shut[0]["closed"] is True
 

@@ -46,7 +46,7 @@ def test_an_order_loads_in_one_go_and_replays(client: TestClient, sequence: str)
     r = order(client, sid, boxes_of(ep.boxes), sequence=sequence)
     assert r.status_code == 201, r.text
     body = r.json()
-    assert set(body) == {"placements", "unplaced", "containers_used", "fill"}
+    assert set(body) == {"placements", "unplaced", "containers_used", "fill", "cost"}
     check_against_log(client, sid, body, ep.boxes)
     assert [p["seq"] for p in body["placements"]] == list(range(1, len(body["placements"]) + 1))
     expected, _ = run_episode(make_policy("feature_score"), ep, "corners", keep_placements=True,

@@ -10,7 +10,7 @@ from fastapi.testclient import TestClient
 from tests.api.helpers import AUTH_A, assert_problem, new_shipment
 from tests.checker import GivenBox, replay
 
-PLACEMENT_FIELDS = {"box_id", "seq", "container", "position", "extent", "orientation", "score"}
+PLACEMENT_FIELDS = {"box_id", "seq", "container", "position", "extent", "orientation", "score", "container_type"}
 LETTER = {"l": "length", "w": "width", "h": "height"}
 
 

@@ -12,6 +12,8 @@ from tests.api.helpers import AUTH_A, AUTH_B, CONTAINER, assert_problem, new_shi
 SHIPMENT_FIELDS = {
     "id", "reference", "container", "max_containers", "policy", "model", "support",
     "containers_used", "boxes_placed", "fill", "closed", "created_at",
+    # issue 13's additions: weights and container types
+    "max_weight", "loads", "container_types", "container_sequence", "container_kinds", "cost",
 }
 
 

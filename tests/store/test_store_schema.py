@@ -72,10 +72,11 @@ def test_the_database_refuses_a_support_the_engine_does_not_have(store: Store, s
     store.ping()
     _, insert = catalog(store_url)
     closed_false: Any = False if store_url.startswith("postgres") else 0
-    sql = f"INSERT INTO shipments ({', '.join(SHIPMENTS.column_names)}) VALUES ({', '.join('?' * 13)})"
+    marks = ", ".join("?" * len(SHIPMENTS.columns))
+    sql = f"INSERT INTO shipments ({', '.join(SHIPMENTS.column_names)}) VALUES ({marks})"
 
     def row(n: int, support: str) -> Row:
-        return (f"raw-{n}-{support}", "t", None, 5, 5, 5, 1, "walle", None, support, closed_false, None,
+        return (f"raw-{n}-{support}", "t", None, 5, 5, 5, 1, "walle", None, support, closed_false, None, None, None,
                 "2026-01-01T00:00:00.000000+00:00")
 
     for n, name in enumerate(SUPPORT_NAMES):
