@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from fastapi.exceptions import RequestValidationError
+
 from service.engine import Box
 from service.settings import Settings
 
@@ -24,8 +26,11 @@ def _over(size: Size, limit: int) -> list[str]:
 def check_shipment(body: ShipmentCreate, settings: Settings) -> None:
     """The settings' limits, and the rules between fields no schema states (one of container and
     container_types, distinct type names, a sequence of listed names)."""
-    if (body.container is None) == (body.container_types is None):
-        raise Problem(ProblemType.INVALID_INPUT, "give either `container` or `container_types` (2 or more), not both")
+    if body.container is None and body.container_types is None:
+        # as before container_types existed: the schema's own "container: Field required"
+        raise RequestValidationError([{"loc": ("body", "container"), "msg": "Field required", "type": "missing"}])
+    if body.container is not None and body.container_types is not None:
+        raise Problem(ProblemType.INVALID_INPUT, "give either `container` or `container_types`, not both")
     types = body.container_types or []
     if types and body.max_weight is not None:
         raise Problem(ProblemType.INVALID_INPUT, "with container_types each type has its own max_weight")

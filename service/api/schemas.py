@@ -115,6 +115,18 @@ class ContainerTypeOut(BaseModel):
 
 
 class ShipmentCreate(_Strict):
+    # one of the two is required (a body with neither is answered as before container_types existed:
+    # "container: Field required"); the schema says so, so that generated clients and fuzzers know
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "anyOf": [
+                {"required": ["container"], "properties": {"container": {"type": "object"}}},
+                {"required": ["container_types"], "properties": {"container_types": {"type": "array"}}},
+            ]
+        },
+    )
+
     container: Size | None = None
     """The one container type; or `container_types`."""
     container_types: Annotated[list[ContainerTypeIn], Field(min_length=2, max_length=MAX_TYPES)] | None = None

@@ -110,7 +110,6 @@ def test_an_idempotent_retry_with_types_is_the_same_shipment(client: TestClient)
 @pytest.mark.parametrize(
     "body",
     [
-        {},
         {"container": {"length": 4, "width": 4, "height": 4}, "container_types": [SMALL, LARGE]},
         {"container_types": [SMALL, {**LARGE, "name": "S"}]},
         {"container_types": [SMALL, LARGE], "container_sequence": ["M"]},
@@ -134,6 +133,11 @@ def test_inconsistent_types_are_422_invalid_input(client: TestClient, body: dict
 )
 def test_bad_container_types_are_422(client: TestClient, types: list[dict[str, Any]]) -> None:
     assert_problem(client.post("/v1/shipments", json={"container_types": types}, headers=AUTH_A), 422)
+
+
+def test_neither_container_nor_types_is_answered_as_before(client: TestClient) -> None:
+    body = assert_problem(client.post("/v1/shipments", json={}, headers=AUTH_A), 422, "validation-error")
+    assert body["detail"] == "container: Field required"
 
 
 def test_a_box_no_type_holds_is_422(client: TestClient) -> None:
