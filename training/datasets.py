@@ -45,6 +45,8 @@ class Episode:
     """Known optimal number of containers (cut: N), else None."""
     stop_at_first_unplaced: bool = False
     """End the episode at the first box that fits nowhere (the PCT protocol) instead of skipping it."""
+    types: tuple[ContainerSpec, ...] = ()
+    """Several container types to choose among (ShipmentState's types); `container` is then their frame."""
 
     @property
     def box_volume(self) -> int:
@@ -181,6 +183,20 @@ def weighted_parcel_episodes(
         yield Episode(name, container, parcels.max_containers, tuple(boxes))
 
 
+PALLET_TYPES = (
+    ContainerSpec(120, 80, 150, name="euro", cost=1.0),
+    ContainerSpec(80, 60, 150, name="half", cost=0.6),
+)
+"""The parcels-types dataset's pallets: a Euro pallet and a half pallet at 60 % of its price (half its area)."""
+
+
+def typed_parcel_episodes(episodes: int, seed: int = 0) -> Iterator[Episode]:
+    """The parcels episodes (same sizes and order, no weights) with two pallet types, PALLET_TYPES."""
+    for parcels in parcel_episodes(episodes, seed):
+        name = parcels.name.replace("parcels", "parcels-types", 1)
+        yield Episode(name, PALLET, parcels.max_containers, parcels.boxes, types=PALLET_TYPES)
+
+
 BR_CONTAINER = ContainerSpec(587, 233, 220)
 """Bischoff & Ratcliff's container, cm."""
 
@@ -286,7 +302,8 @@ def thpack_episodes(
 
 
 DATASETS = (
-    "cut", "rs", "rs-upright", "parcels", *WEIGHTED_PARCELS, "br-like", "imm", "thpack1..thpack9", "br1..br7"
+    "cut", "rs", "rs-upright", "parcels", *WEIGHTED_PARCELS, "parcels-types", "br-like", "imm", "thpack1..thpack9",
+    "br1..br7",
 )
 """The dataset names `episodes` takes (imm = thpack9, the Ivancic multi-container problems)."""
 
@@ -301,6 +318,8 @@ def episodes(name: str, count: int, seed: int = 0) -> Iterator[Episode]:
         return rs_episodes(count, seed, vertical=frozenset({"height"}))
     if name == "parcels":
         return parcel_episodes(count, seed)
+    if name == "parcels-types":
+        return typed_parcel_episodes(count, seed)
     if name in WEIGHTED_PARCELS:
         payload, max_loads, fragile_share = WEIGHTED_PARCELS[name]
         return weighted_parcel_episodes(count, seed, payload, max_loads, fragile_share, name)

@@ -115,11 +115,17 @@ class EpisodeResult:
     """The applied placements in order, kept only when asked for (keep_placements)."""
     placed_indices: tuple[int, ...] = ()
     """With placements: the arrival index of each placement's box in episode.boxes."""
+    used_volume: int | None = None
+    """With container types: the volume of the containers used, by their types (None: one type)."""
+    cost: float | None = None
+    """With container types: what the containers used cost."""
 
     @property
     def fill(self) -> float:
         if self.containers_used == 0:
             return 0.0
+        if self.used_volume is not None:
+            return self.placed_volume / self.used_volume
         return self.placed_volume / (self.containers_used * self.container_volume)
 
     @property
@@ -171,6 +177,8 @@ class PolicyResult:
             "decision_ms_p99": _percentile(self.decision_ms, 99),
             "decision_ms_mean": float(self.decision_ms.mean()) if self.decision_ms.size else None,
             "seconds": float(sum(e.seconds for e in eps)),
+            **({"cost_mean": _mean([e.cost for e in eps if e.cost is not None])} if any(
+                e.cost is not None for e in eps) else {}),
         }
 
 
@@ -263,17 +271,17 @@ def run_episode(
     Decisions: one per box (online, lookahead), one per pick (buffer), one per whole order (order-*).
     """
     mode = Mode.parse(mode)
-    state = ShipmentState(episode.container, episode.max_containers, support)
+    state = ShipmentState(episode.container, episode.max_containers, support, episode.types)
     boxes = episode.boxes
     times: list[float] = []
     offered = unplaced = 0
     placed_indices: list[int] = []
     started = time.perf_counter()
 
-    def apply(n: int, p: Placement) -> None:
+    def apply(n: int, p: Placement, kind: int | None = None) -> None:
         try:
             _check_orientation(boxes[n], p)
-            state.place(p, boxes[n])
+            state.place(p, boxes[n], kind)
         except (InvalidInput, PolicyError) as exc:
             raise PolicyError(f"policy {policy.name!r}, episode {episode.name}, box #{n}: {exc}") from exc
         placed_indices.append(n)
@@ -342,8 +350,9 @@ def run_episode(
             first = plan.unplaced[0]  # the listed order's protocol: the episode ends at that box
             steps = tuple(s for s in steps if s[0] < first)
             offered, unplaced = first + 1, 1
+        kinds = None if plan.state.uniform else plan.state.kinds  # the types the plan chose (container types)
         for n, p in steps:
-            apply(n, p)
+            apply(n, p, None if kinds is None else kinds[p.container])
     seconds = time.perf_counter() - started
     result = EpisodeResult(
         episode=episode.name,
@@ -362,6 +371,8 @@ def run_episode(
         seconds=seconds,
         placements=tuple(state.placements) if keep_placements else (),
         placed_indices=tuple(placed_indices) if keep_placements else (),
+        used_volume=None if state.uniform else sum(state.types[k].volume for k in state.kinds),
+        cost=None if state.uniform else state.cost,
     )
     return result, np.asarray(times, dtype=np.float64)
 

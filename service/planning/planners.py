@@ -17,9 +17,10 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
   placed greedily with the policy; the best by the roll-out value is kept. The first ordering always
   runs to the end; a further one only when the time it took so far says it fits the budget
   (free_budget). Where boxes have weights or max_loads, BEARING_ORDERING is tried first. With several
-  container types, the first ordering is also tried with each type preferred for every new container
-  (where it holds the box; state.prefer), after the cheapest-type rule; the value then puts the lower
-  total cost before fewer containers: (placed volume, -cost, -containers). The returned
+  container types, each ordering is tried with the cheapest-type rule and then with each type preferred
+  for every new container (where it holds the box; state.prefer), the budget multiplied by those
+  choices (at most ORDER_FREE_SECONDS' ceiling); the value then puts the lower total cost before fewer
+  containers: (placed volume, -cost, -containers). The returned
   steps are in loading order and were applied in that order by the
   engine, so every box rests only on boxes loaded before it.
 """
@@ -265,8 +266,12 @@ def plan_free(
     )
     trials: list[tuple[Callable[[Box], tuple[float, ...]], int | None]] = [(key, None) for _, key in orderings]
     if not state.uniform and len(state.sequence) < state.max_containers:
-        # container types: the first ordering again with each type preferred for new containers
-        trials[1:1] = [(orderings[0][1], t) for t in range(len(state.types))]
+        # container types: each ordering also with each type preferred for new containers, in as much
+        # more time (up to the budget's ceiling)
+        choices = (None, *range(len(state.types)))
+        trials = [(key, prefer) for _, key in orderings for prefer in choices]
+        if seconds is None:
+            budget = min(ORDER_FREE_SECONDS[1], budget * len(choices))
     for key, prefer in trials:
         elapsed = time.perf_counter() - started
         if tried and elapsed * (tried + 1) / tried > budget:

@@ -256,3 +256,13 @@ def test_a_weighted_parcel_episode_keeps_payload_and_loads(mode: str) -> None:
         boxes=[GivenBox(*b.sides, b.vertical, b.weight, b.max_load) for b in boxes],
         max_weight=ep.container.max_weight,
     )
+
+
+@pytest.mark.parametrize("mode", ["online", "order-free"])
+def test_a_parcel_episode_with_pallet_types_counts_their_volume_and_cost(mode: str) -> None:
+    (ep,) = dataset("parcels-types", 1)
+    ep = dataclasses.replace(ep, boxes=ep.boxes[:60])
+    result, _ = run_episode(make_policy("feature_score"), ep, mode=mode)
+    assert result.boxes_placed == 60 and result.cost is not None and result.used_volume is not None
+    assert result.used_volume >= result.placed_volume and 0 < result.fill <= 1
+    assert result.cost >= 0.6 * result.containers_used
