@@ -28,6 +28,7 @@ from .problems import Problem, ProblemType
 from .schemas import (
     Cells,
     ContainerLoadOut,
+    ContainerTypeOut,
     InUnit,
     PlacementOut,
     Point,
@@ -116,9 +117,11 @@ def created(model: type[BaseModel], repeat: str, *statuses: int) -> dict[str, An
     }
 
 
-def placement_view(row: PlacementRow, grid: Grid) -> PlacementOut:
-    """The placement in cells and, by `grid` (the shipment's), in its unit."""
+def placement_view(row: PlacementRow, grid: Grid, type_names: tuple[str, ...] = ()) -> PlacementOut:
+    """The placement in cells and, by `grid` (the shipment's), in its unit; `type_names`: the shipment's
+    container types, by position (none with one type)."""
     p = row.placement
+    kind = None if row.container_type is None or not type_names else type_names[row.container_type]
     position = Point(x=p.x, y=p.y, z=p.z)
     extent = Point(x=p.dx, y=p.dy, z=p.dz)
     m = grid.measure
@@ -140,6 +143,7 @@ def placement_view(row: PlacementRow, grid: Grid) -> PlacementOut:
         orientation=p.orientation,
         score=p.score,
         in_unit=in_unit,
+        container_type=kind,
     )
 
 
@@ -161,6 +165,22 @@ def _shipment_fields(snap: Snapshot) -> dict[str, Any]:
             )
             for c, load in enumerate(snap.loads)
         ],
+        "container_kinds": [snap.row.types[k].name for k in snap.kinds],
+        "cost": snap.cost,
+    }
+
+
+def type_fields(row: ShipmentRow) -> dict[str, Any]:
+    """container_types and container_sequence of a shipment's answer (empty with one type)."""
+    m = row.grid.measure
+    return {
+        "container_types": [
+            ContainerTypeOut(name=t.name, length=m(t.length), width=m(t.width), height=m(t.height),
+                             cells=Cells(length=t.length, width=t.width, height=t.height), max_weight=t.max_weight,
+                             cost=t.cost)
+            for t in row.types
+        ],
+        "container_sequence": [row.types[t].name for t in row.sequence],
     }
 
 
@@ -176,6 +196,7 @@ def shipment_facts(row: ShipmentRow) -> dict[str, Any]:
         "resolution": plain(grid.resolution),
         "container_cells": Cells(length=c.length, width=c.width, height=c.height),
         "max_weight": c.max_weight,
+        **type_fields(row),
         "max_containers": row.max_containers,
         "policy": row.policy,
         "model": row.model,
@@ -188,5 +209,6 @@ def shipment_view(snap: Snapshot) -> ShipmentOut:
 
 
 def shipment_detail(snap: Snapshot) -> ShipmentDetail:
-    grid = snap.row.grid
-    return ShipmentDetail(**_shipment_fields(snap), placements=[placement_view(r, grid) for r in snap.placements])
+    grid, names = snap.row.grid, tuple(t.name for t in snap.row.types)
+    placements = [placement_view(r, grid, names) for r in snap.placements]
+    return ShipmentDetail(**_shipment_fields(snap), placements=placements)

@@ -10,13 +10,16 @@ the kernels (it is checked before the engine's Box sees the cells).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
+
+from fastapi.exceptions import RequestValidationError
 
 from service.engine import Box, ContainerSpec, Grid, InvalidInput
 from service.engine.units import plain
 from service.settings import Settings
 
 from .problems import Problem, ProblemType
-from .schemas import BoxIn, ShipmentCreate, UpcomingBox
+from .schemas import BoxIn, ContainerTypeIn, ShipmentCreate, Size, UpcomingBox
 
 
 def _invalid(exc: InvalidInput) -> Problem:
@@ -32,30 +35,90 @@ def _over(grid: Grid, what: str, cells: Sequence[int], limit: int) -> None:
         raise Problem(ProblemType.INVALID_INPUT, f"{what} {', '.join(over)}{unit} over the limit of {limit}{hint}")
 
 
-def shipment_grid(body: ShipmentCreate, settings: Settings) -> tuple[Grid, ContainerSpec]:
-    """The shipment's grid and its container in cells (each side rounded down), within the limits."""
-    c = body.container
+def _cells(grid: Grid, what: str, size: Size | ContainerTypeIn) -> tuple[int, int, int]:
+    """A container's sides in cells (rounded down)."""
     try:
-        grid = Grid.of(body.unit, body.resolution)
-        cells = [grid.container_cells(f"container {n}", v) for n, v in zip(
-            ("length", "width", "height"), (c.length, c.width, c.height), strict=True)]
+        return (
+            grid.container_cells(f"{what} length", size.length),
+            grid.container_cells(f"{what} width", size.width),
+            grid.container_cells(f"{what} height", size.height),
+        )
     except InvalidInput as exc:
         raise _invalid(exc) from None
-    _over(grid, "container", cells, settings.max_side)
+
+
+def _check_footprint(grid: Grid, what: str, cells: Sequence[int], settings: Settings) -> None:
+    _over(grid, what, cells, settings.max_side)
     footprint = cells[0] * cells[1]
     if footprint > settings.max_cells:
         raise Problem(
             ProblemType.INVALID_INPUT,
-            f"container footprint {cells[0]}x{cells[1]} = {footprint} cells is over the limit of {settings.max_cells}"
+            f"{what} footprint {cells[0]}x{cells[1]} = {footprint} cells is over the limit of {settings.max_cells}"
             + ("" if grid.is_centimetre_cells else " (a coarser resolution makes fewer cells)"),
         )
+
+
+@dataclass(frozen=True)
+class ShipmentShape:
+    """What a shipment's body says about its containers, on its grid (all sides in cells)."""
+
+    grid: Grid
+    container: ContainerSpec
+    """The one container type; with several types, the frame they are padded to (the largest sides)."""
+    types: tuple[ContainerSpec, ...]
+    sequence: tuple[int, ...]
+    """Positions in `types` of the declared first containers."""
+
+
+def shipment_shape(body: ShipmentCreate, settings: Settings) -> ShipmentShape:
+    """The shipment's grid and containers in cells (each side rounded down), within the settings' limits,
+    and the rules between fields no schema states (one of container and container_types, distinct type
+    names, a sequence of listed names)."""
+    if body.container is None and body.container_types is None:
+        # as before container_types existed: the schema's own "container: Field required"
+        raise RequestValidationError([{"loc": ("body", "container"), "msg": "Field required", "type": "missing"}])
+    if body.container is not None and body.container_types is not None:
+        raise Problem(ProblemType.INVALID_INPUT, "give either `container` or `container_types`, not both")
+    types = body.container_types or []
+    if types and body.max_weight is not None:
+        raise Problem(ProblemType.INVALID_INPUT, "with container_types each type has its own max_weight")
+    if body.container_sequence and not types:
+        raise Problem(ProblemType.INVALID_INPUT, "container_sequence names container_types; there are none")
+    names = [t.name for t in types]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise Problem(ProblemType.INVALID_INPUT, f"container type names must be distinct: {twice} listed twice")
+    unknown = sorted({n for n in body.container_sequence or () if n not in names})
+    if unknown:
+        raise Problem(ProblemType.INVALID_INPUT, f"container_sequence names unknown types {unknown}; listed: {names}")
+    if len(body.container_sequence or ()) > body.max_containers:
+        raise Problem(ProblemType.INVALID_INPUT, "container_sequence is longer than max_containers")
+    try:
+        grid = Grid.of(body.unit, body.resolution)
+    except InvalidInput as exc:
+        raise _invalid(exc) from None
+    if body.container is not None:
+        length, width, height = _cells(grid, "container", body.container)
+        container = ContainerSpec(length, width, height, body.max_weight)
+        _check_footprint(grid, "container", (length, width, height), settings)
+        specs: tuple[ContainerSpec, ...] = ()
+    else:
+        specs = tuple(
+            ContainerSpec(*_cells(grid, f"container type {t.name!r}", t), t.max_weight, t.name, t.cost) for t in types
+        )
+        for t in specs:
+            _check_footprint(grid, f"container type {t.name!r}", (t.length, t.width, t.height), settings)
+        # the arrays of a shipment of several types are padded to the largest length and width
+        container = ContainerSpec(*(max(getattr(t, d) for t in specs) for d in ("length", "width", "height")))
+        _check_footprint(grid, "the container types' largest length x largest width",
+                         (container.length, container.width, 1), settings)
+    sequence = tuple(names.index(n) for n in body.container_sequence or ())
     if body.max_containers > settings.max_containers:
         raise Problem(
             ProblemType.INVALID_INPUT,
             f"max_containers {body.max_containers} is over the limit of {settings.max_containers}",
         )
-    length, width, height = cells
-    return grid, ContainerSpec(length, width, height, body.max_weight)
+    return ShipmentShape(grid, container, specs, sequence)
 
 
 def measured_box(box: UpcomingBox, grid: Grid, settings: Settings, what: str = "box") -> Box:

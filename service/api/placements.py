@@ -38,7 +38,7 @@ async def place_box(
     result, grid = await run_in_threadpool(_place, context(request), checked_id(shipment_id), body)
     if not result.created:
         response.status_code = 200
-    return placement_view(result.row, grid)
+    return placement_view(result.row, grid, result.type_names)
 
 
 # The sizes become cells by the shipment's grid, which the Packer knows (from its cache, else the
@@ -86,7 +86,7 @@ async def pick_box(
     result, grid = await run_in_threadpool(_pick, context(request), checked_id(shipment_id), body)
     if not result.created:
         response.status_code = 200
-    return placement_view(result.row, grid)
+    return placement_view(result.row, grid, result.type_names)
 
 
 @router.post(
@@ -111,8 +111,9 @@ async def load_order(
     if not result.created:
         response.status_code = 200
     return OrderOut(
-        placements=[placement_view(r, grid) for r in result.rows],
+        placements=[placement_view(r, grid, result.type_names) for r in result.rows],
         unplaced=list(result.unplaced),
         containers_used=result.containers_used,
         fill=result.fill,
+        cost=result.cost,
     )

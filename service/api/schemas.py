@@ -18,9 +18,9 @@ Decisions where the contract is silent:
 - `model` is only for policy "packman"; with it null the registry's default model is used, and
   the shipment records the resolved model id (the model version is pinned per shipment).
 - Weights are kilograms, finite numbers (NaN and Infinity, which Python's JSON reader accepts, are
-  refused): a box's `weight` >= 0 (absent: 0, weightless), its `max_load` >= 0 (absent: unlimited),
-  `fragile: true` = max_load 0 (with a max_load above 0 it is a contradiction: 422), a container's
-  `max_weight` > 0 (absent: no payload limit).
+  refused) up to MAX_KG: a box's `weight` >= 0 (absent: 0, weightless), its `max_load` >= 0 (absent:
+  unlimited), `fragile: true` = max_load 0 (it wins over a max_load sent with it: the schema cannot say
+  "not both", and a fragile mark is the safer reading), a container's `max_weight` > 0 (absent: no limit).
 - The configurable upper limits (side, cells, max_containers) are checked by the API layer
   (service.api.limits) and patched into the OpenAPI schema, not fixed here.
 """
@@ -31,7 +31,7 @@ import re
 from datetime import datetime
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, field_validator
 
 from service.engine import DIMENSIONS, SUPPORT_NAMES, UNITS, Support
 from service.policies import DEFAULT_POLICY, POLICY_NAMES
@@ -53,8 +53,10 @@ Measure = Annotated[
     WithJsonSchema({"type": "number", "exclusiveMinimum": 0}),
 ]
 """A length in the shipment's unit: a finite number > 0."""
-Kilograms = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
-"""A weight in kg: finite, >= 0."""
+MAX_KG = 1_000_000.0
+"""The largest weight, max_load or payload taken, kg (1000 t): sums of them stay far from overflowing."""
+Kilograms = Annotated[float, Field(strict=True, ge=0, le=MAX_KG, allow_inf_nan=False)]
+"""A weight in kg: finite, 0..MAX_KG."""
 
 PRINTABLE = r"^[^\x00-\x1f\x7f-\x9f]*$"
 """The schema's pattern of box_id, reference and model: no control characters."""
@@ -98,15 +100,72 @@ class Cells(BaseModel):
     height: int
 
 
+MAX_TYPES = 16
+"""Container types one shipment may list."""
+Payload = Annotated[float, Field(strict=True, gt=0, le=MAX_KG, allow_inf_nan=False)]
+TypeName = Annotated[str, Field(min_length=1, max_length=64, json_schema_extra={"pattern": PRINTABLE})]
+
+
+class ContainerTypeIn(_Strict):
+    """One container type a shipment may open containers of (a carton, a pallet, a truck)."""
+
+    name: TypeName
+    length: Measure
+    width: Measure
+    height: Measure
+    """Its inside, in the shipment's unit (rounded down to whole cells, as a single container is)."""
+    max_weight: Payload | None = None
+    """Its payload, kg; null: no limit."""
+    cost: Annotated[float, Field(strict=True, ge=0, le=1e12, allow_inf_nan=False)]
+    """What one container of this type costs (any unit, the same for every type)."""
+
+    @field_validator("name")
+    @classmethod
+    def _name_printable(cls, v: str) -> str:
+        checked = _printable(v, "container type name")
+        assert checked is not None
+        return checked
+
+
+class ContainerTypeOut(BaseModel):
+    name: str
+    length: float | int
+    width: float | int
+    height: float | int
+    """Its sides in the shipment's unit, as its grid has them (each rounded down to whole cells)."""
+    cells: Cells
+    max_weight: float | None
+    cost: float
+
+
 class ShipmentCreate(_Strict):
-    container: Size
-    """The container's inside, in `unit`; its grid is each side / resolution, rounded down."""
+    # one of the two is required (a body with neither is answered as before container_types existed:
+    # "container: Field required"); the schema says so, so that generated clients and fuzzers know
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "anyOf": [
+                {"required": ["container"], "properties": {"container": {"type": "object"}}},
+                {"required": ["container_types"], "properties": {"container_types": {"type": "array"}}},
+            ]
+        },
+    )
+
+    container: Size | None = None
+    """The one container type, its inside in `unit` (its grid: each side / resolution, rounded down); or
+    `container_types`."""
+    container_types: Annotated[list[ContainerTypeIn], Field(min_length=2, max_length=MAX_TYPES)] | None = None
+    """Several container types (2-16, distinct names), instead of `container`: each new container takes the
+    cheapest type that holds the box that opens it (ties: the larger volume, then the earlier listed), or
+    the type `container_sequence` declares for it."""
+    container_sequence: Annotated[list[TypeName], Field(max_length=1024)] | None = None
+    """Type names of the first containers, in order (with container_types); the rule above after it."""
     unit: UnitName = "cm"
     """What every size of this shipment is measured in: "cm", "mm" or "in"."""
     resolution: Measure | None = None
     """The grid cell's side, in `unit` (null: 1 cm, i.e. 10 for mm, 0.3937... for in). Boxes are
-    rounded up to whole cells, the container down; finer cells pack tighter and decide slower."""
-    max_weight: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] | None = None
+    rounded up to whole cells, containers down; finer cells decide slower (see the README)."""
+    max_weight: Annotated[float, Field(strict=True, gt=0, le=MAX_KG, allow_inf_nan=False)] | None = None
     """The container's payload, kg: a box that would take a container's load of boxes over it goes
     elsewhere; null: no limit."""
     max_containers: StrictPositive = 16
@@ -142,13 +201,7 @@ class UpcomingBox(_Strict):
     max_load: Kilograms | None = None
     """kg the box may carry on its top, directly and through the boxes stacked on it; null: unlimited."""
     fragile: Annotated[bool, Field(strict=True)] = False
-    """True: nothing with a weight may rest on it (max_load 0)."""
-
-    @model_validator(mode="after")
-    def _fragile_carries_nothing(self) -> UpcomingBox:
-        if self.fragile and self.max_load is not None and self.max_load > 0:
-            raise ValueError(f"a fragile box carries nothing: max_load {self.max_load:g} contradicts fragile: true")
-        return self
+    """True: nothing with a weight may rest on it (max_load 0, whatever max_load says)."""
 
 
 class BoxIn(UpcomingBox):
@@ -256,6 +309,8 @@ class PlacementOut(BaseModel):
     """The policy's score for this choice (WallE's stability score); null for the baselines."""
     in_unit: InUnit
     """position and extent in the shipment's unit (the same numbers as above for 1 cm cells in cm)."""
+    container_type: str | None = None
+    """The name of its container's type (several types; else null)."""
 
 
 class OrderOut(BaseModel):
@@ -267,6 +322,8 @@ class OrderOut(BaseModel):
     """Containers the shipment uses once the order is loaded."""
     fill: float
     """Packed volume / (containers_used x container volume) once the order is loaded."""
+    cost: float | None = None
+    """What the shipment's containers cost once the order is loaded (several types; else null)."""
 
 
 class _ShipmentFacts(BaseModel):
@@ -283,6 +340,10 @@ class _ShipmentFacts(BaseModel):
     """The container's grid: each side / resolution, rounded down. Positions and extents are in these cells."""
     max_weight: float | None = None
     """The container's payload, kg; null: no limit."""
+    container_types: list[ContainerTypeOut] = []
+    """The container types, where the shipment has several (then `container` is the largest length,
+    width and height over them)."""
+    container_sequence: list[str] = []
     max_containers: int
     policy: str
     model: str | None
@@ -307,6 +368,10 @@ class ShipmentOut(_ShipmentFacts):
     loads: list[ContainerLoadOut] = []
     """Each open container's weight and centre of gravity; empty when no box has a weight and the
     container no max_weight."""
+    container_kinds: list[str] = []
+    """Each open container's type name, in container order (several types; else empty)."""
+    cost: float | None = None
+    """What the open containers cost by their types (several types; else null)."""
     closed: bool
     created_at: datetime
 

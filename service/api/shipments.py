@@ -43,7 +43,7 @@ from .deps import (
     shipment_facts,
     shipment_view,
 )
-from .limits import shipment_grid
+from .limits import shipment_shape
 from .problems import Problem, ProblemType
 from .schemas import PRINTABLE, ShipmentCreate, ShipmentDetail, ShipmentList, ShipmentOut, ShipmentSummary, Size
 
@@ -80,21 +80,23 @@ async def create_shipment(
     tenant has as many open shipments as its quota.
     """
     ctx = context(request)
-    grid, container = shipment_grid(body, ctx.settings)
+    shape = shipment_shape(body, ctx.settings)
     c = body.container
     keyed = None if idempotency_key is None else (_idempotency_key(idempotency_key), _fingerprint(body))
     snap = await run_in_threadpool(
         ctx.packer.create,
         ctx.tenant,
-        container,
+        shape.container,
         body.max_containers,
         body.policy,
         body.model,
         body.support,
         body.reference,
         keyed,
-        grid,
-        None if _in_cells(grid, c) else (c.length, c.width, c.height),
+        shape.grid,
+        None if c is None or _in_cells(shape.grid, c) else (c.length, c.width, c.height),
+        shape.types,
+        shape.sequence,
     )
     if not snap.created:
         response.status_code = 200
@@ -168,7 +170,7 @@ def _idempotency_key(value: str) -> str:
     return value[1:-1] if len(value) >= 3 and value[0] == value[-1] == '"' else value
 
 
-_ADDED_FIELDS = {"max_weight"}
+_ADDED_FIELDS = {"max_weight", "container_types", "container_sequence"}
 """Fields added after the first contract: left out of a fingerprint while unset, so a retry across the
 upgrade of a request that did not send them still matches its key."""
 

@@ -109,6 +109,7 @@ def test_listing_pages_newest_first_with_filters(client: TestClient) -> None:
     assert only["next_cursor"] is None
     summary = only["shipments"][0]
     assert set(summary) == {"id", "reference", "container", "unit", "resolution", "container_cells", "max_weight",
+                            "container_types", "container_sequence",
                             "max_containers", "policy", "model", "support", "closed", "created_at"}
     shut = client.get("/v1/shipments?status=closed", headers=AUTH_A).json()["shipments"]
     assert [s["id"] for s in shut] == [closed] and shut[0]["closed"] is True

@@ -72,11 +72,12 @@ def test_the_database_refuses_a_support_the_engine_does_not_have(store: Store, s
     store.ping()
     _, insert = catalog(store_url)
     closed_false: Any = False if store_url.startswith("postgres") else 0
-    sql = f"INSERT INTO shipments ({', '.join(SHIPMENTS.column_names)}) VALUES ({', '.join('?' * 18)})"
+    marks = ", ".join("?" * len(SHIPMENTS.columns))
+    sql = f"INSERT INTO shipments ({', '.join(SHIPMENTS.column_names)}) VALUES ({marks})"
 
     def row(n: int, support: str, unit: str = "cm") -> Row:
         return (f"raw-{n}-{support}-{unit}", "t", None, 5, 5, 5, 1, "walle", None, support, closed_false,
-                unit, 1.0, None, None, None, None, "2026-01-01T00:00:00.000000+00:00")
+                unit, 1.0, None, None, None, None, None, None, "2026-01-01T00:00:00.000000+00:00")
 
     for n, name in enumerate(SUPPORT_NAMES):
         insert(sql, row(n, name))
