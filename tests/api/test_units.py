@@ -192,3 +192,21 @@ def test_a_drawing_labels_the_sides_in_the_unit(client: TestClient) -> None:
     plain = create(client, container={"length": 80, "width": 45, "height": 45})
     assert place(client, plain["id"], "A", (30, 20, 10)).status_code == 201
     assert "length 80<" in client.get(f"/v1/shipments/{plain['id']}/containers/0/render.svg", headers=AUTH_A).text
+
+
+def test_container_types_are_measured_in_the_unit(client: TestClient) -> None:
+    types = [
+        {"name": "carton-s", "length": 400.5, "width": 300, "height": 200, "cost": 1.0},
+        {"name": "carton-l", "length": 600, "width": 400, "height": 400, "cost": 2.5},
+    ]
+    s = create(client, container_types=types, unit="mm", resolution=10)
+    got = {t["name"]: t for t in s["container_types"]}
+    assert got["carton-s"]["cells"] == {"length": 40, "width": 30, "height": 20}  # 400.5 mm: 40 whole cells
+    assert (got["carton-s"]["length"], got["carton-l"]["height"]) == (400, 400)  # as the grid has them
+    p = place(client, s["id"], "A", (350, 250, 150.5)).json()  # 35 x 25 x 16 cells: the small carton holds it
+    assert p["container_type"] == "carton-s"
+    assert sorted(p["in_unit"]["extent"].values()) == [160, 250, 350]
+    tiny = [{**types[0], "length": 5}, types[1]]
+    problem = assert_problem(client.post("/v1/shipments", json={"container_types": tiny, "unit": "mm",
+                                                                "resolution": 10}, headers=AUTH_A), 422)
+    assert "less than one grid cell" in problem["detail"]

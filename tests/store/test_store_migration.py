@@ -1,6 +1,7 @@
-"""A store written by the release before units (no unit / resolution / container-in-unit columns)
-opens with this release: the columns are added, its shipments read back as 1 cm cells, and both old
-and new shipments take placements. Both backends, from DDL generated without the added columns."""
+"""A store written by the release before units, weights and container types (none of the columns
+marked `added`) opens with this release: the columns are added, its shipments read back as 1 cm
+cells of one type without a payload, its placements weightless, and both old and new shipments take
+placements. Both backends, from DDL generated without the added columns."""
 
 from __future__ import annotations
 
@@ -29,18 +30,22 @@ def before_units(table: Table) -> Table:
 
 
 OLD_SHIPMENT = (OLD_ID, "tenant-a", "PO-1", 80, 45, 60, 3, "walle", None, "corners")
+OLD_PLACEMENT = (OLD_ID, 1, "old-1", 12, 7, 5, "length,width,height", 0, 0, 0, 0, 12, 7, 5, "lwh", None)
 
 
 @pytest.fixture(params=("sqlite", "postgres"))
 def old_store_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     """A store URL whose tables are the old ones, holding one old shipment."""
     columns = ", ".join(before_units(TABLES[0]).column_names)
+    placement_columns = ", ".join(before_units(TABLES[1]).column_names)
     if request.param == "sqlite":
         path = tmp_path / "old.db"
         with sqlite3.connect(path) as conn:
             conn.executescript("\n".join(SQLITE.create_table(before_units(t)) for t in TABLES))
             conn.execute(f"INSERT INTO shipments ({columns}) VALUES ({', '.join('?' * 12)})",
                          (*OLD_SHIPMENT, 0, "2026-01-01T00:00:00.000000+00:00"))
+            conn.execute(f"INSERT INTO placements ({placement_columns}) VALUES ({', '.join('?' * 17)})",
+                         (*OLD_PLACEMENT, "2026-01-01T00:00:01.000000+00:00"))
         yield f"sqlite:///{path}"
         return
     base: str = request.getfixturevalue("postgres_url")
@@ -52,6 +57,8 @@ def old_store_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[st
             conn.execute(POSTGRES.create_table(before_units(t), q).encode())
         conn.execute(f"INSERT INTO {q}shipments ({columns}) VALUES ({', '.join(['%s'] * 12)})",
                      (*OLD_SHIPMENT, False, datetime(2026, 1, 1, tzinfo=UTC)))
+        conn.execute(f"INSERT INTO {q}placements ({placement_columns}) VALUES ({', '.join(['%s'] * 17)})",
+                     (*OLD_PLACEMENT, datetime(2026, 1, 1, 0, 0, 1, tzinfo=UTC)))
     yield f"{base}?schema={schema}"
     with psycopg.connect(base, autocommit=True) as conn:
         conn.execute(f'DROP SCHEMA IF EXISTS "{schema}" CASCADE')
@@ -65,8 +72,11 @@ def test_an_old_store_gains_the_added_columns_and_keeps_its_shipments(old_store_
         assert old is not None
         assert old.container == ContainerSpec(80, 45, 60)
         assert old.grid == Grid() and old.container_in_unit == (80, 45, 60)
-        store.append_placement(placement_row(OLD_ID, 1))
-        assert [p.seq for p in store.placements(OLD_ID, 0)] == [1]
+        assert old.container.max_weight is None and old.types == () and old.sequence == ()
+        (first,) = store.placements(OLD_ID, 0)
+        assert (first.box_id, first.weight, first.max_load, first.container_type) == ("old-1", 0.0, None, None)
+        store.append_placement(placement_row(OLD_ID, 2))
+        assert [p.seq for p in store.placements(OLD_ID, 0)] == [1, 2]
 
         new = shipment_row(grid=Grid.of("mm", 2.5), container_size=(800.5, 450, 600))
         store.create_shipment(new, None, None)

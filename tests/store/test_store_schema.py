@@ -87,38 +87,3 @@ def test_the_database_refuses_a_support_the_engine_does_not_have(store: Store, s
         insert(sql, row(9, "glue"))
     with pytest.raises((sqlite3.IntegrityError, psycopg.errors.CheckViolation)):
         insert(sql, row(10, "corners", "furlong"))
-
-
-
-def test_a_database_from_before_weights_gets_their_columns(tmp_path: Any) -> None:
-    """A SQLite file created before the weight columns (max_weight, box_weight, box_max_load) is given
-    them when the store opens it, and its old rows read back weightless, without a payload."""
-    from service.store import SqliteStore
-    from service.store.columns import ADDED_COLUMNS, TABLES
-    from service.store.sqlite import SQLITE
-
-    path = tmp_path / "old.db"
-    old = [Table(t.name, tuple(c for c in t.columns if not c.added), t.keys, t.indexes) for t in TABLES]
-    with sqlite3.connect(path) as conn:
-        conn.executescript("\n".join(SQLITE.create_table(t) for t in old))
-        conn.execute(
-            "INSERT INTO shipments VALUES ('a' || hex(randomblob(15)), 't', NULL, 5, 5, 5, 2, 'walle', NULL, "
-            "'corners', 0, '2026-01-01T00:00:00.000000+00:00')"
-        )
-        (sid,) = conn.execute("SELECT id FROM shipments").fetchone()
-        conn.execute(
-            "INSERT INTO placements VALUES (?, 1, 'b1', 2, 2, 2, 'length,width,height', 0, 0, 0, 0, 2, 2, 2, "
-            "'lwh', NULL, '2026-01-01T00:00:00.000000+00:00')",
-            (sid,),
-        )
-    store = SqliteStore(str(path))
-    try:
-        shipment = store.get_shipment("t", sid)
-        assert shipment is not None and shipment.container.max_weight is None
-        (row,) = store.placements(sid, 0)
-        assert (row.weight, row.max_load) == (0.0, None)
-    finally:
-        store.close()
-    with sqlite3.connect(path) as conn:
-        for table, column in ADDED_COLUMNS:
-            assert column.name in {r[1] for r in conn.execute(f"PRAGMA table_info({table.name})")}
