@@ -51,29 +51,71 @@ class Episode:
         return sum(b.volume for b in self.boxes)
 
 
-def cut_boxes(
+@dataclass(frozen=True)
+class CutPiece:
+    """A piece of the guillotine cut where it lies in the perfect packing: container c, minimum corner
+    (x, y, z), extent (dx, dy, dz) along x, y, z."""
+
+    c: int
+    x: int
+    y: int
+    z: int
+    dx: int
+    dy: int
+    dz: int
+
+
+def cut_pieces(
     rng: np.random.Generator, container: ContainerSpec, n_containers: int, min_side: int = 5, max_side: int = 25
-) -> list[Box]:
-    """Guillotine-cut `n_containers` containers into boxes (see the module docstring)."""
+) -> list[CutPiece]:
+    """The guillotine cut of `n_containers` containers (see the module docstring), each final piece
+    where it lies, in generation order (the cut's depth-first order: the piece list as produced)."""
     if min_side < 1 or max_side < 2 * min_side - 1:
         raise ValueError("need 1 <= min_side and max_side >= 2 * min_side - 1 so that every long piece can be cut")
-    boxes: list[Box] = []
-    for _ in range(n_containers):
-        stack = [(container.length, container.width, container.height)]
+    pieces: list[CutPiece] = []
+    for c in range(n_containers):
+        # (origin x, y, z, sides along x, y, z)
+        stack = [(0, 0, 0, container.length, container.width, container.height)]
         while stack:
-            piece = stack.pop()
+            *origin, sx, sy, sz = stack.pop()
+            piece = (sx, sy, sz)
             long_axes = [a for a in range(3) if piece[a] > max_side]
             if not long_axes:
-                boxes.append(Box(*piece))
+                pieces.append(CutPiece(c, origin[0], origin[1], origin[2], sx, sy, sz))
                 continue
             weights = np.array([piece[a] for a in long_axes], dtype=np.float64)
             axis = long_axes[int(rng.choice(len(long_axes), p=weights / weights.sum()))]
             cut = int(rng.integers(min_side, piece[axis] - min_side + 1))
             a, b = list(piece), list(piece)
             a[axis], b[axis] = cut, piece[axis] - cut
-            stack.extend([(a[0], a[1], a[2]), (b[0], b[1], b[2])])
+            far = list(origin)
+            far[axis] += cut
+            stack.extend([(origin[0], origin[1], origin[2], a[0], a[1], a[2]),
+                          (far[0], far[1], far[2], b[0], b[1], b[2])])
+    return pieces
+
+
+def cut_boxes(
+    rng: np.random.Generator, container: ContainerSpec, n_containers: int, min_side: int = 5, max_side: int = 25
+) -> list[Box]:
+    """Guillotine-cut `n_containers` containers into boxes (see the module docstring), shuffled."""
+    boxes = [Box(p.dx, p.dy, p.dz) for p in cut_pieces(rng, container, n_containers, min_side, max_side)]
     order = rng.permutation(len(boxes))
     return [boxes[i] for i in order]
+
+
+def cut_packing(
+    seed: int, n_containers: int = 10, container: ContainerSpec | None = None, min_side: int = 5, max_side: int = 25
+) -> list[CutPiece]:
+    """The perfect packing behind cut episode 0 of dataset seed `seed` (the same RNG stream as
+    cut_episodes: the episode's boxes are these pieces, shuffled), placed bottom-up: by container,
+    then resting level z, then generation order. In that order every piece rests on the pieces before
+    it with its whole footprint at level z (the cut fills each container exactly), so each is feasible
+    under every support rule."""
+    rng = np.random.default_rng([seed, 0])
+    pieces = cut_pieces(rng, container or ContainerSpec(80, 45, 45), n_containers, min_side, max_side)
+    order = sorted(range(len(pieces)), key=lambda i: (pieces[i].c, pieces[i].z, i))
+    return [pieces[i] for i in order]
 
 
 def cut_episodes(

@@ -502,7 +502,7 @@ def format_table(summaries: Sequence[dict[str, Any]]) -> str:
 # -- suites -------------------------------------------------------------------------------------------
 
 
-def _suite_cell(results: PolicyResult, metric: str) -> dict[str, Any]:
+def suite_cell(results: PolicyResult, metric: str) -> dict[str, Any]:
     """A policy's summary on one suite plus its headline figure (suites.Metric)."""
     summary = results.summary()
     eps = results.episodes
@@ -525,7 +525,7 @@ def _run_suite_unit(
     spec, model, suite_name, count, seed, mode = unit
     s = suite(suite_name)
     result = evaluate({spec: policy_factory(spec, model)}, s.episodes(seed, count), s.support, mode=mode)
-    return spec, suite_name, _suite_cell(result.policies[spec], s.metric)
+    return spec, suite_name, suite_cell(result.policies[spec], s.metric)
 
 
 def run_suites(
