@@ -43,7 +43,7 @@ from service import planning
 from service.engine import Box, Placement, ShipmentState, Support, kernels, warm_up
 from service.policies import FeatureScore
 from training.anchors import container_heights, placement_at, pooled_view
-from training.datasets import cut_packing
+from training.datasets import Episode, cut_packing
 from training.env import MAX_ORIENTATIONS, PositionRules, decode_position, encode_position, orientation_slots
 from training.seeds import TRAIN_SEED_MIN, VAL_SEED, SeedOverlap, check_training_seeds
 
@@ -204,9 +204,8 @@ def perfect_demo(seed: int, frames: int, rng: np.random.Generator, keep: bool = 
     return rows
 
 
-def planner_demo(seed: int, frames: int, keep: bool = False) -> list[Any]:
-    """The look-ahead planner over feature_score (5 upcoming boxes) playing cut episode `seed`."""
-    episode = learner_episode("cut", seed)
+def planner_demo(episode: Episode, frames: int, keep: bool = False) -> list[Any]:
+    """The look-ahead planner over feature_score (5 upcoming boxes) playing `episode`."""
     state = ShipmentState(episode.container, episode.max_containers, Support.CORNERS)
     policy = FeatureScore()
     rows: list[Any] = []
@@ -223,8 +222,10 @@ def planner_demo(seed: int, frames: int, keep: bool = False) -> list[Any]:
 def demos(args: Args, seeds: Sequence[int], rng: np.random.Generator, keep: bool = False) -> Demo:
     rows: list[Any] = []
     for s in seeds:
-        rows += perfect_demo(s, args.frames, rng, keep) if args.expert == "perfect" else planner_demo(s, args.frames,
-                                                                                                       keep)
+        if args.expert == "perfect":
+            rows += perfect_demo(s, args.frames, rng, keep)
+        else:
+            rows += planner_demo(learner_episode("cut", s), args.frames, keep)
     return Demo(np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows]).astype(np.float32),
                 np.array([r[2] for r in rows], dtype=np.int64), [r[3] for r in rows] if keep else None)
 

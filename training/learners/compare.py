@@ -35,11 +35,11 @@ from training.evaluate import evaluate, format_suite_table, run_suites, suite_ce
 from training.suites import suite
 
 from . import cloning, hierarchical, policy_gradient, stability_net
-from .common import Tally, learner_validation, play
+from .common import PositionPolicy, Tally, learner_validation, play
 
 REFERENCES = ("walle", "walle:cells", DEFAULT_POLICY, "packman")
 DEFAULT_SUITES = ("cut", "rs_none", "rs_corners", "rs_upright", "br1", "parcels")
-DEFAULT_COUNTS = {"cut": 5, "rs_none": 20, "rs_corners": 20, "rs_upright": 20, "br1": 5, "parcels": 5}
+DEFAULT_COUNTS = {"cut": 5, "rs_none": 20, "rs_corners": 20, "rs_upright": 20, "br1": 3, "parcels": 5}
 """Episodes per suite (the first ones of each suite's own list)."""
 
 Builder = Callable[[Path], Policy]
@@ -57,6 +57,23 @@ def _clone(correction: bool) -> Builder:
     return lambda path: cloning.policy_from(path, correction, "bc")
 
 
+def _random(rules: PositionRules, fallback: bool, name: str) -> Builder:
+    """A control without a model: uniformly random actions under the same rules as a learner's row."""
+
+    def build(path: Path) -> Policy:
+        rng = np.random.default_rng(0)
+        return PositionPolicy(lambda obs, explore: rng.uniform(-1, 1, 3), rules, name, fallback=fallback)
+
+    return build
+
+
+CONTROLS: dict[str, Builder] = {
+    "control:random+snap": _random(PositionRules("retry", 3, 5), False, "random+snap"),
+    "control:random+corr": _random(PositionRules("discard", 1, 5), True, "random+corr"),
+}
+"""Rows with no trained model: how much of a corrected learner's figure the correction alone gives
+(random+snap is sac+snap's rules, random+corr the cloning rows' correction)."""
+
 LEARNERS: dict[str, tuple[str, Builder]] = {
     "stability_net:classes": ("stability-classes", lambda p: stability_net.policy_from(p)),
     "stability_net:regression": ("stability-regression", lambda p: stability_net.policy_from(p)),
@@ -67,6 +84,7 @@ LEARNERS: dict[str, tuple[str, Builder]] = {
     "ddpg+snap": ("ddpg", lambda p: policy_gradient.policy_from(p, PositionRules("retry", 3, 5), "ddpg+snap")),
     "hierarchical:seed": ("hierarchical-seed", lambda p: hierarchical.policy_from(p)),
     "hierarchical:fill": ("hierarchical-fill", lambda p: hierarchical.policy_from(p)),
+    **{name: ("", build) for name, build in CONTROLS.items()},
     **{
         f"bc:{expert}:f{frames}{'+corr' if corr else ''}": (f"bc-{expert}-f{frames}", _clone(corr))
         for expert in cloning.EXPERTS
@@ -74,7 +92,8 @@ LEARNERS: dict[str, tuple[str, Builder]] = {
         for corr in (False, True)
     },
 }
-"""Learner row name -> (run folder under --runs, how its best.pt becomes a served policy)."""
+"""Learner row name -> (run folder under --runs, how its best.pt becomes a served policy); a control has
+no folder."""
 
 
 def available(runs: Path, names: Sequence[str]) -> tuple[dict[str, Path], list[str]]:
@@ -82,7 +101,7 @@ def available(runs: Path, names: Sequence[str]) -> tuple[dict[str, Path], list[s
     for name in names:
         folder, _ = LEARNERS[name]
         path = runs / folder / "best.pt"
-        if path.is_file():
+        if not folder or path.is_file():  # a control needs no model
             found[name] = path
         else:
             missing.append(name)
@@ -112,6 +131,29 @@ def learner_cells(
     return cells, tally
 
 
+def placed_share(cell: dict[str, Any]) -> float | None:
+    """Boxes placed / boxes offered, in %: a learner that discards boxes uses fewer containers, so the
+    cut ratio and the fill alone would flatter it."""
+    placed, unplaced = cell.get("boxes_placed_mean"), cell.get("boxes_unplaced_mean")
+    if placed is None or unplaced is None or placed + unplaced == 0:
+        return None
+    return 100 * placed / (placed + unplaced)
+
+
+def format_table(cells: dict[str, dict[str, dict[str, Any]]], suite_names: Sequence[str]) -> str:
+    """training.evaluate's suite table plus, for the multi-container suites (cut, parcels), the share
+    of the offered boxes that was placed."""
+    base = format_suite_table(cells, [suite(s) for s in suite_names]).splitlines()
+    extra = [s for s in suite_names if s in ("cut", "parcels")]
+    header = base[0] + "".join(f" {suite(s).title.split()[0]} placed % |" for s in extra)
+    rule = base[1] + "---|" * len(extra)
+    rows = []
+    for line, row in zip(base[2:], cells.values(), strict=True):
+        shares = [placed_share(row[s]) for s in extra]
+        rows.append(line + "".join(" - |" if v is None else f" {v:.1f} |" for v in shares))
+    return "\n".join([header, rule, *rows])
+
+
 def validation_check(found: dict[str, Path], episodes: int) -> dict[str, Any]:
     """Mean fill on cut validation episodes of every learner and of the default heuristic."""
     eps = learner_validation("cut", episodes)
@@ -124,6 +166,31 @@ def validation_check(found: dict[str, Path], episodes: int) -> dict[str, Any]:
     return out
 
 
+def merge(paths: Sequence[Path], out: Path) -> int:
+    """One table from several runs of this script (e.g. the references and the learners in two processes)."""
+    cells: dict[str, dict[str, dict[str, Any]]] = {}
+    tallies: dict[str, Any] = {}
+    validation: dict[str, Any] = {}
+    counts: dict[str, int] = {}
+    for path in paths:
+        doc = json.loads(path.read_text())
+        if counts and doc["counts"] != counts:
+            print(f"error: {path} used other episode counts ({doc['counts']} against {counts})", file=sys.stderr)
+            return 2
+        counts = doc["counts"]
+        cells.update(doc["results"])
+        tallies.update(doc.get("tallies", {}))
+        validation.update(doc.get("validation", {}))
+    table = format_table(cells, list(counts))
+    print(f"## learners and references, seed 0, episodes per suite {counts}\n\n{table}\n")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(table + "\n")
+    (out / "results.json").write_text(json.dumps({"counts": counts, "results": cells, "tallies": tallies,
+                                                  "validation": validation}, indent=1, default=str))
+    plots.suite_chart(cells, [suite(s) for s in counts], out / "chart.png")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.learners.compare", description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder holding the learners' run folders")
@@ -133,7 +200,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--count", type=int, default=0, help="episodes per suite (0: DEFAULT_COUNTS)")
     parser.add_argument("--validation", type=int, default=2, help="cut validation episodes for the registry rule")
     parser.add_argument("--out", type=Path, default=Path("runs/compare"))
+    parser.add_argument("--merge", type=Path, nargs="+", default=None,
+                        help="only print the table of these results.json files together (rows in order)")
     args = parser.parse_args(argv)
+    if args.merge:
+        return merge(args.merge, args.out)
     suites = [s.strip() for s in args.suites.split(",") if s.strip()]
     names = [n.strip() for n in args.learners.split(",") if n.strip()]
     unknown = [n for n in names if n not in LEARNERS]
@@ -160,7 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                           indent=1, default=str))
     verdict = validation_check(found, args.validation) if args.validation else {}
     suite_list = [suite(s) for s in suites]
-    table = format_suite_table(cells, suite_list)
+    table = format_table(cells, suites)
     print(f"## learners and references, seed 0, episodes per suite {counts}\n\n{table}\n")
     print("served counters:", json.dumps(tallies, indent=1))
     print("validation (cut, fill):", json.dumps(verdict, indent=1))

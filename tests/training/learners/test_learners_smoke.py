@@ -9,7 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from service.engine import Box, ContainerSpec, Support
+from service import planning
+from service.engine import Box, ContainerSpec, Placement, ShipmentState, Support
+from service.policies import FeatureScore
 from tests.checker import replay
 from tests.engine.helpers import as_row
 from training.datasets import Episode, cut_episodes
@@ -79,9 +81,9 @@ def test_hierarchical_smoke(tmp_path: Path) -> None:
     assert "| hierarchical:seed |" in table and "| walle |" in table and "| sac |" not in table
 
 
-@pytest.mark.parametrize(("expert", "frames"), [("perfect", 4), ("planner", 1)])
-def test_cloning_smoke(tmp_path: Path, expert: str, frames: int) -> None:
-    args = cloning.Args(expert=expert, frames=frames, steps=4, eval_every=2, episodes=1, val_episodes=1, batch=8,
+@pytest.mark.parametrize("frames", [1, 4])
+def test_cloning_smoke(tmp_path: Path, frames: int) -> None:
+    args = cloning.Args(expert="perfect", frames=frames, steps=4, eval_every=2, episodes=1, val_episodes=1, batch=8,
                         out=str(tmp_path))
     rows = check_run(cloning.train(args))
     assert 0.0 <= float(rows[-1]["val_feasible"]) <= 1.0
@@ -92,9 +94,20 @@ def test_cloning_smoke(tmp_path: Path, expert: str, frames: int) -> None:
             assert policy.tally.fallback == 0 and policy.tally.snapped == 0
 
 
-def test_clone_frames_are_the_container_history() -> None:
-    from service.engine import Placement, ShipmentState
+def test_planner_demonstration_records_the_planners_own_choices() -> None:
+    ep = small_episode()
+    rows = cloning.planner_demo(ep, 1, keep=True)
+    placements = [r[3][3] for r in rows]
+    state = ShipmentState(ep.container, ep.max_containers)
+    for n, box in enumerate(ep.boxes):
+        p = planning.lookahead(FeatureScore(), state, box, ep.boxes[n + 1 : n + 6])
+        if p is not None:
+            state.place(p)
+    assert placements == state.placements
+    replay((20, 15, 15), [as_row(p) for p in placements], "corners", 4)
 
+
+def test_clone_frames_are_the_container_history() -> None:
     state = ShipmentState(SMALL, 2)
     state.place(Placement(0, 0, 0, 0, 5, 5, 5))
     state.place(Placement(0, 5, 0, 0, 5, 5, 3))
