@@ -49,8 +49,10 @@ def _tally_of(policy: Any) -> Tally:
     tally = getattr(policy, "tally", None)
     if isinstance(tally, Tally):
         return tally
-    decisions = getattr(policy, "decisions", 0)
-    return Tally(decisions=decisions, fallback=getattr(policy, "fallbacks", 0))
+    # the stability net's candidate generator: a decision whose proposals held a feasible anchor counts
+    # as a feasible first answer; the others fell back to scoring every anchor
+    decisions, fallbacks = getattr(policy, "decisions", 0), getattr(policy, "fallbacks", 0)
+    return Tally(decisions=decisions, feasible_first=decisions - fallbacks, fallback=fallbacks)
 
 
 def _clone(correction: bool) -> Builder:

@@ -299,7 +299,17 @@ def walle_top(scores: np.ndarray, n: int) -> np.ndarray:
 @torch.no_grad()
 def predict_key(net: StabilityNet, heights: np.ndarray, height: int, ext: np.ndarray, head: str,
                 labels: Labels) -> np.ndarray:
-    raw = net(torch.from_numpy(planes(heights, height, ext)))
+    """The (O, L, W) ranking key. A container side shorter than 2^levels (a 10 x 10 bin) is padded to it
+    as if by full columns (heights plane 1, the others 0) for the pooling, and the output cropped back."""
+    x = torch.from_numpy(planes(heights, height, ext))
+    length, width = heights.shape
+    side = 2 ** len(net.enc)
+    pad_x, pad_y = max(0, side - length), max(0, side - width)
+    if pad_x or pad_y:
+        x = torch.nn.functional.pad(x, (0, pad_y, 0, pad_x))
+        x[:, 0, length:, :] = 1.0
+        x[:, 0, :, width:] = 1.0
+    raw = net(x)[:, :, :length, :width]
     return ranking_key(raw, head, labels).numpy()
 
 
