@@ -5,7 +5,9 @@
     obs, reward, terminated, truncated, info = env.step(action)
 
 - Observation: {"candidates": float32 (K, F) rows of service.policies.features.candidate_features
-  for WallE's top-K placements of the current box (zero rows past the last candidate),
+  (feature set `feature_set`, F = features.n_features of it) for the top-K placements of the current
+  box by the `candidates` policy (service.policies.packman.CANDIDATE_POLICIES: "walle_seed", the
+  default, or "feature_score"; zero rows past the last candidate),
   "mask": int8 (K,) 1 for a real candidate}. Action: Discrete(K), an index into the candidates.
   An action on a masked (missing) candidate falls back to candidate 0, WallE's own choice, and
   info["fallback"] is True: Gymnasium's checker samples any action of the space.
@@ -22,11 +24,15 @@
 - info: fill, containers_used, unplaced, placed, box (index of the current box), candidates.
 
 Seeds: episodes come from training.seeds (`training_episode`), which keeps training off the evaluation
-seeds. Without options["index"], reset draws the index from the env's seeded np_random.
+seeds; dataset "mix" draws them from training.mix (several container sizes and box distributions,
+each episode with its own support rule). Without options["index"], reset draws the index from the
+env's seeded np_random. options["support"] (with options["episode"]) overrides the env's support
+for that episode.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -34,10 +40,20 @@ import numpy as np
 from gymnasium import spaces
 
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support
-from service.policies import WallESeed
-from service.policies.features import DEFAULT_K, N_FEATURES, Reduction, candidate_features, check_reduction
+from service.policies.features import (
+    DEFAULT_K,
+    FeatureSet,
+    Reduction,
+    candidate_features,
+    check_feature_set,
+    check_reduction,
+    n_features,
+    walle_stability,
+)
+from service.policies.packman import candidate_policy
 
 from .datasets import Episode
+from .mix import mix_episode, training_item
 from .rewards import RewardWeights, step_reward, terminal_reward
 from .seeds import TRAIN_DATASETS, TRAIN_SEED_MIN, SeedOverlap, training_episode
 
@@ -54,13 +70,15 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         weights: RewardWeights | None = None,
         tau: float = 0.0,
         support: Support | str = Support.CORNERS,
+        candidates: str = "walle_seed",
+        feature_set: FeatureSet | str = "v1",
     ):
         if k < 1:
             raise ValueError("k must be >= 1")
         if base_seed < TRAIN_SEED_MIN:
             raise SeedOverlap(f"base_seed must be >= {TRAIN_SEED_MIN}, got {base_seed}")
-        if dataset not in TRAIN_DATASETS:
-            raise ValueError(f"dataset must be one of {TRAIN_DATASETS}, got {dataset!r}")
+        if dataset not in (*TRAIN_DATASETS, "mix"):
+            raise ValueError(f"dataset must be one of {(*TRAIN_DATASETS, 'mix')}, got {dataset!r}")
         self.dataset = dataset
         self.base_seed = base_seed
         self.k = k
@@ -69,11 +87,14 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         self.tau = tau
         """The terminal reward's baseline; the trainer updates it between episodes."""
         self.support = Support.parse(support)
-        self.walle = WallESeed()
+        self.candidate_name = candidates
+        self.ranker = candidate_policy(candidates)
+        self.feature_set = check_feature_set(feature_set)
+        self.n_features = n_features(self.feature_set)
         self.action_space = spaces.Discrete(k)  # type: ignore[assignment]  # gymnasium's generic Space[int]
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {
-                "candidates": spaces.Box(-np.inf, np.inf, shape=(k, N_FEATURES), dtype=np.float32),
+                "candidates": spaces.Box(-np.inf, np.inf, shape=(k, self.n_features), dtype=np.float32),
                 "mask": spaces.MultiBinary(k),
             }
         )
@@ -81,9 +102,11 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         self.state: ShipmentState | None = None
         self._box = 0
         self._candidates: list[Placement] = []
-        self._features = np.zeros((0, N_FEATURES), dtype=np.float32)
+        self._features = np.zeros((0, self.n_features), dtype=np.float32)
         self._unplaced = 0
         self._done = True
+        self.episode_support = self.support
+        """The support rule of the current episode (the env's, or the mix item's / options' own)."""
 
     # -- gymnasium API -------------------------------------------------------------------------------
 
@@ -92,15 +115,20 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
+        support = Support.parse(options.get("support", self.support))
         if "episode" in options:
             episode = options["episode"]
             if not isinstance(episode, Episode):
                 raise TypeError("options['episode'] must be a training.datasets.Episode")
         else:
             index = int(options["index"]) if "index" in options else int(self.np_random.integers(0, 1_000_000))
-            episode = training_episode(self.dataset, index, self.base_seed)
+            if self.dataset == "mix":
+                episode, support = mix_episode(training_item(index, self.base_seed))
+            else:
+                episode = training_episode(self.dataset, index, self.base_seed)
         self.episode = episode
-        self.state = ShipmentState(episode.container, episode.max_containers, self.support)
+        self.episode_support = support
+        self.state = ShipmentState(episode.container, episode.max_containers, support)
         self._box = -1
         self._unplaced = 0
         self._done = False
@@ -119,6 +147,9 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         a = int(action)
         fallback = not 0 <= a < len(self._candidates)
         p = self._candidates[0 if fallback else a]
+        if self.candidate_name != "walle_seed":
+            # eq. 2's stability term is the seed's S whatever ranked the candidates
+            p = dataclasses.replace(p, score=float(walle_stability(state, [p])[0]))
         before = state.heights[p.container].copy() if p.container < state.n_open else None
         state.place(p)
         if before is None:
@@ -147,7 +178,7 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
                 return
             box = boxes[self._box]
             try:
-                cands = self.walle.rank(self.state, box, self.k)
+                cands = self.ranker.rank(self.state, box, self.k)
             except InvalidInput:
                 cands = []  # larger than the container in every allowed orientation
             if cands:
@@ -163,13 +194,13 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         assert self.state is not None
         self._candidates = cands
         if box is None or not cands:
-            self._features = np.zeros((0, N_FEATURES), dtype=np.float32)
+            self._features = np.zeros((0, self.n_features), dtype=np.float32)
         else:
-            self._features = candidate_features(self.state, box, cands, self.reduction, self.k)
+            self._features = candidate_features(self.state, box, cands, self.reduction, self.k, self.feature_set)
 
     def _obs(self) -> dict[str, np.ndarray]:
         n = len(self._candidates)
-        feats = np.zeros((self.k, N_FEATURES), dtype=np.float32)
+        feats = np.zeros((self.k, self.n_features), dtype=np.float32)
         feats[:n] = self._features
         mask = np.zeros(self.k, dtype=np.int8)
         mask[:n] = 1
@@ -188,8 +219,14 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
 
     @property
     def candidates(self) -> list[Placement]:
-        """The current box's WallE candidates (what the observation's rows describe)."""
+        """The current box's candidates (what the observation's rows describe)."""
         return list(self._candidates)
+
+    @property
+    def upcoming(self) -> tuple[Box, ...]:
+        """The boxes after the current one (what an offline expert may look at; never served)."""
+        assert self.episode is not None
+        return self.episode.boxes[self._box + 1 :]
 
     @property
     def features(self) -> np.ndarray:

@@ -13,10 +13,13 @@ models/registry.json (`--default` makes it the default). Layout: service/policie
 - Parity: `parity(net, path, rows)` is the largest |torch - ORT| over the rows; export refuses
   (raises) when it exceeds 1e-5 on random rows and on real states (the validation episode's
   first decisions).
-- Manifest: name, version, created (UTC ISO), file, sha256, reduction, k, n_features, grid,
+- Manifest: name, version, created (UTC ISO), file, sha256, reduction, k, "features" (the feature
+  set, service.policies.features.FEATURE_SETS) and "candidates" (the policy proposing the top-K),
+  both from the training args ("v1" / "walle_seed" for a run that predates them), "min_advantage"
+  (the checkpoint's validated threshold of features.pick, 0 without one), n_features, grid,
   extras, input/output names, opset, the training args (with seeds), the dataset, the code
   revision (below), the training summary and validation, and, with --eval-episodes, the
-  evaluation against WallE run through training.evaluate on the evaluation seeds (cut seed 0,
+  evaluation against the candidate policy run through training.evaluate on the evaluation seeds (cut seed 0,
   episodes 0..n-1, never trained on) and, with --br-problems, on BR1 (thpack1, 587 x 233 x 220,
   one container) without retraining.
 - Code revision (training.revision): `git rev-parse HEAD`, with "+dirty" only when MODEL_CODE_PATHS
@@ -43,9 +46,9 @@ import onnx
 import torch
 
 from service.engine import ShipmentState
-from service.policies import WallESeed, features
+from service.policies import features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, open_session, sha256_of
-from service.policies.packman import PackMan
+from service.policies.packman import PackMan, candidate_policy
 
 from .datasets import episodes
 from .evaluate import evaluate
@@ -92,19 +95,27 @@ def parity(net: QNet, path: Path, rows: np.ndarray) -> float:
     return float(np.max(np.abs(expected - got)))
 
 
-def real_rows(reduction: str, k: int, decisions: int = 60) -> np.ndarray:
-    """Feature rows of real states: WallE-played decisions of the first validation cut episode."""
+def real_rows(
+    reduction: str, k: int, decisions: int = 60, feature_set: str = "v1", candidates: str = "walle_seed"
+) -> np.ndarray:
+    """Feature rows of real states: the candidate policy's decisions of the first validation cut episode."""
     ep = validation_episodes("cut", 1)[0]
     state = ShipmentState(ep.container, ep.max_containers)
-    walle = WallESeed()
+    ranker = candidate_policy(candidates)
+    fset = features.check_feature_set(feature_set)
     out = []
     for box in ep.boxes[:decisions]:
-        cands = walle.rank(state, box, k)
+        cands = ranker.rank(state, box, k)
         if not cands:
             continue
-        out.append(features.candidate_features(state, box, cands, features.check_reduction(reduction), k))
+        out.append(features.candidate_features(state, box, cands, features.check_reduction(reduction), k, fset))
         state.place(cands[0])
     return np.concatenate(out)
+
+
+def model_contract(args: dict[str, Any]) -> tuple[str, str]:
+    """(feature set, candidate policy) of a run's args; a run before those args had v1 / walle_seed."""
+    return str(args.get("features", "v1")), str(args.get("candidates", "walle_seed"))
 
 
 def revisions(summary: dict[str, Any]) -> dict[str, Any]:
@@ -138,20 +149,22 @@ def register(models_dir: Path, model_id: str, make_default: bool) -> None:
 
 
 def evaluation(models_dir: Path, model_id: str, eval_episodes: int, br_problems: int) -> dict[str, Any]:
-    """WallE vs this model through training.evaluate on the evaluation seeds (and BR1 when asked)."""
+    """The candidate policy vs this model through training.evaluate on the evaluation seeds (and BR1
+    when asked)."""
     registry = ModelRegistry.load(models_dir)
     model_id = registry.resolve(model_id)
-    factories = {"walle": lambda: WallESeed(), "packman": lambda: PackMan(registry, model_id)}
+    _, candidates = features.manifest_contract(registry.manifest(model_id))
+    factories = {candidates: lambda: candidate_policy(candidates), "packman": lambda: PackMan(registry, model_id)}
     out: dict[str, Any] = {}
     if eval_episodes:
-        res = evaluate(factories, episodes("cut", eval_episodes, EVAL_SEED))  # type: ignore[arg-type]
+        res = evaluate(factories, episodes("cut", eval_episodes, EVAL_SEED))
         out["cut"] = {
             "seed": EVAL_SEED,
             "episodes": eval_episodes,
             "summary": {s["policy"]: s for s in res.summaries()},
         }
     if br_problems:
-        res = evaluate(factories, episodes("thpack1", br_problems, EVAL_SEED))  # type: ignore[arg-type]
+        res = evaluate(factories, episodes("thpack1", br_problems, EVAL_SEED))
         out["br1"] = {
             "seed": EVAL_SEED,
             "problems": br_problems,
@@ -177,11 +190,15 @@ def export(
     folder = models_dir / model_id
     model_path = folder / "model.onnx"
     export_onnx(net, model_path)
+    feature_set, candidates = model_contract(args)
+    if features.n_features(feature_set) != net.n_features:
+        raise RuntimeError(f"the network takes {net.n_features} features, feature set {feature_set} has "
+                           f"{features.n_features(feature_set)}")
     rng = np.random.default_rng(0)
     random_rows = rng.uniform(-1, 1, size=(64, net.n_features)).astype(np.float32)
     errors = {
         "random": parity(net, model_path, random_rows),
-        "real": parity(net, model_path, real_rows(args["reduction"], args["k"])),
+        "real": parity(net, model_path, real_rows(args["reduction"], args["k"], 60, feature_set, candidates)),
     }
     if max(errors.values()) > PARITY_TOL:
         raise RuntimeError(f"torch vs ONNX Runtime differ by {errors} (> {PARITY_TOL})")
@@ -195,9 +212,12 @@ def export(
         "sha256": sha256_of(model_path),
         "reduction": args["reduction"],
         "k": args["k"],
+        "features": feature_set,
+        "candidates": candidates,
+        "min_advantage": float(ckpt.get("min_advantage", 0.0)),
         "n_features": net.n_features,
         "grid": list(features.GRID),
-        "extras": list(features.EXTRAS),
+        "extras": list(features.EXTRAS) + (list(features.SCORE_EXTRAS) if feature_set == "v2" else []),
         "inputs": {features.INPUT_NAME: ["K", net.n_features]},
         "outputs": {features.OUTPUT_NAME: ["K"]},
         "opset": OPSET,

@@ -25,12 +25,13 @@ def pyplot() -> Any:
 def learning_curve(
     rows: Sequence[Mapping[str, Any]], val_rows: Sequence[Mapping[str, Any]], path: Path, title: str
 ) -> None:
-    """A PackMan training run: each episode's fill and its rolling mean against WallE's on the same
-    episodes, tau, and the greedy validation runs against WallE on the validation episodes."""
+    """A PackMan training run: each episode's fill and its rolling mean against the candidate
+    heuristic's on the same episodes, tau, and the greedy validation runs against the heuristic on the
+    validation episodes."""
     plt = pyplot()
     ep = np.array([r["episode"] for r in rows])
     fill = np.array([r["fill"] for r in rows])
-    walle = np.array([r["walle_fill"] for r in rows])
+    walle = np.array([r["heuristic_fill"] for r in rows])
     tau = np.array([r["tau"] for r in rows])
     window = max(1, min(25, len(rows) // 5))
     kernel = np.ones(window) / window
@@ -43,7 +44,7 @@ def learning_curve(
             xs,
             100 * np.convolve(walle, kernel, "valid"),
             color="tab:orange",
-            label=f"WallE same episodes (rolling {window})",
+            label=f"heuristic, same episodes (rolling {window})",
         )
     ax.plot(ep, 100 * tau, color="black", linestyle="--", linewidth=1, label="tau (running mean fill)")
     if val_rows:
@@ -56,10 +57,10 @@ def learning_curve(
         )
         ax.plot(
             [v["episode"] for v in val_rows],
-            [100 * v["walle_fill"] for v in val_rows],
+            [100 * v["heuristic_fill"] for v in val_rows],
             "s:",
             color="tab:red",
-            label="WallE validation fill",
+            label="heuristic validation fill",
         )
     ax.set_xlabel("training episode")
     ax.set_ylabel("fill %")

@@ -1,6 +1,8 @@
-"""Train PackMan's Q-network (the seed's Algorithm 0) on the cut set.
+"""Train PackMan's Q-network (the seed's Algorithm 0): behavioural cloning of an expert, then DQN.
 
-    python -m training.train_packman --reduction max --out runs/packman-max   # defaults: 200 episodes
+    python -m training.train_packman --out runs/packman-v2        # the default recipe (README: PackMan)
+    python -m training.train_packman --dataset cut --candidates walle_seed --features v1 --teacher tallest \
+        --out runs/packman-max                                    # the recipe of the v1 models
 
 Writes into --out: log.csv (one row per episode), validation.csv, learning_curve.png,
 checkpoints/last.pt and checkpoints/best.pt (the best validation score), args.json, summary.json.
@@ -9,8 +11,12 @@ play-and-learn, log, and every `eval_every` episodes validate, checkpoint and pl
 
 Algorithm 0, with the choices the seed leaves open:
 
-- Per step: WallE's top-K candidates, their feature rows (service.policies.features), eps-greedy over
+- Per step: the candidate policy's top-K (`candidates`: "feature_score", the default heuristic, or
+  "walle_seed", the seed's WallE of the v1 models), their feature rows (service.policies.features,
+  feature set `features`: "v2" adds feature_score's own terms and score to "v1"), eps-greedy over
   the valid candidates (a uniformly random one with probability eps, else argmax Q).
+- Episodes: `dataset` "mix" (training.mix: cut at four container sizes, RS in its three settings,
+  parcels, BR-like, each with its support rule), or one dataset ("cut", "rs") as the v1 models.
 - Rewards: eq. 2 per step, eq. 3 at the end propagated back with rho (training.rewards, whose
   RewardWeights holds the weights' defaults); because the terminal reward is known only at the end,
   an episode's transitions enter the replay buffer when it ends. tau is the running mean fill of the
@@ -25,19 +31,25 @@ Algorithm 0, with the choices the seed leaves open:
 - Warm start (the seed's behavioural cloning, as "Deep Q-learning from Demonstrations"): with a
   teacher, `demo_episodes` teacher-played episodes (training.seeds' demonstration seeds, disjoint from
   the training and validation seeds; their terminal reward uses tau_init) fill a demonstration
-  buffer; `pretrain_updates` updates use it alone, with the TD loss plus the large-margin loss
-  max_a [Q(s,a) + margin * (a != a_teacher)] - Q(s, a_teacher); afterwards every update adds
-  `demo_weight` times that loss on a demonstration minibatch to the agent's TD loss, so the
-  agent starts from the teacher's ranking and TD learning may move away where returns say so.
-  The "tallest" teacher takes WallE's candidate with the largest dz (how it compares with WallE and
-  with a look-ahead teacher: the README's PackMan section).
+  buffer; `pretrain_updates` updates use it alone (the BC phase), with the TD loss plus the cloning
+  loss `bc_loss`: "margin", the large-margin loss max_a [Q(s,a) + margin * (a != a_teacher)] -
+  Q(s, a_teacher), or "ce", the cross-entropy of softmax(Q / margin) over the valid candidates
+  against the teacher's index; afterwards every update adds `demo_weight` times that loss on a
+  demonstration minibatch to the agent's TD loss, so the agent starts from the teacher's ranking
+  and TD learning may move away where returns say so. The network after the BC phase is validated
+  (validation.csv's episode -1) and kept as checkpoints/bc.pt (the ablation's "BC only"; best.pt
+  may be it); `episodes` 0 stops there. Teachers: "expert" (training.expert: the candidate whose roll-out over the
+  episode's next `expert_horizon` boxes ends best, among the first `expert_k`; it knows the future,
+  which is fine for training data), "tallest" (the candidate with the largest dz, the v1 models').
 - eps decays linearly from eps_start to eps_end over the first `eps_decay` fraction of episodes.
 - Validation (model selection, never the evaluation set): every `eval_every` episodes the greedy
-  policy runs `val_episodes` validation episodes (training.seeds, whose ranges `validate` enforces);
-  best.pt is the checkpoint with the lowest mean containers used, ties broken by higher fill.
-- The learning curve (training.plots) shows each episode's fill (and a rolling mean), tau, and
-  WallE's fill on the same episode (WallE is run on every training episode for that; it is cheap
-  next to the episode itself).
+  policy runs `val_episodes` validation episodes (training.seeds / training.mix, whose ranges
+  `validate` enforces); best.pt is the checkpoint with the lowest mean containers used, ties broken
+  by higher fill; on "mix", whose kinds use one container or several, the highest mean fill (fill
+  counts the containers used too: the same boxes in fewer containers fill them more).
+- The learning curve (training.plots) shows each episode's fill (and a rolling mean), tau, and the
+  candidate policy's own fill on the same episode (run on every training episode for that; it is
+  cheap next to the episode itself).
 - summary.json records the code revision the run started from (training.revision: HEAD, "+dirty"
   when the model code has uncommitted changes, with those paths), so the exported manifest names the
   code that trained the model, not the code that exported it.
@@ -63,32 +75,40 @@ from typing import Any
 import numpy as np
 import torch
 
-from service.engine import ShipmentState, warm_up
-from service.policies import WallESeed, features
+from service.engine import InvalidInput, ShipmentState, Support, warm_up
+from service.policies import features
+from service.policies.packman import CANDIDATE_POLICIES, candidate_policy
 
 from . import plots
 from .datasets import Episode
 from .env import PackingEnv
+from .expert import DEFAULT_EXPERT_K, DEFAULT_HORIZON, Expert
+from .mix import demonstration_mix, mix_episode, validation_mix
 from .qnet import QNet
 from .revision import code_revision, dirty_model_paths
 from .rewards import RewardWeights, RunningMean, propagate_terminal
 from .seeds import TRAIN_SEED_MIN, check_training_seeds, demonstration_episodes, validation_episodes
 
-TEACHERS = ("none", "tallest")
+TEACHERS = ("none", "tallest", "expert")
+BC_LOSSES = ("margin", "ce")
 REWARD = RewardWeights()
 """The reward weights' defaults, declared in training.rewards and offered as the --beta1..4 / --rho flags."""
 
 
 @dataclass
 class Args:
-    episodes: int = 200
-    """Training episodes (each one cut episode of ~470 boxes)."""
+    episodes: int = 180
+    """DQN episodes after the BC phase (0: BC only)."""
     reduction: str = "max"
     """State reduction: "max" (max-pooling) or "aggregate" ((mean-min)/(max-min))."""
     k: int = features.DEFAULT_K
-    """Candidates per decision (WallE's top-K)."""
-    dataset: str = "cut"
-    """Training dataset (training.seeds.TRAIN_DATASETS)."""
+    """Candidates per decision (the candidate policy's top-K)."""
+    dataset: str = "mix"
+    """Training episodes: "mix" (training.mix) or one of training.seeds.TRAIN_DATASETS."""
+    candidates: str = "feature_score"
+    """Candidate policy (service.policies.packman.CANDIDATE_POLICIES)."""
+    features: str = "v2"
+    """Feature set of the rows (service.policies.features.FEATURE_SETS)."""
     base_seed: int = TRAIN_SEED_MIN
     """Training episode i uses dataset seed base_seed + i (>= 1000: never an evaluation seed)."""
     seed: int = 0
@@ -123,11 +143,17 @@ class Args:
     beta4: float = REWARD.beta4
     rho: float = REWARD.rho
     """beta1..beta4 and rho: the reward weights, as training.rewards.RewardWeights describes them."""
-    teacher: str = "tallest"
-    """Demonstrations for the warm start: "tallest" (WallE's candidate with the largest dz, ties by rank) or "none"."""
-    demo_episodes: int = 30
+    teacher: str = "expert"
+    """Demonstrations for the warm start: "expert" (training.expert), "tallest" (largest dz) or "none"."""
+    expert_k: int = DEFAULT_EXPERT_K
+    """Candidates the expert rolls out."""
+    expert_horizon: int = DEFAULT_HORIZON
+    """Upcoming boxes each expert roll-out places."""
+    bc_loss: str = "margin"
+    """Cloning loss: "margin" (DQfD large margin) or "ce" (cross-entropy over the top-K)."""
+    demo_episodes: int = 36
     """Teacher episodes stored as demonstrations (training.seeds' demonstration seeds)."""
-    pretrain_updates: int = 2_000
+    pretrain_updates: int = 3_000
     """Updates on the demonstrations alone before the first agent episode."""
     demo_batch: int = 32
     """Demonstration transitions per update (pretraining and, while training, beside each agent minibatch)."""
@@ -139,12 +165,15 @@ class Args:
     """Episodes between validation runs (and checkpoints)."""
     val_episodes: int = 10
     """Validation episodes per run."""
+    min_advantages: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.05)
+    """Thresholds tried on the validation episodes after training (features.pick): best.pt and bc.pt
+    keep the best one as "min_advantage", which export writes into the manifest."""
     device: str = "auto"
     """"auto" (CUDA when present, else CPU), "cpu" or "cuda"."""
     threads: int = 1
     """torch intra-op threads (the machine is shared)."""
     out: str = ""
-    """Output folder (default runs/packman-<reduction>-<UTC time>)."""
+    """Output folder (default runs/packman-<features>-<UTC time>)."""
     progress: bool = True
     """Show a tqdm progress bar."""
 
@@ -166,12 +195,14 @@ def parse_args(argv: list[str] | None = None) -> Args:
         if isinstance(default, bool):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default)
         elif isinstance(default, tuple):
-            parser.add_argument(flag, type=int, nargs="+", default=list(default))
+            kind = type(default[0]) if default else int
+            parser.add_argument(flag, type=kind, nargs="*", default=list(default))
         else:
             parser.add_argument(flag, type=type(default), default=default)
     ns = parser.parse_args(argv)
     values = vars(ns)
     values["hidden"] = tuple(values["hidden"])
+    values["min_advantages"] = tuple(values["min_advantages"])
     args = Args(**values)
     validate(args)
     return args
@@ -179,11 +210,18 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 def validate(args: Args) -> None:
     features.check_reduction(args.reduction)
-    if args.episodes < 1 or args.k < 1 or args.batch < 1 or args.buffer_steps < args.batch:
-        raise ValueError("episodes, k, batch must be >= 1 and buffer_steps >= batch")
+    features.check_feature_set(args.features)
+    if args.episodes < 0 or args.k < 1 or args.batch < 1 or args.buffer_steps < args.batch:
+        raise ValueError("episodes must be >= 0, k and batch >= 1 and buffer_steps >= batch")
     check_training_seeds(args.base_seed, args.episodes, args.demo_episodes)
     if args.teacher not in TEACHERS:
         raise ValueError(f"teacher must be one of {TEACHERS}, got {args.teacher!r}")
+    if args.candidates not in CANDIDATE_POLICIES:
+        raise ValueError(f"candidates must be one of {tuple(CANDIDATE_POLICIES)}, got {args.candidates!r}")
+    if args.bc_loss not in BC_LOSSES:
+        raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {args.bc_loss!r}")
+    if args.episodes == 0 and args.teacher == "none":
+        raise ValueError("episodes 0 (BC only) needs a teacher")
 
 
 # -- replay buffer ------------------------------------------------------------------------------------
@@ -234,11 +272,12 @@ class Trainer:
 
     def __post_init__(self) -> None:
         a = self.args
-        self.net = QNet(features.N_FEATURES, a.hidden).to(self.device)
-        self.target = QNet(features.N_FEATURES, a.hidden).to(self.device)
+        self.n_features = features.n_features(a.features)
+        self.net = QNet(self.n_features, a.hidden).to(self.device)
+        self.target = QNet(self.n_features, a.hidden).to(self.device)
         self.target.load_state_dict(self.net.state_dict())
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=a.lr)
-        self.replay = Replay(a.buffer_steps, a.k, features.N_FEATURES)
+        self.replay = Replay(a.buffer_steps if a.episodes else a.batch, a.k, self.n_features)
         self.rng = np.random.default_rng(a.seed)
         self.updates = 0
         self.steps = 0
@@ -280,9 +319,13 @@ class Trainer:
         loss = torch.mean((y - q) ** 2)
         if with_margin:
             valid = k_index < torch.from_numpy(r.n_valid[idx].astype(np.int64)).to(dev)[:, None]
-            bonus = torch.where(k_index == actions[:, None], 0.0, a.margin)
-            upper = torch.where(valid, q_all + bonus, torch.full_like(q_all, -1e9)).max(dim=1).values
-            loss = loss + torch.mean(upper - q)
+            if a.bc_loss == "ce":
+                logits = torch.where(valid, q_all / a.margin, torch.full_like(q_all, -1e9))
+                loss = loss + torch.nn.functional.cross_entropy(logits, actions)
+            else:
+                bonus = torch.where(k_index == actions[:, None], 0.0, a.margin)
+                upper = torch.where(valid, q_all + bonus, torch.full_like(q_all, -1e9)).max(dim=1).values
+                loss = loss + torch.mean(upper - q)
         return loss
 
     def update(self, demo: Replay | None, agent: bool = True) -> float:
@@ -309,27 +352,40 @@ class Trainer:
                 "optimizer": self.optimizer.state_dict(),
                 "episode": episode,
                 "args": dataclasses.asdict(self.args),
-                "n_features": features.N_FEATURES,
+                "n_features": self.n_features,
                 **extra,
             },
             path,
         )
 
 
-def greedy_episode(trainer: Trainer, env: PackingEnv, episode: Episode) -> ShipmentState:
-    obs, _ = env.reset(options={"episode": episode})
+def greedy_episode(
+    trainer: Trainer, env: PackingEnv, episode: Episode, support: Support | None = None, min_advantage: float = 0.0
+) -> ShipmentState:
+    obs, _ = env.reset(options={"episode": episode, "support": support or env.support})
     done = False
     while not done:
         n = int(obs["mask"].sum())
-        action = int(np.argmax(trainer.q(env.features))) if n > 1 else 0
+        action = features.pick(trainer.q(env.features), min_advantage) if n > 1 else 0
         obs, _, done, _, _ = env.step(action)
     assert env.state is not None
     return env.state
 
 
 def teacher_action(candidates: list[Any]) -> int:
-    """The "tallest" teacher: the candidate with the largest dz, ties to WallE's better rank."""
+    """The "tallest" teacher: the candidate with the largest dz, ties to the better rank."""
     return max(range(len(candidates)), key=lambda i: (candidates[i].dz, -i))
+
+
+def episodes_with_support(
+    dataset: str, count: int, purpose: str, support: Support
+) -> list[tuple[Episode, Support]]:
+    """The demonstration or validation episodes of a run and the support rule of each."""
+    if dataset == "mix":
+        items = demonstration_mix(count) if purpose == "demo" else validation_mix(count)
+        return [mix_episode(item) for item in items]
+    eps = demonstration_episodes(dataset, count) if purpose == "demo" else validation_episodes(dataset, count)
+    return [(e, support) for e in eps]
 
 
 def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str, float]]:
@@ -339,8 +395,9 @@ def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str
     runs: list[tuple[list[np.ndarray], list[int], np.ndarray]] = []
     fills, used = [], []
     env.tau = args.tau_init
-    for ep in demonstration_episodes(args.dataset, args.demo_episodes):
-        _, info = env.reset(options={"episode": ep})
+    expert = Expert(candidate_policy(args.candidates), args.expert_k, args.expert_horizon)
+    for ep, support in episodes_with_support(args.dataset, args.demo_episodes, "demo", env.support):
+        _, info = env.reset(options={"episode": ep, "support": support})
         feats: list[np.ndarray] = []
         actions: list[int] = []
         rewards: list[float] = []
@@ -349,7 +406,11 @@ def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str
             if env.features.shape[0] == 0:
                 _, _, done, _, info = env.step(0)
                 break
-            action = teacher_action(env.candidates)
+            if args.teacher == "expert":
+                assert env.state is not None
+                action = expert.choose_index(env.state, env.candidates, env.upcoming, ep.stop_at_first_unplaced)
+            else:
+                action = teacher_action(env.candidates)
             feats.append(env.features.astype(np.float16))
             actions.append(action)
             _, reward, done, _, info = env.step(action)
@@ -360,23 +421,47 @@ def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str
             )
         fills.append(float(info["fill"]))
         used.append(float(info["containers_used"]))
-    demo = Replay(sum(len(r[1]) for r in runs), args.k, features.N_FEATURES)
+    demo = Replay(sum(len(r[1]) for r in runs), args.k, features.n_features(args.features))
     for run in runs:
         demo.push_episode(*run)
+    chosen = demo.action[: demo.size]
     return demo, {
         "teacher_fill": float(np.mean(fills)),
         "teacher_containers_used": float(np.mean(used)),
         "demo_steps": float(demo.size),
+        "teacher_rank0_share": float(np.mean(chosen == 0)) if demo.size else 0.0,
     }
 
 
-def walle_episode(episode: Episode) -> ShipmentState:
-    state = ShipmentState(episode.container, episode.max_containers)
-    walle = WallESeed()
+@torch.no_grad()
+def agreement(trainer: Trainer, demo: Replay) -> float:
+    """Share of the demonstration steps whose argmax Q is the teacher's candidate (training accuracy)."""
+    hits = 0
+    for start in range(0, demo.size, 1024):
+        rows = torch.from_numpy(demo.feats[start : start + 1024].astype(np.float32)).to(trainer.device)
+        q = trainer.net(rows)
+        valid = torch.arange(demo.feats.shape[1], device=q.device)[None, :] < torch.from_numpy(
+            demo.n_valid[start : start + 1024].astype(np.int64)
+        ).to(q.device)[:, None]
+        best = torch.where(valid, q, torch.full_like(q, -1e9)).argmax(dim=1).cpu().numpy()
+        hits += int((best == demo.action[start : start + 1024]).sum())
+    return hits / max(1, demo.size)
+
+
+def heuristic_episode(candidates: str, episode: Episode, support: Support = Support.CORNERS) -> ShipmentState:
+    """The candidate policy's own greedy play of an episode (the env's protocol: a box that fits
+    nowhere is skipped, or ends an episode with stop_at_first_unplaced)."""
+    state = ShipmentState(episode.container, episode.max_containers, support)
+    policy = candidate_policy(candidates)
     for box in episode.boxes:
-        p = walle.choose(state, box)
+        try:
+            p = policy.choose(state, box)
+        except InvalidInput:
+            p = None
         if p is not None:
             state.place(p)
+        elif episode.stop_at_first_unplaced:
+            break
     return state
 
 
@@ -397,7 +482,7 @@ def seed_everything(args: Args) -> torch.device:
 def open_run(args: Args) -> Path:
     """The output folder, created, with args.json in it."""
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    out = Path(args.out or f"runs/packman-{args.reduction}-{stamp}")
+    out = Path(args.out or f"runs/packman-{args.features}-{stamp}")
     out.mkdir(parents=True, exist_ok=True)
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=1))
     return out
@@ -413,7 +498,7 @@ def play_and_learn(
     trainer: Trainer, env: PackingEnv, index: int, eps: float, tau: RunningMean, demo: Replay | None
 ) -> dict[str, Any]:
     """Training episode `index`: eps-greedy play with updates as it goes, the episode into the replay
-    buffer once its terminal reward is known, WallE on the same episode, tau updated. Its log row."""
+    buffer once its terminal reward is known, the heuristic on the same episode, tau updated. Its log row."""
     args = trainer.args
     t0 = time.perf_counter()
     env.tau = tau.value
@@ -439,15 +524,15 @@ def play_and_learn(
     zeta = float(info["terminal_reward"])
     if actions:
         trainer.replay.push_episode(feats, actions, propagate_terminal(np.array(rewards), zeta, args.rho))
-    walle = walle_episode(env.episode) if env.episode is not None else None
+    base = heuristic_episode(args.candidates, env.episode, env.episode_support) if env.episode is not None else None
     row = {
         "episode": index,
         "steps": len(actions),
         "fill": info["fill"],
         "containers_used": info["containers_used"],
         "unplaced": info["unplaced"],
-        "walle_fill": walle.fill if walle else 0.0,
-        "walle_containers": walle.containers_used if walle else 0,
+        "heuristic_fill": base.fill if base else 0.0,
+        "heuristic_containers": base.containers_used if base else 0,
         "tau": tau.value,
         "zeta": zeta,
         "epsilon": eps,
@@ -461,20 +546,26 @@ def play_and_learn(
 
 
 class Validation:
-    """The greedy policy on the validation episodes, against WallE's once-computed result there;
-    each run writes last.pt, best.pt when it is the best so far, and validation.csv."""
+    """The greedy policy on the validation episodes, against the candidate policy's once-computed
+    result there; each run writes last.pt, best.pt when it is the best so far, and validation.csv."""
 
-    def __init__(self, args: Args, out: Path):
+    def __init__(self, args: Args, out: Path, support: Support):
         self.out = out
-        self.episodes = validation_episodes(args.dataset, args.val_episodes)
-        walle = [walle_episode(e) for e in self.episodes]
-        self.walle_fill = float(np.mean([s.fill for s in walle]))
-        self.walle_used = float(np.mean([s.containers_used for s in walle]))
+        self.by_fill = args.dataset == "mix"
+        self.episodes = episodes_with_support(args.dataset, args.val_episodes, "validation", support)
+        base = [heuristic_episode(args.candidates, e, s) for e, s in self.episodes]
+        self.heuristic_fill = float(np.mean([s.fill for s in base]))
+        self.heuristic_used = float(np.mean([s.containers_used for s in base]))
+        self.heuristic_fills = " ".join(f"{s.fill:.4f}" for s in base)
         self.rows: list[dict[str, Any]] = []
         self._best: tuple[float, float] | None = None
 
+    def key(self, used: float, fill: float) -> tuple[float, float]:
+        """Lower is better: (containers, -fill), or on "mix" (-fill, containers)."""
+        return (-fill, used) if self.by_fill else (used, -fill)
+
     def run(self, trainer: Trainer, env: PackingEnv, index: int, tau: float) -> None:
-        states = [greedy_episode(trainer, env, e) for e in self.episodes]
+        states = [greedy_episode(trainer, env, e, s) for e, s in self.episodes]
         used = float(np.mean([s.containers_used for s in states]))
         fill = float(np.mean([s.fill for s in states]))
         self.rows.append(
@@ -482,14 +573,16 @@ class Validation:
                 "episode": index,
                 "containers_used": used,
                 "fill": fill,
-                "walle_containers_used": self.walle_used,
-                "walle_fill": self.walle_fill,
+                "heuristic_containers_used": self.heuristic_used,
+                "heuristic_fill": self.heuristic_fill,
+                "fills": " ".join(f"{s.fill:.4f}" for s in states),
+                "heuristic_fills": self.heuristic_fills,
             }
         )
         extra = {"validation": self.rows[-1], "tau": tau}
         trainer.checkpoint(self.out / "checkpoints" / "last.pt", index, extra)
-        if self._best is None or (used, -fill) < self._best:
-            self._best = (used, -fill)
+        if self._best is None or self.key(used, fill) < self._best:
+            self._best = self.key(used, fill)
             trainer.checkpoint(self.out / "checkpoints" / "best.pt", index, extra)
         with (self.out / "validation.csv").open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(self.rows[0]))
@@ -497,7 +590,27 @@ class Validation:
             w.writerows(self.rows)
 
     def best(self) -> dict[str, Any] | None:
-        return min(self.rows, key=lambda v: (v["containers_used"], -v["fill"])) if self.rows else None
+        return min(self.rows, key=lambda v: self.key(v["containers_used"], v["fill"])) if self.rows else None
+
+
+def choose_min_advantage(
+    trainer: Trainer, env: PackingEnv, validation: Validation, checkpoint: Path
+) -> list[dict[str, Any]]:
+    """Load `checkpoint`, play the validation episodes at each of `min_advantages` and store the best
+    threshold (validation.key; ties to the smaller) in the checkpoint as "min_advantage". The rows."""
+    ckpt = torch.load(checkpoint, map_location=trainer.device, weights_only=False)
+    trainer.net.load_state_dict(ckpt["net"])
+    rows = []
+    for threshold in trainer.args.min_advantages:
+        states = [greedy_episode(trainer, env, e, s, threshold) for e, s in validation.episodes]
+        used = float(np.mean([s.containers_used for s in states]))
+        fill = float(np.mean([s.fill for s in states]))
+        rows.append({"min_advantage": threshold, "containers_used": used, "fill": fill})
+    best = min(rows, key=lambda r: (validation.key(r["containers_used"], r["fill"]), r["min_advantage"]))
+    ckpt["min_advantage"] = best["min_advantage"]
+    ckpt["min_advantage_sweep"] = rows
+    torch.save(ckpt, checkpoint)
+    return rows
 
 
 class EpisodeLog:
@@ -546,13 +659,27 @@ def train(args: Args) -> Path:
     features.warm_up()
 
     trainer = Trainer(args, device)
-    env = PackingEnv(args.dataset, args.base_seed, args.k, features.check_reduction(args.reduction), args.weights())
+    env = PackingEnv(
+        args.dataset,
+        args.base_seed,
+        args.k,
+        features.check_reduction(args.reduction),
+        args.weights(),
+        candidates=args.candidates,
+        feature_set=args.features,
+    )
     env.reset(seed=args.seed)
     started = time.perf_counter()
     demo, demo_info = demonstrations(args, env)
+    demo_seconds = time.perf_counter() - started
     pretrain(trainer, demo, args.pretrain_updates)
+    if demo is not None:
+        demo_info["bc_agreement"] = agreement(trainer, demo)
     tau = RunningMean(args.tau_init)
-    validation = Validation(args, out)
+    validation = Validation(args, out, env.support)
+    if demo is not None:  # the BC-only network: validated (episode -1) and kept as bc.pt for the ablation
+        validation.run(trainer, env, -1, tau.value)
+        trainer.checkpoint(out / "checkpoints" / "bc.pt", -1, {"validation": validation.rows[-1], "tau": tau.value})
 
     log = EpisodeLog(out / "log.csv")
     try:
@@ -563,21 +690,29 @@ def train(args: Args) -> Path:
                 log.write(row)
                 if (index + 1) % args.eval_every == 0 or index + 1 == args.episodes:
                     validation.run(trainer, env, index, tau.value)
-                    title = f"PackMan ({args.reduction}) on {args.dataset}"
+                    title = f"PackMan ({args.reduction}, {args.features}, {args.candidates}) on {args.dataset}"
                     plots.learning_curve(log.rows, validation.rows, out / "learning_curve.png", title)
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(
                         fill=f"{row['fill']:.3f}",
-                        walle=f"{row['walle_fill']:.3f}",
+                        heuristic=f"{row['heuristic_fill']:.3f}",
                         tau=f"{tau.value:.3f}",
                         eps=f"{eps:.2f}",
                     )
     finally:
         log.close()
 
+    sweeps = {}
+    if trainer.args.min_advantages:
+        for name in ("best", "bc"):
+            path = out / "checkpoints" / f"{name}.pt"
+            if path.exists():
+                sweeps[name] = choose_min_advantage(trainer, env, validation, path)
     summary = {
         "seconds": time.perf_counter() - started,
+        "min_advantage_sweeps": sweeps,
+        "demo_seconds": demo_seconds,
         "steps": trainer.steps,
         "updates": trainer.updates,
         "code_revision": revision,
@@ -587,6 +722,35 @@ def train(args: Args) -> Path:
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return out
+
+
+def sweep(out: Path | str) -> dict[str, list[dict[str, Any]]]:
+    """The min_advantage sweep of a finished run (its args.json, best.pt and bc.pt), added to its
+    summary.json: for runs that trained without one."""
+    out = Path(out)
+    known = {f.name for f in dataclasses.fields(Args)}
+    saved = json.loads((out / "args.json").read_text())
+    values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in saved.items() if k in known}
+    args = Args(**values)
+    device = seed_everything(args)
+    warm_up()
+    features.warm_up()
+    trainer = Trainer(args, device)
+    env = PackingEnv(
+        args.dataset, args.base_seed, args.k, features.check_reduction(args.reduction), args.weights(),
+        candidates=args.candidates, feature_set=args.features,
+    )
+    validation = Validation(args, out, env.support)
+    sweeps = {
+        name: choose_min_advantage(trainer, env, validation, out / "checkpoints" / f"{name}.pt")
+        for name in ("best", "bc")
+        if (out / "checkpoints" / f"{name}.pt").exists()
+    }
+    summary_path = out / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    summary["min_advantage_sweeps"] = sweeps
+    summary_path.write_text(json.dumps(summary, indent=1))
+    return sweeps
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,7 +1,17 @@
 """PackMan's input, in one place: the state reduction, the feature rows, the ONNX model's contract.
 
 Serving (service.policies.packman) and training (training/) both import this module; it imports
-nothing but the engine (no torch, no ONNX Runtime).
+nothing but the engine and WallE's seed weights (no torch, no ONNX Runtime).
+
+Feature sets (a model's manifest names its own as "features"; a manifest without one is "v1"):
+
+- "v1": the rows below, F = 2 * 800 + 12 = 1612 (the committed packman-*-v1/v2 models).
+- "v2": the v1 row followed by SCORE_EXTRAS: the candidate's fourteen scale-free kernels.FEATURES
+  (feature_score's own terms; "ij" measured inside the candidate's container, (x + y) / (L + W), so
+  it stays in [0, 1] for any container count), its ranking score (feature_score's weighted sum when
+  the candidates are feature_score's) and that score minus the best candidate's, F = 1628. In v2
+  the extra "stability_norm" is recomputed from the seed's S (walle_stability) whatever policy
+  ranked the candidates, so it means the same for every candidate policy.
 
 State per candidate (one row of `candidate_features`, float32, F = N_FEATURES = 2 * 800 + N_EXTRAS):
 
@@ -45,7 +55,9 @@ from typing import Any, Literal
 import numpy as np
 from numba import njit
 
-from service.engine import Box, ContainerSpec, Placement, ShipmentState
+from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
+
+from .walle import DEFAULT_ALPHAS
 
 Reduction = Literal["max", "aggregate"]
 REDUCTIONS: tuple[Reduction, ...] = ("max", "aggregate")
@@ -68,11 +80,28 @@ EXTRAS = (
 )
 N_EXTRAS = len(EXTRAS)
 N_FEATURES = 2 * VIEW_SIZE + N_EXTRAS
+"""F of feature set "v1"."""
+SCORE_EXTRAS = (*(f"fs_{name}" for name in kernels.FEATURES), "score", "score_gap")
+"""What feature set "v2" appends to a v1 row, in this order."""
+FeatureSet = Literal["v1", "v2"]
+FEATURE_SETS: tuple[FeatureSet, ...] = ("v1", "v2")
+_SEED_ALPHAS = np.asarray(DEFAULT_ALPHAS, dtype=np.float64)
 DEFAULT_K = 10
 INPUT_NAME = "candidates"
 OUTPUT_NAME = "q"
 
 _MODE = {"max": 0, "aggregate": 1}
+
+
+def check_feature_set(feature_set: str) -> FeatureSet:
+    if feature_set not in FEATURE_SETS:
+        raise ValueError(f"feature set must be one of {FEATURE_SETS}, got {feature_set!r}")
+    return feature_set
+
+
+def n_features(feature_set: str = "v1") -> int:
+    """F, the row width, of a feature set."""
+    return N_FEATURES + (len(SCORE_EXTRAS) if check_feature_set(feature_set) == "v2" else 0)
 
 
 def check_reduction(reduction: str) -> Reduction:
@@ -241,43 +270,87 @@ def stability_norm(p: Placement, height: int) -> float:
     return score / (height * 2 * (p.dx + p.dy))
 
 
-def extras(state: ShipmentState, box: Box, candidates: Sequence[Placement], k: int) -> np.ndarray:
-    """The extra features (EXTRAS), float32 (n, N_EXTRAS)."""
+@njit(cache=True, nogil=True)
+def _score_rows(heights: np.ndarray, height: int, alphas: np.ndarray, cands: np.ndarray, out: np.ndarray) -> None:
+    """Per candidate row (c, x, y, z, dx, dy, dz): out[k, :N] = kernels.FEATURES measured inside its
+    container (c = 0 for the "ij" term), out[k, N] = the seed's S."""
+    n_terms = out.shape[1] - 1
+    for k in range(cands.shape[0]):
+        c, x, y, z, dx, dy, dz = cands[k, 0], cands[k, 1], cands[k, 2], cands[k, 3], cands[k, 4], cands[k, 5], cands[
+            k, 6
+        ]
+        kernels.placement_features(heights[c], 0, x, y, z, dx, dy, dz, height, out[k, :n_terms])
+        out[k, n_terms] = kernels.stability_score(heights[c], c, x, y, z, dx, dy, dz, alphas)
+
+
+def _placement_rows(candidates: Sequence[Placement]) -> np.ndarray:
+    return np.array([(p.container, p.x, p.y, p.z, p.dx, p.dy, p.dz) for p in candidates], dtype=np.int64).reshape(
+        -1, 7
+    )
+
+
+def walle_stability(state: ShipmentState, candidates: Sequence[Placement]) -> np.ndarray:
+    """The seed's S of each candidate (what WallESeed's ranking would score it), float64 (n,)."""
+    out = np.empty((len(candidates), kernels.N_FEATURES + 1), dtype=np.float64)
+    _score_rows(state.heights, state.container.height, _SEED_ALPHAS, _placement_rows(candidates), out)
+    return out[:, -1].copy()
+
+
+def extras(
+    state: ShipmentState, box: Box, candidates: Sequence[Placement], k: int, feature_set: FeatureSet = "v1"
+) -> np.ndarray:
+    """The extra features (EXTRAS, then SCORE_EXTRAS in "v2"), float32 (n, F - 2 * VIEW_SIZE)."""
     spec = state.container
+    terms = np.empty((len(candidates), kernels.N_FEATURES + 1), dtype=np.float64)
+    if feature_set == "v2" and candidates:
+        _score_rows(state.heights, spec.height, _SEED_ALPHAS, _placement_rows(candidates), terms)
     n_lined = state.max_containers * spec.length
     rows = []
+    best = candidates[0].score if candidates and candidates[0].score is not None else 0.0
     for rank, p in enumerate(candidates):
-        rows.append(
-            (
-                p.dx / spec.length,
-                p.dy / spec.width,
-                p.dz / spec.height,
-                p.z / spec.height,
-                (p.z + p.dz) / spec.height,
-                (p.container * spec.length + p.x) / n_lined,
-                p.y / spec.width,
-                float(p.container >= state.n_open),
-                stability_norm(p, spec.height),
-                rank / k,
-                box.volume / spec.volume,
-                state.n_open / state.max_containers,
-            )
-        )
-    return np.array(rows, dtype=np.float32).reshape(-1, N_EXTRAS)
+        if feature_set == "v2":
+            s_norm = float(terms[rank, -1]) / (spec.height * 2 * (p.dx + p.dy))
+        else:
+            s_norm = stability_norm(p, spec.height)
+        row = [
+            p.dx / spec.length,
+            p.dy / spec.width,
+            p.dz / spec.height,
+            p.z / spec.height,
+            (p.z + p.dz) / spec.height,
+            (p.container * spec.length + p.x) / n_lined,
+            p.y / spec.width,
+            float(p.container >= state.n_open),
+            s_norm,
+            rank / k,
+            box.volume / spec.volume,
+            state.n_open / state.max_containers,
+        ]
+        if feature_set == "v2":
+            score = p.score if p.score is not None else 0.0
+            row += [*terms[rank, :-1].tolist(), score, score - best]
+        rows.append(row)
+    width = n_features(feature_set) - 2 * VIEW_SIZE
+    return np.array(rows, dtype=np.float32).reshape(-1, width)
 
 
 def candidate_features(
-    state: ShipmentState, box: Box, candidates: Sequence[Placement], reduction: Reduction, k: int = DEFAULT_K
+    state: ShipmentState,
+    box: Box,
+    candidates: Sequence[Placement],
+    reduction: Reduction,
+    k: int = DEFAULT_K,
+    feature_set: FeatureSet = "v1",
 ) -> np.ndarray:
-    """The network input: float32 (n, N_FEATURES) rows [current view | projected view | extras]."""
+    """The network input: float32 (n, F) rows [current view | projected view | extras], F = n_features(feature_set)."""
     n = len(candidates)
-    out = np.empty((n, N_FEATURES), dtype=np.float32)
+    out = np.empty((n, n_features(feature_set)), dtype=np.float32)
     if n == 0:
         return out
     current = reduce_view(state, reduction)
     out[:, :VIEW_SIZE] = current.reshape(1, VIEW_SIZE)
     out[:, VIEW_SIZE : 2 * VIEW_SIZE] = project_views(state, current, candidates, reduction).reshape(n, VIEW_SIZE)
-    out[:, 2 * VIEW_SIZE :] = extras(state, box, candidates, k)
+    out[:, 2 * VIEW_SIZE :] = extras(state, box, candidates, k, feature_set)
     return out
 
 
@@ -287,23 +360,58 @@ def warm_up() -> None:
     box = Box(1, 1, 1)
     cands = [Placement(0, 0, 0, 0, 1, 1, 1, "lwh", -1.0), Placement(0, 1, 0, 0, 1, 1, 1, "lwh", -2.0)]
     for reduction in REDUCTIONS:
-        candidate_features(state, box, cands, reduction)
+        for feature_set in FEATURE_SETS:
+            candidate_features(state, box, cands, reduction, feature_set=feature_set)
 
 
 # -- the model's contract ----------------------------------------------------------------------------
+
+
+def pick(q: np.ndarray, min_advantage: float = 0.0) -> int:
+    """The candidate a model's Q values choose: the argmax (ties to the better rank), but the ranking
+    policy's own first candidate unless the argmax beats it by more than `min_advantage` (a model's
+    manifest field, 0 when absent: then exactly the argmax). A cloned network is unsure where its
+    teacher's choice depended on boxes it cannot see; the threshold keeps those decisions the heuristic's."""
+    best = int(np.argmax(q))
+    return best if float(q[best] - q[0]) > min_advantage else 0
 
 
 class ModelMismatch(ValueError):
     """The ONNX model's inputs do not match the features this module computes."""
 
 
-def check_session_inputs(session: Any) -> None:
-    """Raise ModelMismatch unless the session takes one float input INPUT_NAME of shape [K, N_FEATURES]."""
+CANDIDATES = ("walle_seed", "feature_score")
+"""The policies a model's manifest may name as its candidates ("candidates"; service.policies.packman
+builds them)."""
+
+
+def manifest_contract(manifest: dict[str, Any]) -> tuple[FeatureSet, str]:
+    """(feature set, candidate policy) a manifest declares: "features" ("v1" when absent) and
+    "candidates" ("walle_seed" when absent: what every model before these fields was trained on).
+    ModelMismatch for a value this code does not know."""
+    feature_set = str(manifest.get("features", "v1"))
+    if feature_set not in FEATURE_SETS:
+        raise ModelMismatch(f"manifest features must be one of {FEATURE_SETS}, got {feature_set!r}")
+    candidates = str(manifest.get("candidates", CANDIDATES[0]))
+    if candidates not in CANDIDATES:
+        raise ModelMismatch(f"manifest candidates must be one of {CANDIDATES}, got {candidates!r}")
+    return check_feature_set(feature_set), candidates
+
+
+def check_session_inputs(session: Any, feature_set: str = "v1") -> None:
+    """Raise ModelMismatch unless the session takes one float input INPUT_NAME of shape [K, F], F the
+    feature set's n_features."""
+    try:
+        width = n_features(feature_set)
+    except ValueError as exc:
+        raise ModelMismatch(str(exc)) from None
     inputs = session.get_inputs()
     if len(inputs) != 1 or inputs[0].name != INPUT_NAME:
         raise ModelMismatch(f"model inputs are {[i.name for i in inputs]}, expected [{INPUT_NAME!r}]")
     shape = list(inputs[0].shape)
-    if len(shape) != 2 or shape[1] != N_FEATURES or isinstance(shape[0], int):
-        raise ModelMismatch(f"model input {INPUT_NAME!r} has shape {shape}, expected [K (dynamic), {N_FEATURES}]")
+    if len(shape) != 2 or shape[1] != width or isinstance(shape[0], int):
+        raise ModelMismatch(
+            f"model input {INPUT_NAME!r} has shape {shape}, expected [K (dynamic), {width}] (features {feature_set})"
+        )
     if inputs[0].type != "tensor(float)":
         raise ModelMismatch(f"model input {INPUT_NAME!r} has type {inputs[0].type}, expected tensor(float)")

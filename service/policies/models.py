@@ -9,7 +9,8 @@ Layout (written by training/, read here):
 
 Each listed model gets one ONNX Runtime session (CPU provider, thread counts set explicitly),
 created at start. A model whose file is missing, whose sha256 does not match its manifest, that
-ONNX Runtime cannot load, or whose inputs are not PackMan's features (features.py) is refused:
+ONNX Runtime cannot load, or whose inputs are not PackMan's features (features.py: the manifest's
+"features" set and "candidates" policy, features.manifest_contract) is refused:
 a log line says why, `statuses()` reports it (for /readyz and /v1/policies), and asking for it
 raises ModelUnavailable. Nothing here raises at load time, so the heuristics keep serving
 whatever the models folder holds.
@@ -26,7 +27,7 @@ from typing import Any
 
 from service.engine import InvalidInput
 
-from .features import ModelMismatch, check_session_inputs
+from .features import ModelMismatch, check_session_inputs, manifest_contract
 
 log = logging.getLogger("service.models")
 
@@ -130,7 +131,8 @@ class ModelRegistry:
         except Exception as exc:  # onnxruntime raises its own exception types for bad files
             return ModelStatus(model_id, False, f"ONNX Runtime cannot load it: {exc}", actual, manifest), None
         try:
-            check_session_inputs(session)
+            feature_set, _ = manifest_contract(manifest)
+            check_session_inputs(session, feature_set)
         except ModelMismatch as exc:
             error = f"inputs do not match the served features: {exc}"
             return ModelStatus(model_id, False, error, actual, manifest), None

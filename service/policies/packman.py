@@ -1,19 +1,24 @@
-"""PackMan, served: WallE proposes the top-K placements, a trained Q-network picks one.
+"""PackMan, served: a heuristic proposes the top-K placements, a trained Q-network picks one.
 
 The network's input is features.py's (the same rows training computes); the network runs in an ONNX
 Runtime session from the ModelRegistry. Nothing here imports torch.
 
-Serving decisions made here: the K WallE candidates come from `WallESeed().rank(state, box, K)` (the
-seed's WallE in its literal units, which the committed models were trained on; in_order containers,
-points search); with one candidate it is returned without
-running the model; ties in Q go to the better WallE rank (argmax takes the first). K and the
-reduction come from the model's manifest ("k", "reduction"); the session's input is checked at
-construction (features.check_session_inputs), as the registry already did at load.
+Serving decisions made here: the K candidates come from the ranking policy the manifest names,
+"candidates" (CANDIDATE_POLICIES): "walle_seed" (`WallESeed().rank`, the seed's WallE in its literal
+units; the default, what the models trained before that field existed were trained on) or
+"feature_score" (the default heuristic's ranking, `FeatureScore().rank`). With one candidate it is
+returned without running the model; ties in Q go to the better rank (argmax takes the first), and
+the argmax must beat the first candidate's Q by more than the manifest's "min_advantage" (0 when
+absent, so older models choose exactly the argmax; features.pick). K, the reduction and the feature
+set come from the manifest ("k", "reduction", "features": "v1" when absent); the session's input is
+checked at construction (features.check_session_inputs), as the registry already did at load.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -29,14 +34,30 @@ from .features import (
     candidate_features,
     check_reduction,
     check_session_inputs,
+    manifest_contract,
+    pick,
 )
 from .models import ModelRegistry
+from .scored import FeatureScore
 from .walle import WallESeed
+
+Ranker = Any
+"""A policy with rank(state, box, k) -> list[Placement], best first."""
+CANDIDATE_POLICIES: dict[str, Callable[[], Ranker]] = {"walle_seed": WallESeed, "feature_score": FeatureScore}
+"""The manifest's "candidates" values (features.CANDIDATES): which policy proposes a model's top-K."""
+
+
+def candidate_policy(name: str) -> Ranker:
+    """The ranking policy called `name` (CANDIDATE_POLICIES); ModelMismatch for an unknown one."""
+    try:
+        return CANDIDATE_POLICIES[name]()
+    except KeyError:
+        raise ModelMismatch(f"candidates must be one of {sorted(CANDIDATE_POLICIES)}, got {name!r}") from None
 
 
 @dataclass
 class PackMan:
-    """The serving policy: WallE's top-K, scored by the model's Q-network, best Q wins."""
+    """The serving policy: the candidate policy's top-K, scored by the model's Q-network, best Q wins."""
 
     registry: ModelRegistry
     model_id: str
@@ -49,8 +70,10 @@ class PackMan:
         self.k = int(manifest.get("k", DEFAULT_K))
         if self.k < 1:
             raise ModelMismatch(f"manifest k must be >= 1, got {self.k}")
-        check_session_inputs(self._session)
-        self._walle = WallESeed()
+        self.feature_set, self.candidates = manifest_contract(manifest)
+        self.min_advantage = float(manifest.get("min_advantage", 0.0))
+        check_session_inputs(self._session, self.feature_set)
+        self._ranker = candidate_policy(self.candidates)
 
     def q_values(self, features: np.ndarray) -> np.ndarray:
         """Q per candidate row, float32 (n,)."""
@@ -58,8 +81,8 @@ class PackMan:
         return q.reshape(-1)
 
     def choose(self, state: ShipmentState, box: Box) -> Placement | None:
-        candidates = self._walle.rank(state, box, self.k)
+        candidates = self._ranker.rank(state, box, self.k)
         if len(candidates) <= 1:
             return candidates[0] if candidates else None
-        q = self.q_values(candidate_features(state, box, candidates, self.reduction, self.k))
-        return candidates[int(np.argmax(q))]
+        q = self.q_values(candidate_features(state, box, candidates, self.reduction, self.k, self.feature_set))
+        return candidates[pick(q, self.min_advantage)]

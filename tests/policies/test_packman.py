@@ -14,7 +14,7 @@ import pytest
 from service.engine import Box, ContainerSpec, ShipmentState
 from service.policies import WallESeed, features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry
-from service.policies.packman import PackMan
+from service.policies.packman import PackMan, candidate_policy
 from tests.checker import replay
 from tests.engine.helpers import as_row, given, replayed
 from training.datasets import cut_episodes, thpack_episodes
@@ -147,11 +147,11 @@ def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry, m
     policy = PackMan(registry, registry.resolve(model_id))
     manifest = json.loads((Path(registry.models_dir) / model_id / "manifest.json").read_text())
     assert policy.k == manifest["k"] and policy.reduction == manifest["reduction"]
-    walle = WallESeed()
+    ranker = candidate_policy(manifest.get("candidates", "walle_seed"))
     ep = next(cut_episodes(1, seed=0))
     state = ShipmentState(ep.container, ep.max_containers)
     for box in ep.boxes:
-        top_k = walle.rank(state, box, policy.k)
+        top_k = ranker.rank(state, box, policy.k)
         p = policy.choose(state, box)
         assert p is not None  # 16 containers always take a 10-container cut episode
         assert p in top_k
@@ -217,7 +217,10 @@ def test_session_inputs_are_checked(inputs: list[FakeInput], message: str) -> No
         features.check_session_inputs(FakeSession(inputs))
 
 
-def test_committed_model_session_passes_the_check(registry: ModelRegistry) -> None:
-    features.check_session_inputs(registry.session(registry.resolve(None)))
-    manifest = json.loads((Path(registry.models_dir) / registry.resolve(None) / "manifest.json").read_text())
-    assert manifest["reduction"] in features.REDUCTIONS and manifest["n_features"] == features.N_FEATURES
+@pytest.mark.parametrize("model_id", COMMITTED)
+def test_committed_model_session_passes_the_check(registry: ModelRegistry, model_id: str) -> None:
+    manifest = json.loads((Path(registry.models_dir) / model_id / "manifest.json").read_text())
+    feature_set, _ = features.manifest_contract(manifest)
+    features.check_session_inputs(registry.session(model_id), feature_set)
+    assert manifest["reduction"] in features.REDUCTIONS
+    assert manifest["n_features"] == features.n_features(feature_set)

@@ -7,11 +7,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from service.engine import Box, ContainerSpec, ShipmentState
-from service.policies import WallESeed, features
+from service.policies import FeatureScore, WallESeed, features
 from tests.checker import replay
 from tests.engine.helpers import as_row, given
 from training.datasets import Episode, cut_episodes
 from training.env import PackingEnv
+from training.mix import KIND_NAMES, MixItem, mix_episode, training_item
 from training.seeds import EVAL_SEED, TRAIN_SEED_MIN, SeedOverlap, training_episode
 
 SMALL = ContainerSpec(20, 15, 15)
@@ -104,3 +105,36 @@ def test_reset_is_deterministic_by_seed_and_index() -> None:
     np.testing.assert_array_equal(a["candidates"], b["candidates"])
     env.reset(options={"index": 2})
     assert env.episode == training_episode("cut", 2)
+
+
+def test_mix_episodes_carry_their_support_and_feature_score_candidates() -> None:
+    env = PackingEnv("mix", k=10, candidates="feature_score", feature_set="v2")
+    seen = set()
+    for index in range(len(KIND_NAMES)):
+        obs, _ = env.reset(options={"index": index})
+        item = training_item(index)
+        episode, support = mix_episode(item)
+        assert env.episode == episode and env.episode_support == support and env.state is not None
+        assert env.state.support == support
+        seen.add((episode.container.length, episode.container.width, episode.container.height, support))
+        assert obs["candidates"].shape == (10, features.n_features("v2"))
+        box = env.episode.boxes[0]
+        assert env.candidates == FeatureScore().rank(ShipmentState(episode.container, episode.max_containers, support),
+                                                     box, 10)
+        assert env.upcoming == env.episode.boxes[1:]
+        _, reward, _, _, info = env.step(0)
+        assert np.isfinite(reward) and info["placement"] == env.state.placements[0]
+    assert len(seen) >= 7  # four cut sizes, RS in two rules, pallets, BR's container
+
+
+def test_mix_seeds_are_disjoint_and_never_evaluation_seeds() -> None:
+    from training.mix import demonstration_mix, validation_mix
+
+    train = {training_item(i).seed for i in range(2000)}
+    demo = {item.seed for item in demonstration_mix(200)}
+    val = {item.seed for item in validation_mix(200)}
+    assert min(train) >= TRAIN_SEED_MIN and not train & demo and not train & val and not demo & val
+    with pytest.raises(SeedOverlap):
+        mix_episode(MixItem("cut80", EVAL_SEED))
+    with pytest.raises(SeedOverlap):
+        training_item(-1)

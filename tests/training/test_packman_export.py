@@ -136,3 +136,42 @@ def test_manifest_names_the_training_revision_from_the_run_summary() -> None:
     assert got["export_code_revision"] == code_revision()
     # a run from before summaries recorded it: the export-time revision stands in
     assert revisions({})["code_revision"] == code_revision()
+
+
+def test_v2_export_records_its_contract_and_serves_at_parity(tmp_path: Path) -> None:
+    torch.manual_seed(2)
+    net = QNet(features.n_features("v2"), (32,)).eval()
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    args = {"hidden": [32], "reduction": "max", "k": 10, "dataset": "mix", "base_seed": 1000, "episodes": 3,
+            "features": "v2", "candidates": "feature_score"}
+    torch.save({"net": net.state_dict(), "args": args, "n_features": net.n_features, "episode": 2},
+               run / "checkpoints" / "best.pt")
+    folder = export(run / "checkpoints" / "best.pt", "packman-v2test", "v1", tmp_path / "models")
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert (manifest["features"], manifest["candidates"], manifest["n_features"]) == ("v2", "feature_score", 1628)
+    assert manifest["extras"] == [*features.EXTRAS, *features.SCORE_EXTRAS]
+    assert max(manifest["parity_max_abs"].values()) <= PARITY_TOL
+    rows = real_rows("max", 10, 40, "v2", "feature_score")
+    assert rows.shape[1] == 1628 and parity(net, folder / "model.onnx", rows) <= PARITY_TOL
+    registry = ModelRegistry.load(tmp_path / "models")
+    policy = PackMan(registry, "packman-v2test-v1")
+    assert (policy.feature_set, policy.candidates) == ("v2", "feature_score")
+    # serving's Q (ONNX Runtime) against torch's on the same rows of a live state
+    from service.engine import ShipmentState
+    from service.policies import FeatureScore
+    from training.datasets import cut_episodes
+
+    ep = next(cut_episodes(1, seed=9))
+    state = ShipmentState(ep.container, ep.max_containers)
+    for box in ep.boxes[:30]:
+        cands = FeatureScore().rank(state, box, 10)
+        rows = features.candidate_features(state, box, cands, "max", 10, "v2")
+        with torch.no_grad():
+            expected = net(torch.from_numpy(rows)).numpy()
+        np.testing.assert_allclose(policy.q_values(rows), expected, atol=PARITY_TOL)
+        state.place(policy.choose(state, box))  # type: ignore[arg-type]
+    with pytest.raises(RuntimeError, match="feature set"):
+        bad = dict(args, features="v1")
+        torch.save({"net": net.state_dict(), "args": bad, "n_features": net.n_features}, run / "checkpoints" / "x.pt")
+        export(run / "checkpoints" / "x.pt", "packman-bad", "v1", tmp_path / "models")

@@ -1,6 +1,6 @@
-"""A few-step PackMan training run (seconds, on the short rs episodes): it writes its log, curve and
-checkpoints, learns from the replay and the demonstrations, and refuses seeds that would overlap
-evaluation."""
+"""A few-step PackMan training run (seconds, on the short rs episodes and on the mix): it writes its log,
+curve and checkpoints, clones the expert (BC) and then learns from the replay and the demonstrations
+(DQN), keeps the v1 recipe working, and refuses seeds that would overlap evaluation."""
 
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 import torch
 
+from service.policies import features
+from training.mix import KIND_NAMES
 from training.qnet import QNet
 from training.seeds import TRAIN_SEED_MIN
 from training.train_packman import Args, Replay, parse_args, teacher_action, train, validate
@@ -32,6 +34,9 @@ def tiny_args(out: Path, **changes: object) -> Args:
         pretrain_updates=5,
         demo_batch=4,
         hidden=(16,),
+        expert_k=3,
+        expert_horizon=4,
+        min_advantages=(0.0, 0.01),
         out=str(out),
         progress=False,
     )
@@ -43,14 +48,15 @@ def test_smoke_run_writes_everything_and_learns(tmp_path: Path) -> None:
     out = train(tiny_args(tmp_path / "run"))
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert [int(r["episode"]) for r in rows] == [0, 1]
-    assert all(0 < float(r["fill"]) <= 1 and 0 < float(r["walle_fill"]) <= 1 for r in rows)
+    assert all(0 < float(r["fill"]) <= 1 and 0 < float(r["heuristic_fill"]) <= 1 for r in rows)
     assert float(rows[1]["tau"]) == pytest.approx(float(rows[0]["fill"]))  # tau: mean of past episodes
     assert float(rows[0]["tau"]) == pytest.approx(0.7)  # tau_init before the first one
     assert rows[1]["loss"] != "" and np.isfinite(float(rows[1]["loss"]))
     assert (out / "learning_curve.png").stat().st_size > 1000
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["updates"] > 5 and summary["demo_steps"] > 0
+    assert summary["updates"] > 5 and summary["demo_steps"] > 0 and 0 <= summary["bc_agreement"] <= 1
     ckpt = torch.load(out / "checkpoints" / "best.pt", weights_only=False)
+    assert ckpt["n_features"] == features.n_features("v2") and ckpt["args"]["candidates"] == "feature_score"
     net = QNet(ckpt["n_features"], tuple(ckpt["args"]["hidden"]))
     net.load_state_dict(ckpt["net"])
     torch.manual_seed(0)  # the run's seed: this is the network it started from
@@ -58,7 +64,31 @@ def test_smoke_run_writes_everything_and_learns(tmp_path: Path) -> None:
     assert any(
         not torch.equal(a, b) for a, b in zip(net.state_dict().values(), initial.state_dict().values(), strict=True)
     )
-    assert len(list(csv.DictReader((out / "validation.csv").open()))) == 2
+    # the BC-only network (episode -1, also kept as bc.pt), then one row per DQN validation
+    assert [int(r["episode"]) for r in csv.DictReader((out / "validation.csv").open())] == [-1, 0, 1]
+    assert torch.load(out / "checkpoints" / "bc.pt", weights_only=False)["episode"] == -1
+
+
+def test_bc_then_dqn_on_the_mix_with_cross_entropy(tmp_path: Path) -> None:
+    # every kind of the mix once for validation, two demonstrations, two DQN episodes
+    out = train(
+        tiny_args(tmp_path / "mix", dataset="mix", val_episodes=len(KIND_NAMES), demo_episodes=2, bc_loss="ce")
+    )
+    val = list(csv.DictReader((out / "validation.csv").open()))
+    assert [int(r["episode"]) for r in val] == [-1, 0, 1]
+    assert len(val[0]["fills"].split()) == len(KIND_NAMES) == len(val[0]["heuristic_fills"].split())
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    assert len(rows) == 2 and all(int(r["steps"]) > 0 for r in rows)
+    assert json.loads((out / "summary.json").read_text())["best_validation"] is not None
+
+
+def test_bc_only_and_the_v1_recipe(tmp_path: Path) -> None:
+    out = train(tiny_args(tmp_path / "bc", episodes=0))
+    assert [int(r["episode"]) for r in csv.DictReader((out / "validation.csv").open())] == [-1]
+    assert not (out / "log.csv").read_text().strip()
+    v1 = train(tiny_args(tmp_path / "v1", candidates="walle_seed", features="v1", teacher="tallest", episodes=1))
+    ckpt = torch.load(v1 / "checkpoints" / "best.pt", weights_only=False)
+    assert ckpt["n_features"] == features.N_FEATURES
 
 
 def test_same_seed_same_run(tmp_path: Path) -> None:
@@ -76,6 +106,12 @@ def test_args_refuse_evaluation_seeds_and_unknown_options() -> None:
         validate(Args(reduction="mean"))
     with pytest.raises(ValueError, match="teacher"):
         validate(Args(teacher="oracle"))
+    with pytest.raises(ValueError, match="candidates"):
+        validate(Args(candidates="oracle"))
+    with pytest.raises(ValueError, match="feature set"):
+        validate(Args(features="v9"))
+    with pytest.raises(ValueError, match="BC only"):
+        validate(Args(episodes=0, teacher="none"))
     args = parse_args(["--reduction", "aggregate", "--episodes", "7", "--hidden", "32", "16", "--no-progress"])
     assert (args.reduction, args.episodes, args.hidden, args.progress) == ("aggregate", 7, (32, 16), False)
 
