@@ -10,6 +10,10 @@ against feature_score (the default heuristic) on the same episodes the sign test
 ties per episode (cut and IMM: fewer containers, then higher fill; the others: higher fill) and the
 exact two-sided binomial p over the non-tied episodes. "expert" is training.expert's offline search
 (it knows each episode's future boxes: an upper reference for cloning, never a servable policy).
+
+`--suites val` (or val:<kind>, a training.mix kind) runs the validation episodes of the training mix
+instead (their seeds: training.mix.validation_mix, never evaluation ones): what the default model is
+chosen on. cut kinds report containers per optimal one, the others fill %.
 """
 
 from __future__ import annotations
@@ -26,8 +30,10 @@ from typing import Any
 from service.engine import ShipmentState, warm_up
 from service.policies import FeatureScore
 
+from .datasets import Episode
 from .evaluate import run_episode
 from .expert import DEFAULT_EXPERT_K, DEFAULT_HORIZON, Expert, expert_episode
+from .mix import KIND_NAMES, mix_episode, validation_mix
 from .suites import SUITE_NAMES, Suite, suite
 
 BASELINE = "feature_score"
@@ -59,16 +65,31 @@ def _unit(unit: tuple[str, str, str, int, int, int]) -> tuple[str, str, list[tup
     """One row over one suite: (row, suite, [(containers, fill, optimum) per episode])."""
     row, spec, suite_name, count, expert_k, horizon = unit
     warm_up()
-    s = suite(suite_name)
     out: list[tuple[int, float, int | None]] = []
-    for ep in s.episodes(count=count):
+    for ep, support in _episodes(suite_name, count):
         if spec == "expert":
-            state: ShipmentState = expert_episode(Expert(FeatureScore(), expert_k, horizon), ep, s.support)
+            state: ShipmentState = expert_episode(Expert(FeatureScore(), expert_k, horizon), ep, support)
             out.append((state.containers_used, state.fill, ep.optimum))
         else:
-            result, _ = run_episode(_policy(spec), ep, s.support)
+            result, _ = run_episode(_policy(spec), ep, support)
             out.append((result.containers_used, result.fill, ep.optimum))
     return row, suite_name, out
+
+
+def _episodes(name: str, count: int) -> list[tuple[Episode, Any]]:
+    if name.startswith("val:"):
+        return [mix_episode(item) for item in validation_mix(count, name[4:])]
+    s = suite(name)
+    return [(ep, s.support) for ep in s.episodes(count=count)]
+
+
+def _suite(name: str) -> Suite:
+    """A reported suite, or a validation kind described as one (cut kinds: ratio, else fill)."""
+    if name.startswith("val:"):
+        from service.engine import Support
+
+        return Suite(name, f"val {name[4:]}", name, 0, Support.CORNERS, "ratio" if name[4:7] == "cut" else "fill")
+    return suite(name)
 
 
 _MODELS_DIR: list[Path] = []
@@ -106,7 +127,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows[label] = model_id or label
     if ns.expert:
         rows["expert"] = "expert"
-    suites: list[Suite] = [suite(n) for n in ns.suites.split(",")]
+    every_kind = [f"val:{k}" for k in KIND_NAMES]
+    names = [n for part in ns.suites.split(",") for n in (every_kind if part == "val" else [part])]
+    suites: list[Suite] = [_suite(n) for n in names]
     units = [(r, spec, s.name, ns.episodes, ns.expert_k, ns.expert_horizon) for r, spec in rows.items() for s in suites]
     results: dict[str, dict[str, list[tuple[int, float, int | None]]]] = {r: {} for r in rows}
     ctx = get_context("spawn")
@@ -114,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for row, name, outcomes in pool.imap_unordered(_unit, units):
             results[row][name] = outcomes
             print(f"done {row} {name}", file=sys.stderr, flush=True)
-    print(f"episodes per suite: {ns.episodes} (evaluation seed 0)\n")
+    print(f"episodes per suite: {ns.episodes} (reported suites: evaluation seed 0; val: validation seeds)\n")
     print("| row | " + " | ".join(s.title for s in suites) + " |")
     print("|---|" + "---|" * len(suites))
     for r in rows:

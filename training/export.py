@@ -229,6 +229,7 @@ def export(
             "seeds": seed_ranges(args),
             "checkpoint_episode": ckpt.get("episode"),
             "validation": ckpt.get("validation"),
+            "min_advantage_sweep": ckpt.get("min_advantage_sweep"),
             "summary": json.loads(summary_path.read_text()) if summary_path.exists() else None,
         },
     }

@@ -155,6 +155,9 @@ class Args:
     """Teacher episodes stored as demonstrations (training.seeds' demonstration seeds)."""
     pretrain_updates: int = 3_000
     """Updates on the demonstrations alone before the first agent episode."""
+    demo_cache: str = ""
+    """An .npz of the demonstrations: loaded when it exists (made with the same DEMO_KEYS args), else
+    written once collected; "" keeps them in memory only."""
     demo_batch: int = 32
     """Demonstration transitions per update (pretraining and, while training, beside each agent minibatch)."""
     margin: float = 0.02
@@ -388,15 +391,53 @@ def episodes_with_support(
     return [(e, support) for e in eps]
 
 
+DEMO_KEYS = (
+    "dataset", "candidates", "features", "reduction", "k", "teacher", "expert_k", "expert_horizon", "demo_episodes",
+    "tau_init", "beta1", "beta2", "beta3", "beta4", "rho",
+)
+"""The args that make a set of demonstrations (the cache is valid only for the same values)."""
+
+
 def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str, float]]:
-    """Teacher episodes on the demonstration seeds, stored like agent episodes (tau = tau_init)."""
+    """Teacher episodes on the demonstration seeds, stored like agent episodes (tau = tau_init);
+    loaded from / saved to `demo_cache` when it is set."""
     if args.teacher == "none" or args.demo_episodes == 0:
         return None, {}
+    made_by = {key: getattr(args, key) for key in DEMO_KEYS}
+    cache = Path(args.demo_cache) if args.demo_cache else None
+    if cache is not None and cache.exists():
+        with np.load(cache) as data:
+            saved = json.loads(str(data["made_by"]))
+            if saved != made_by:
+                raise ValueError(f"demo cache {cache} was made with {saved}, this run asks for {made_by}")
+            demo = Replay(int(data["action"].shape[0]), args.k, features.n_features(args.features))
+            for name in ("feats", "n_valid", "action", "reward", "done"):
+                getattr(demo, name)[:] = data[name]
+            demo.size = demo.capacity
+            return demo, json.loads(str(data["info"]))
+    demo, info = collect_demonstrations(args, env)
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        with cache.open("wb") as f:
+            np.savez(
+                f, feats=demo.feats, n_valid=demo.n_valid, action=demo.action, reward=demo.reward, done=demo.done,
+                made_by=json.dumps(made_by), info=json.dumps(info),
+            )
+    return demo, info
+
+
+def collect_demonstrations(args: Args, env: PackingEnv) -> tuple[Replay, dict[str, float]]:
+    """The teacher plays the demonstration episodes (a progress bar with --progress)."""
     runs: list[tuple[list[np.ndarray], list[int], np.ndarray]] = []
     fills, used = [], []
     env.tau = args.tau_init
     expert = Expert(candidate_policy(args.candidates), args.expert_k, args.expert_horizon)
-    for ep, support in episodes_with_support(args.dataset, args.demo_episodes, "demo", env.support):
+    items = episodes_with_support(args.dataset, args.demo_episodes, "demo", env.support)
+    if args.progress:
+        from tqdm import tqdm
+
+        items = tqdm(items, unit="demonstration")
+    for ep, support in items:
         _, info = env.reset(options={"episode": ep, "support": support})
         feats: list[np.ndarray] = []
         actions: list[int] = []

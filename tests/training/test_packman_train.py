@@ -83,8 +83,15 @@ def test_bc_then_dqn_on_the_mix_with_cross_entropy(tmp_path: Path) -> None:
 
 
 def test_bc_only_and_the_v1_recipe(tmp_path: Path) -> None:
-    out = train(tiny_args(tmp_path / "bc", episodes=0))
+    cache = tmp_path / "demos.npz"
+    out = train(tiny_args(tmp_path / "bc", episodes=0, demo_cache=str(cache)))
     assert [int(r["episode"]) for r in csv.DictReader((out / "validation.csv").open())] == [-1]
+    again = train(tiny_args(tmp_path / "bc2", episodes=0, demo_cache=str(cache)))  # from the cache
+    first, second = (json.loads((o / "summary.json").read_text()) for o in (out, again))
+    assert first["demo_steps"] == second["demo_steps"] > 0 and second["demo_seconds"] < first["demo_seconds"]
+    assert first["bc_agreement"] == second["bc_agreement"]  # the same demonstrations, the same seed
+    with pytest.raises(ValueError, match="demo cache"):
+        train(tiny_args(tmp_path / "bc3", episodes=0, demo_cache=str(cache), expert_horizon=5))
     assert not (out / "log.csv").read_text().strip()
     v1 = train(tiny_args(tmp_path / "v1", candidates="walle_seed", features="v1", teacher="tallest", episodes=1))
     ckpt = torch.load(v1 / "checkpoints" / "best.pt", weights_only=False)
@@ -134,3 +141,15 @@ def test_tallest_teacher() -> None:
 
     assert teacher_action([C(5), C(9), C(9), C(2)]) == 1
     assert teacher_action([C(5)]) == 0
+
+
+def test_sign_test_is_the_exact_binomial() -> None:
+    from training.ablation import episode_key, sign_test
+
+    assert sign_test(0, 0) == 1.0
+    assert sign_test(5, 0) == pytest.approx(2 / 32)
+    assert sign_test(3, 3) == 1.0
+    assert sign_test(8, 2) == pytest.approx(2 * (1 + 10 + 45) / 1024)
+    # cut and IMM: fewer containers first, then fill; fill suites: fill alone
+    assert episode_key("ratio", 12, 0.7) > episode_key("ratio", 13, 0.9)
+    assert episode_key("fill", 1, 0.8) > episode_key("fill", 1, 0.7)
