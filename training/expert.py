@@ -32,7 +32,7 @@ from service.policies import FeatureScore
 
 from .datasets import Episode
 
-DEFAULT_HORIZON = 20
+DEFAULT_HORIZON = 40
 """Boxes each candidate's roll-out places (cost ~ K x horizon decisions per step)."""
 DEFAULT_EXPERT_K = 5
 """Candidates the expert rolls out (the first ones of the policy's top-K; the rest are never better

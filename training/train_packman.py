@@ -1,6 +1,6 @@
 """Train PackMan's Q-network (the seed's Algorithm 0): behavioural cloning of an expert, then DQN.
 
-    python -m training.train_packman --out runs/packman-v2        # the default recipe (README: PackMan)
+    python -m training.train_packman --out runs/packman-v2        # the default recipe: ~35 min on 2 loaded cores
     python -m training.train_packman --dataset cut --candidates walle_seed --features v1 --teacher tallest \
         --out runs/packman-max                                    # the recipe of the v1 models
 
@@ -97,7 +97,7 @@ REWARD = RewardWeights()
 
 @dataclass
 class Args:
-    episodes: int = 180
+    episodes: int = 300
     """DQN episodes after the BC phase (0: BC only)."""
     reduction: str = "max"
     """State reduction: "max" (max-pooling) or "aggregate" ((mean-min)/(max-min))."""
@@ -151,9 +151,9 @@ class Args:
     """Upcoming boxes each expert roll-out places."""
     bc_loss: str = "margin"
     """Cloning loss: "margin" (DQfD large margin) or "ce" (cross-entropy over the top-K)."""
-    demo_episodes: int = 36
+    demo_episodes: int = 45
     """Teacher episodes stored as demonstrations (training.seeds' demonstration seeds)."""
-    pretrain_updates: int = 3_000
+    pretrain_updates: int = 6_000
     """Updates on the demonstrations alone before the first agent episode."""
     demo_cache: str = ""
     """An .npz of the demonstrations: loaded when it exists (made with the same DEMO_KEYS args), else
@@ -164,11 +164,11 @@ class Args:
     """Large-margin loss: Q of a non-teacher candidate must stay `margin` below the teacher's."""
     demo_weight: float = 1.0
     """Weight of the demonstration loss (TD + margin) beside the agent's TD loss after pretraining."""
-    eval_every: int = 25
+    eval_every: int = 50
     """Episodes between validation runs (and checkpoints)."""
-    val_episodes: int = 10
+    val_episodes: int = 18
     """Validation episodes per run."""
-    min_advantages: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.05)
+    min_advantages: tuple[float, ...] = (0.0, 0.1, 0.3, 0.6, 1.0, 2.0, 5.0)
     """Thresholds tried on the validation episodes after training (features.pick): best.pt and bc.pt
     keep the best one as "min_advantage", which export writes into the manifest."""
     device: str = "auto"
