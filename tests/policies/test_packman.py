@@ -188,6 +188,20 @@ def test_packman_keeps_payload_and_loads(registry: ModelRegistry) -> None:
     )
 
 
+def test_packman_serves_container_types(registry: ModelRegistry) -> None:
+    """Each container searched at its own type's size; the checker replays every container at it."""
+    policy = PackMan(registry, registry.resolve(None))
+    (ep,) = episodes("parcels-types", 1)
+    state = ShipmentState(ep.container, ep.max_containers, types=ep.types)
+    for box in ep.boxes[:100]:
+        p = policy.choose(state, box)
+        assert p is not None
+        state.place(p, box)
+    kinds = [(t.length, t.width, t.height, t.max_weight) for t in (state.types[k] for k in state.kinds)]
+    replay((0, 0, 0), [as_row(p) for p in state.placements], "corners", ep.max_containers,
+           [given(b) for b in ep.boxes[:100]], kinds=kinds)
+
+
 @pytest.mark.parametrize("model_id", COMMITTED)
 def test_committed_model_serves_another_container_size(registry: ModelRegistry, model_id: str) -> None:
     # BR1's 587 x 233 x 220 single container, never seen in training: the pooling adapts
