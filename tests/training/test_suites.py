@@ -16,8 +16,9 @@ from training.suites import SUITE_NAMES, SUITES, suite
 def test_every_suite_of_the_quality_issue_is_defined() -> None:
     assert SUITE_NAMES == (
         "cut", "rs_none", "rs_corners", "rs_upright", "br1", "br2", "br3", "br4", "br5", "br6", "br7", "parcels",
-        "imm",
+        "parcels_weighted", "imm",
     )
+    assert suite("parcels_weighted").dataset == "parcels-weighted" and suite("parcels_weighted").count == 20
     assert suite("rs_none").support is Support.NONE and suite("rs_upright").support is Support.CORNERS
     assert all(suite(f"br{n}").count == 100 for n in range(1, 8))
     assert suite("imm").count == 47 and suite("imm").metric == "containers"
