@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from urllib.parse import urlsplit
 
 import httpx
@@ -18,6 +19,19 @@ from tests.api.helpers import AUTH_A, CONTAINER, Server, assert_problem
 from tests.api.proxy import TcpProxy
 
 BOX = {"size": {"length": 10, "width": 10, "height": 10}}
+
+
+@contextmanager
+def _behind_proxy() -> Iterator[tuple[TcpProxy, str]]:
+    """A TCP proxy in front of the test PostgreSQL and a store URL through it (a fresh schema, dropped after)."""
+    target = urlsplit(PG_BASE)
+    proxy = TcpProxy(target.port or 5432)
+    schema = f"api_{uuid.uuid4().hex[:12]}"
+    try:
+        yield proxy, f"postgresql://{target.username}@127.0.0.1:{proxy.port}{target.path}?schema={schema}"
+    finally:
+        proxy.down()
+        _drop_schema(schema)
 
 
 def _timed(call: Callable[[], httpx.Response]) -> tuple[httpx.Response, float]:
@@ -31,11 +45,7 @@ def test_postgres_down_answers_503_within_a_second(
 ) -> None:
     if pg_problem is not None:
         pytest.skip(pg_problem)
-    target = urlsplit(PG_BASE)
-    proxy = TcpProxy(target.port or 5432)
-    schema = f"api_{uuid.uuid4().hex[:12]}"
-    url = f"postgresql://{target.username}@127.0.0.1:{proxy.port}{target.path}?schema={schema}"
-    try:
+    with _behind_proxy() as (proxy, url):
         server = start_server(url)
         with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=30) as c:
             sid = c.post("/v1/shipments", json={"container": CONTAINER}).json()["id"]
@@ -70,9 +80,6 @@ def test_postgres_down_answers_503_within_a_second(
             detail = c.get(f"/v1/shipments/{sid}").json()
             assert [p["box_id"] for p in detail["placements"]] == ["a", "b"]
             assert detail["closed"] is False
-    finally:
-        proxy.down()
-        _drop_schema(schema)
 
 
 def test_a_silent_postgres_is_cut_off_and_placing_resumes(
@@ -80,12 +87,8 @@ def test_a_silent_postgres_is_cut_off_and_placing_resumes(
 ) -> None:
     if pg_problem is not None:
         pytest.skip(pg_problem)
-    target = urlsplit(PG_BASE)
-    proxy = TcpProxy(target.port or 5432)
-    schema = f"api_{uuid.uuid4().hex[:12]}"
-    url = f"postgresql://{target.username}@127.0.0.1:{proxy.port}{target.path}?schema={schema}"
     limit = 1.0
-    try:
+    with _behind_proxy() as (proxy, url):
         server = start_server(url, PACKING_DB_OPERATION_TIMEOUT_S=str(limit))
         with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=30) as c:
             sid = c.post("/v1/shipments", json={"container": CONTAINER}).json()["id"]
@@ -116,6 +119,3 @@ def test_a_silent_postgres_is_cut_off_and_placing_resumes(
             detail = c.get(f"/v1/shipments/{sid}").json()
             assert [p["box_id"] for p in detail["placements"]] == ["a", "b"]
         assert "no answer within 1.0 s" in server.log_path.read_text()
-    finally:
-        proxy.down()
-        _drop_schema(schema)
