@@ -59,7 +59,7 @@ def viewer_model(snap: Snapshot) -> dict[str, Any]:
         "container": {"length": c.length, "width": c.width, "height": c.height},
         "containers_used": snap.containers_used,
         # per container its type's size and name, where the shipment has several types (the viewer
-        # draws each container at "container"'s size, the largest)
+        # draws each container at its type's size; "container" is the largest, the spacing between them)
         "container_kinds": [
             {"name": t.name, "length": t.length, "width": t.width, "height": t.height}
             for t in (snap.spec_of(c) for c in range(len(snap.kinds)))

@@ -2,7 +2,8 @@
 // loading order. The page embeds the shipment as JSON (#shipment); each box keeps the colour the SVG gives it.
 // Step k shows the first k placements and highlights placement k; the step comes from the slider, the
 // buttons, the arrow keys or the URL's #step=k. window.packingView and #current[data-boxes] report the number
-// of box meshes visible in the scene, which the browser tests compare with the placements.
+// of box meshes visible in the scene, which the browser tests compare with the placements, and
+// packingView.containers the size each container's outline is drawn at.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
@@ -48,15 +49,21 @@ const unitBox = new THREE.BoxGeometry(1, 1, 1);
 const unitEdges = new THREE.EdgesGeometry(unitBox);
 const edgeMaterial = new THREE.LineBasicMaterial({ color: 0x333333 });
 
+// each container at its own type's size where the shipment has several types (container_kinds), else at
+// the one container's; they stand a frame's width (the largest) plus a gap apart
+const kinds = data.container_kinds || [];
+view.containers = [];
 for (let c = 0; c < containers; c++) {
+  const { length: l, width: w, height: h } = kinds[c] || data.container;
   const y0 = c * (W + gap);
-  const floor = new THREE.Mesh(new THREE.PlaneGeometry(L, W), new THREE.MeshLambertMaterial({ color: 0xdfe3e8 }));
-  floor.position.set(L / 2, y0 + W / 2, 0);
+  const floor = new THREE.Mesh(new THREE.PlaneGeometry(l, w), new THREE.MeshLambertMaterial({ color: 0xdfe3e8 }));
+  floor.position.set(l / 2, y0 + w / 2, 0);
   scene.add(floor);
   const outline = new THREE.LineSegments(unitEdges, new THREE.LineBasicMaterial({ color: 0x5b636d }));
-  outline.scale.set(L, W, H);
-  outline.position.set(L / 2, y0 + W / 2, H / 2);
+  outline.scale.set(l, w, h);
+  outline.position.set(l / 2, y0 + w / 2, h / 2);
   scene.add(outline);
+  view.containers.push([outline.scale.x, outline.scale.y, outline.scale.z]); // what is drawn, for the tests
 }
 
 const boxes = placements.map((p) => {

@@ -160,3 +160,27 @@ def test_docs_render_with_no_host_but_the_service(
     dom = dump_dom(chromium, tmp_path / "profile", loaded.server.base + page, budget_ms=15000)
     assert rendered in dom, dom[-2000:]
     assert "/v1/shipments/{shipment_id}/containers/{container}/render.svg" in dom
+
+
+def test_each_container_is_drawn_at_its_own_types_size(tmp_path: Path, chromium: str) -> None:
+    types = [
+        {"name": "crate", "length": 80, "width": 45, "height": 45, "cost": 2.0},
+        {"name": "carton", "length": 40, "width": 30, "height": 30, "cost": 1.0},
+    ]
+    server = launch(f"sqlite:///{tmp_path / 'types.db'}", tmp_path / "server.log", PACKING_VIEW_LINK_SECRET=SECRET)
+    try:
+        with httpx.Client(base_url=server.base, headers=AUTH_A, timeout=30) as c:
+            sid = c.post("/v1/shipments", json={"container_types": types, "max_containers": 4}).json()["id"]
+            for n, size in enumerate([(30, 20, 20), (60, 40, 40)], start=1):
+                body = {"box_id": f"B{n}", "size": dict(zip(("length", "width", "height"), size, strict=True))}
+                assert c.post(f"/v1/shipments/{sid}/placements", json=body).status_code == 201
+            kinds = c.get(f"/v1/shipments/{sid}").json()["container_kinds"]
+            link = c.post(f"/v1/shipments/{sid}/view-links").json()["url"]
+        assert kinds == ["carton", "crate"]  # the cheapest type that holds each opening box
+        with DevTools(chromium, tmp_path / "profile") as browser:
+            page = browser.open(link)
+            browser.wait_for(page, "document.getElementById('current')?.dataset.ready === '1'")
+            assert browser.evaluate(page, "window.packingView.containers") == [[40, 30, 30], [80, 45, 45]]
+            assert browser.evaluate(page, "window.packingView.count") == 2
+    finally:
+        server.stop()
