@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from tests.api.conftest import PG_BASE, _drop_schema
-from tests.api.helpers import AUTH_A, CONTAINER, Server, assert_problem
+from tests.api.helpers import AUTH_A, CONTAINER, Server, assert_problem, wait_ready
 from tests.api.proxy import TcpProxy
 
 BOX = {"size": {"length": 10, "width": 10, "height": 10}}
@@ -70,10 +70,7 @@ def test_postgres_down_answers_503_within_a_second(
             assert took < 1.0
             assert c.get("/livez").status_code == 200
             proxy.up()
-            deadline = time.monotonic() + 30
-            while c.get("/readyz").status_code != 200:
-                assert time.monotonic() < deadline, "the store did not come back"
-                time.sleep(0.1)
+            wait_ready(lambda: c.get("/readyz").status_code, timeout=30)  # the store comes back
             again = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "a", **BOX})
             assert again.status_code == 200 and again.json() == placed.json()
             assert c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "b", **BOX}).status_code == 201
@@ -108,10 +105,7 @@ def test_a_silent_postgres_is_cut_off_and_placing_resumes(
                 assert took < limit + 1.5, (name, took)
             assert c.get("/livez").status_code == 200
             proxy.resume()
-            deadline = time.monotonic() + 30
-            while c.get("/readyz").status_code != 200:
-                assert time.monotonic() < deadline, "the store did not come back"
-                time.sleep(0.1)
+            wait_ready(lambda: c.get("/readyz").status_code, timeout=30)  # the store comes back
             again = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "a", **BOX})
             assert again.status_code == 200 and again.json() == placed.json()
             b = c.post(f"/v1/shipments/{sid}/placements", json={"box_id": "b", **BOX})
