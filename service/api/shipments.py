@@ -170,18 +170,20 @@ def _idempotency_key(value: str) -> str:
     return value[1:-1] if len(value) >= 3 and value[0] == value[-1] == '"' else value
 
 
-_ADDED_FIELDS = {"max_weight", "container_types", "container_sequence"}
-"""Fields added after the first contract: left out of a fingerprint while unset, so a retry across the
-upgrade of a request that did not send them still matches its key."""
+_ADDED_DEFAULTS: dict[str, object] = {
+    "unit": "cm",
+    "resolution": None,
+    "max_weight": None,
+    "container_types": None,
+    "container_sequence": None,
+}
+"""Fields added after the first contract, with their defaults: left out of a fingerprint while at them, so a
+retry across the upgrade of a request that did not send them still matches its key."""
 
 
 def _fingerprint(body: ShipmentCreate) -> str:
-    unset = {name for name in _ADDED_FIELDS if getattr(body, name) is None}
-    request = body.model_dump(mode="json", exclude=unset)
-    # unit and resolution count only when not at their defaults, for the same reason
-    for name, default in (("unit", "cm"), ("resolution", None)):
-        if request[name] == default:
-            del request[name]
+    at_default = {name for name, default in _ADDED_DEFAULTS.items() if getattr(body, name) == default}
+    request = body.model_dump(mode="json", exclude=at_default)
     canonical = json.dumps(request, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()
 
