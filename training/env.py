@@ -60,6 +60,17 @@ from .rewards import RewardWeights, step_reward, terminal_reward
 from .seeds import TRAIN_DATASETS, TRAIN_SEED_MIN, SeedOverlap, training_episode
 
 
+def given_episode_or_index(options: dict[str, Any], rng: np.random.Generator) -> Episode | int:
+    """What a reset plays: options["episode"] (checked to be an Episode), else the training index to
+    draw, options["index"] or a random one from the env's generator."""
+    if "episode" in options:
+        episode = options["episode"]
+        if not isinstance(episode, Episode):
+            raise TypeError("options['episode'] must be a training.datasets.Episode")
+        return episode
+    return int(options["index"]) if "index" in options else int(rng.integers(0, 1_000_000))
+
+
 class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (gymnasium's class attribute)
 
@@ -118,12 +129,11 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         super().reset(seed=seed)
         options = options or {}
         support = Support.parse(options.get("support", self.support))
-        if "episode" in options:
-            episode = options["episode"]
-            if not isinstance(episode, Episode):
-                raise TypeError("options['episode'] must be a training.datasets.Episode")
+        chosen = given_episode_or_index(options, self.np_random)
+        if isinstance(chosen, Episode):
+            episode = chosen
         else:
-            index = int(options["index"]) if "index" in options else int(self.np_random.integers(0, 1_000_000))
+            index = chosen
             if self.dataset == "mix":
                 episode, support = mix_episode(training_item(index, self.base_seed))
             else:
@@ -403,13 +413,8 @@ class PositionEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
-        if "episode" in options:
-            episode = options["episode"]
-            if not isinstance(episode, Episode):
-                raise TypeError("options['episode'] must be a training.datasets.Episode")
-        else:
-            index = int(options["index"]) if "index" in options else int(self.np_random.integers(0, 1_000_000))
-            episode = training_episode(self.dataset, index, self.base_seed)
+        chosen = given_episode_or_index(options, self.np_random)
+        episode = chosen if isinstance(chosen, Episode) else training_episode(self.dataset, chosen, self.base_seed)
         self.episode = episode
         self.state = ShipmentState(episode.container, episode.max_containers, self.support)
         self._box = -1
