@@ -28,6 +28,7 @@ from .errors import (
 )
 from .packer import (
     MAX_ATTEMPTS,
+    OPTIMISTIC_ATTEMPTS,
     SEQUENCES,
     ContainerLoad,
     NoEvents,
@@ -41,6 +42,7 @@ from .packer import (
 
 __all__ = [
     "MAX_ATTEMPTS",
+    "OPTIMISTIC_ATTEMPTS",
     "SEQUENCES",
     "BoxIdReused",
     "BoxTooLarge",

@@ -14,8 +14,11 @@ The store's placement log is the truth; the heightmaps here are a cache of its r
   seq = last_seq + 1. Seqs are gapless and unique per shipment in the store, so the append
   succeeding proves nobody appended since; if another worker process or replica did, the store
   answers SeqConflict (or BoxIdConflict), and the entry catches up with
-  `store.placements(id, after_seq=last_seq)` and decides again, at most MAX_ATTEMPTS times (then
-  ShipmentBusy, which needs pathological contention). One store transaction per placement, no reads.
+  `store.placements(id, after_seq=last_seq)` and decides again. After OPTIMISTIC_ATTEMPTS lost races
+  a placement or pick decides once more inside store.append_serialised, holding the store's write
+  lock for that shipment from the catch-up to the commit, so it cannot lose again (an order, whose
+  search must not hold the lock, retries up to MAX_ATTEMPTS, then ShipmentBusy). One store
+  transaction per placement, no reads, unless a race was lost.
 - The shipment row is read from the store when the entry is not cached (then the log is replayed),
   and before any answer the cache alone could get wrong: a repeat of a placed box_id and "closed"
   (both could hide a delete by another process). A placement into a shipment another process
@@ -88,8 +91,10 @@ from .policy_set import PolicySet
 
 log = logging.getLogger("service.packer")
 
+OPTIMISTIC_ATTEMPTS = 3
+"""Lost optimistic races of a placement or pick before it decides with the store's write lock held."""
 MAX_ATTEMPTS = 32
-"""Decide-and-append attempts per placement before ShipmentBusy."""
+"""Lost optimistic races of an order (which never holds the lock while it searches) before ShipmentBusy."""
 LOCK_STRIPES = 1024
 
 
@@ -400,7 +405,7 @@ class Packer:
 
         return self._optimistic(
             tenant, shipment_id, boxes, lambda live, known: self._order_retry(live, boxes, known), plan,
-            self.store.append_placements,
+            self.store.append_placements, serialise=False,
         )
 
     def _plan_order(
@@ -532,17 +537,26 @@ class Packer:
         repeat: Callable[[LiveShipment, list[tuple[PlacementRow, Box]]], T],
         plan: Callable[[LiveShipment], _Planned[T]],
         append: Callable[[list[PlacementRow]], None],
+        serialise: bool = True,
     ) -> T:
         """Decide and append under the shipment's lock, optimistically: on a lost race catch up from the
-        log and decide again (MAX_ATTEMPTS). `repeat` answers when some of `boxes` are placed already
-        (a retry); `plan` decides the new rows, which `append` stores in one transaction."""
+        log and decide again. `repeat` answers when some of `boxes` are placed already (a retry); `plan`
+        decides the new rows, which `append` stores in one transaction. After OPTIMISTIC_ATTEMPTS lost
+        races, `serialise` decides once more with the store's write lock held (_serialised), which
+        cannot lose: otherwise a process whose every attempt starts a round trip behind another's
+        (it must first learn it lost, then catch up) can lose to it as long as that one has requests
+        queued. Without `serialise` (orders, whose search may take seconds and must not hold the lock)
+        it keeps trying up to MAX_ATTEMPTS, then ShipmentBusy."""
         with self._stripe(shipment_id):
             live = self._cache.get(shipment_id)
             verified = False  # whether this request has read the shipment row from the store
             if live is None or live.row.tenant != tenant:
                 live = self._caught_up(self._shipment(tenant, shipment_id))
                 verified = True
+            lost = 0
             for _ in range(MAX_ATTEMPTS):
+                if serialise and lost == OPTIMISTIC_ATTEMPTS:
+                    return self._serialised(tenant, shipment_id, live, boxes, repeat, plan)
                 known = [(live.by_box[bid], b) for bid, b in boxes if bid in live.by_box]
                 if (known or live.row.closed) and not verified:
                     # answers from the cache alone could miss a delete by another process
@@ -561,6 +575,7 @@ class Packer:
                 except (SeqConflict, BoxIdConflict):
                     # another process appended first (maybe this very box): catch up, decide again
                     live = self._caught_up(live.row)
+                    lost += 1
                     continue
                 except ShipmentClosed:
                     # closed or deleted meanwhile: not found from _shipment, or the checks above answer
@@ -568,15 +583,61 @@ class Packer:
                     verified = True
                     continue
                 except StoreError as exc:
-                    # the commit may or may not have happened: rebuild from the log next time
-                    self._cache.forget(shipment_id)
+                    self._cache.forget(shipment_id)  # the commit may or may not have happened: rebuild
                     raise _store_down(exc) from None
-                for prow in planned.rows:
-                    live.apply(prow)
-                    self.events.placed(live.row.policy)
-                self._cache.account(live)
-                return planned.result()
+                return self._applied(live, planned)
         raise ShipmentBusy(f"shipment {shipment_id} kept changing under {MAX_ATTEMPTS} attempts; retry")
+
+    def _serialised(
+        self,
+        tenant: str,
+        shipment_id: str,
+        live: LiveShipment,
+        boxes: Sequence[tuple[str, Box]],
+        repeat: Callable[[LiveShipment, list[tuple[PlacementRow, Box]]], T],
+        plan: Callable[[LiveShipment], _Planned[T]],
+    ) -> T:
+        """One decide-and-append inside store.append_serialised (caller holds the stripe lock): the
+        catch-up, the checks of _optimistic and the decision all see the log as the lock holds it."""
+        answer: list[Callable[[], T]] = []
+        planned_rows: list[_Planned[T]] = []
+
+        def decide(closed: bool | None, entries: list[PlacementRow]) -> list[PlacementRow]:
+            self._replay(live, entries)
+            if closed is None:
+                return []  # deleted: not found, below
+            known = [(live.by_box[bid], b) for bid, b in boxes if bid in live.by_box]
+            if known:  # before the closed flag, as in _optimistic
+                answer.append(lambda: repeat(live, known))
+                return []
+            if closed:
+                return []  # the closed answer, below
+            planned = plan(live)
+            if not planned.store:
+                answer.append(planned.result)
+                return []
+            planned_rows.append(planned)
+            return planned.rows
+
+        try:
+            self.store.append_serialised(shipment_id, live.last_seq, decide)
+        except StoreError as exc:
+            self._cache.forget(shipment_id)
+            raise _store_down(exc) from None
+        if planned_rows:
+            return self._applied(live, planned_rows[0])
+        if answer:
+            return answer[0]()
+        self._caught_up(self._shipment(tenant, shipment_id))  # deleted: not found
+        raise ShipmentIsClosed(f"shipment {shipment_id} is closed: it takes no more boxes")
+
+    def _applied(self, live: LiveShipment, planned: _Planned[T]) -> T:
+        """Apply rows the store has committed to the cached state and answer."""
+        for prow in planned.rows:
+            live.apply(prow)
+            self.events.placed(live.row.policy)
+        self._cache.account(live)
+        return planned.result()
 
     def _row(
         self, live: LiveShipment, box_id: str, box: Box, choice: Placement, kind: int | None = None
@@ -621,17 +682,20 @@ class Packer:
             live = LiveShipment.empty(row)
             self._cache.remember(live)
         live.row = row
-        new_rows = self._store_call(self.store.placements, row.id, live.last_seq)
+        self._replay(live, self._store_call(self.store.placements, row.id, live.last_seq))
+        return live
+
+    def _replay(self, live: LiveShipment, entries: Sequence[PlacementRow]) -> None:
+        """Apply log entries the cached state has not seen (caller holds the stripe lock)."""
         try:
-            for prow in new_rows:
+            for prow in entries:
                 live.apply(prow)
         except (InvalidInput, RuntimeError) as exc:
             # the log is written only by this code, so this is a bug or a tampered database, not input
-            self._cache.forget(row.id)
-            raise RuntimeError(f"placement log of shipment {row.id} does not replay: {exc}") from exc
-        if new_rows:
+            self._cache.forget(live.row.id)
+            raise RuntimeError(f"placement log of shipment {live.row.id} does not replay: {exc}") from exc
+        if entries:
             self._cache.account(live)
-        return live
 
     def _store_call(self, fn: Callable[..., Any], *args: Any) -> Any:
         try:

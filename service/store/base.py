@@ -21,7 +21,7 @@ from the URL. Semantics shared by both (tests/store/test_store_backends.py runs 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import datetime
 from typing import Protocol
 
@@ -85,6 +85,22 @@ class Store(Protocol):
         """Append several rows of ONE shipment, with consecutive seqs, in one atomic, durable transaction:
         every row or none. The same refusals as append_placement, for the first row that meets one
         (then nothing is written). Empty `rows`: nothing happens.
+        """
+        ...
+
+    def append_serialised(
+        self,
+        shipment_id: str,
+        after_seq: int,
+        decide: Callable[[bool | None, list[PlacementRow]], Sequence[PlacementRow]],
+    ) -> None:
+        """Decide and append while holding the shipment's write lock, so no other writer (thread,
+        process or replica) can append in between: lock the shipment, read its `closed` flag (None if
+        it does not exist) and its log entries with seq > after_seq, call decide(closed, entries), and
+        append the rows it returns as append_placements would (same refusals; nothing if it returns
+        none), in one atomic, durable transaction. An exception from `decide` rolls it back. For a
+        writer that keeps losing optimistic appends to others: this one cannot lose. `decide` runs
+        with the lock held, so it must be quick (one decision, not a whole order's search).
         """
         ...
 

@@ -339,6 +339,7 @@ class PostgresStore:
         self._ddl_lock_key = f"packing-store-schema:{schema or ''}"
         self._sql_shipment_select = f"SELECT {', '.join(SHIPMENT_COLUMNS)} FROM {q}shipments"
         self._sql_placement_select = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM {q}placements"
+        self._sql_log_after = f"{self._sql_placement_select} WHERE shipment_id = %s AND seq > %s ORDER BY seq"
         self._sql_shipment_insert = (
             f"INSERT INTO {q}shipments ({', '.join(SHIPMENT_COLUMNS)}) "
             f"VALUES ({', '.join(['%s'] * len(SHIPMENT_COLUMNS))})"
@@ -579,8 +580,7 @@ class PostgresStore:
         return with_types(row, conn.execute(self._sql_types_select, (row.id,)).fetchall())
 
     def placements(self, shipment_id: str, after_seq: int = 0) -> list[PlacementRow]:
-        sql = f"{self._sql_placement_select} WHERE shipment_id = %s AND seq > %s ORDER BY seq"
-        rows = self._read(lambda conn: conn.execute(sql, (shipment_id, int(after_seq))).fetchall())
+        rows = self._read(lambda conn: conn.execute(self._sql_log_after, (shipment_id, int(after_seq))).fetchall())
         return [placement_from(r) for r in rows]
 
     def find_placement(self, shipment_id: str, box_id: str) -> PlacementRow | None:
@@ -610,21 +610,41 @@ class PostgresStore:
         if not rows:
             return
         check_run(rows)
+        with self._connection() as conn, conn.transaction():
+            locked = conn.execute(self._sql_lock_shipment, (rows[0].shipment_id,)).fetchone()
+            self._insert_run(conn, None if locked is None else bool(locked[0]), rows)
+
+    def append_serialised(
+        self,
+        shipment_id: str,
+        after_seq: int,
+        decide: Callable[[bool | None, list[PlacementRow]], Sequence[PlacementRow]],
+    ) -> None:
+        # the shipment row's lock (FOR UPDATE) is what every append takes first: held to the commit
+        with self._connection() as conn, conn.transaction():
+            locked = conn.execute(self._sql_lock_shipment, (shipment_id,)).fetchone()
+            closed = None if locked is None else bool(locked[0])
+            entries = conn.execute(self._sql_log_after, (shipment_id, int(after_seq))).fetchall()
+            rows = decide(closed, [placement_from(r) for r in entries])
+            if rows:
+                check_run(rows)
+                self._insert_run(conn, closed, rows)
+
+    def _insert_run(self, conn: psycopg.Connection[Any], closed: bool | None, rows: Sequence[PlacementRow]) -> None:
+        """Inside a transaction holding the shipment row's lock (`closed` as read under it): check the
+        run against the log and insert it, or raise the first refusal."""
         first = rows[0]
         sid = first.shipment_id
-        with self._connection() as conn, conn.transaction():
-            locked = conn.execute(self._sql_lock_shipment, (sid,)).fetchone()
-            closed = None if locked is None else bool(locked[0])
-            found = conn.execute(self._sql_taken, (sid, [r.box_id for r in rows])).fetchone()
-            last_row = conn.execute(self._sql_last, (sid,)).fetchone()
-            last = 0 if last_row is None else int(last_row[0])
-            if closed is None or closed:
-                _refuse(first, closed, None, last)
-            if found is not None:
-                raise BoxIdConflict(f"box {found[0]!r} is already placement {found[1]} of shipment {sid}")
-            check_next_seq(first, last)
-            with conn.cursor() as cur:
-                cur.executemany(self._sql_placement_insert, [placement_values(r) for r in rows])
+        found = conn.execute(self._sql_taken, (sid, [r.box_id for r in rows])).fetchone()
+        last_row = conn.execute(self._sql_last, (sid,)).fetchone()
+        last = 0 if last_row is None else int(last_row[0])
+        if closed is None or closed:
+            _refuse(first, closed, None, last)
+        if found is not None:
+            raise BoxIdConflict(f"box {found[0]!r} is already placement {found[1]} of shipment {sid}")
+        check_next_seq(first, last)
+        with conn.cursor() as cur:
+            cur.executemany(self._sql_placement_insert, [placement_values(r) for r in rows])
 
     def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         with self._connection() as conn:

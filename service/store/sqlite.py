@@ -36,7 +36,7 @@ import logging
 import sqlite3
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from typing import Any
@@ -115,6 +115,7 @@ _TYPES_INSERT = (
     f"VALUES ({', '.join('?' * len(CONTAINER_TYPE_COLUMNS))})"
 )
 _PLACEMENT_SELECT = f"SELECT {', '.join(PLACEMENT_COLUMNS)} FROM placements"
+_LOG_AFTER = f"{_PLACEMENT_SELECT} WHERE shipment_id = ? AND seq > ? ORDER BY seq"
 _SHIPMENT_INSERT = (
     f"INSERT INTO shipments ({', '.join(SHIPMENT_COLUMNS)}) VALUES ({', '.join('?' * len(SHIPMENT_COLUMNS))})"
 )
@@ -378,8 +379,7 @@ class SqliteStore:
         return with_types(row, self._query(_TYPES_SELECT, (row.id,)))
 
     def placements(self, shipment_id: str, after_seq: int = 0) -> list[PlacementRow]:
-        sql = f"{_PLACEMENT_SELECT} WHERE shipment_id = ? AND seq > ? ORDER BY seq"
-        return [placement_from(_from_db(r)) for r in self._query(sql, (shipment_id, int(after_seq)))]
+        return [placement_from(_from_db(r)) for r in self._query(_LOG_AFTER, (shipment_id, int(after_seq)))]
 
     def find_placement(self, shipment_id: str, box_id: str) -> PlacementRow | None:
         rows = self._query(f"{_PLACEMENT_SELECT} WHERE shipment_id = ? AND box_id = ?", (shipment_id, box_id))
@@ -409,13 +409,23 @@ class SqliteStore:
     def append_placements(self, rows: Sequence[PlacementRow]) -> None:
         if not rows:
             return
-        check_run(rows)
-        values = [_to_db(placement_values(row)) for row in rows]
         # one BEGIN IMMEDIATE transaction: the first refusal raises and _write rolls everything back
         with self._write() as conn:
-            _taken(conn, rows)
-            _append_one(conn, rows[0], values[0])
-            conn.executemany(_PLACEMENT_INSERT, values[1:])
+            _append_run(conn, rows)
+
+    def append_serialised(
+        self,
+        shipment_id: str,
+        after_seq: int,
+        decide: Callable[[bool | None, list[PlacementRow]], Sequence[PlacementRow]],
+    ) -> None:
+        # BEGIN IMMEDIATE holds the database's write lock (every process) from the read to the commit
+        with self._write() as conn:
+            found = conn.execute("SELECT closed FROM shipments WHERE id = ?", (shipment_id,)).fetchone()
+            entries = conn.execute(_LOG_AFTER, (shipment_id, int(after_seq))).fetchall()
+            rows = decide(None if found is None else bool(found[0]), [placement_from(_from_db(r)) for r in entries])
+            if rows:
+                _append_run(conn, rows)
 
     def close_shipment(self, tenant: str, shipment_id: str) -> ShipmentRow | None:
         with self._write() as conn:
@@ -485,6 +495,16 @@ def _append_one(conn: sqlite3.Connection, row: PlacementRow, values: tuple[Any, 
     last = conn.execute("SELECT coalesce(max(seq), 0) FROM placements WHERE shipment_id = ?", (sid,))
     check_next_seq(row, last.fetchone()[0])
     conn.execute(_PLACEMENT_INSERT, values)
+
+
+def _append_run(conn: sqlite3.Connection, rows: Sequence[PlacementRow]) -> None:
+    """Inside an open write transaction: check and insert consecutive rows of one shipment (all or none:
+    the first refusal raises, and the caller's transaction rolls back)."""
+    check_run(rows)
+    values = [_to_db(placement_values(row)) for row in rows]
+    _taken(conn, rows)
+    _append_one(conn, rows[0], values[0])
+    conn.executemany(_PLACEMENT_INSERT, values[1:])
 
 
 def _taken(conn: sqlite3.Connection, rows: Sequence[PlacementRow]) -> None:

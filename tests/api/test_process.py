@@ -27,7 +27,9 @@ def box_body(n: int) -> dict[str, Any]:
 
 def check_log(base: str, sid: str, expected_n: int | None = None) -> dict[str, Any]:
     """GET the shipment; seqs are 1..n, box_ids unique, and the log replays through the checker."""
-    body: dict[str, Any] = httpx.get(f"{base}/v1/shipments/{sid}", headers=AUTH_A, timeout=30).json()
+    got = httpx.get(f"{base}/v1/shipments/{sid}", headers=AUTH_A, timeout=30)
+    assert got.status_code == 200, got.text
+    body: dict[str, Any] = got.json()
     log = body["placements"]
     assert [p["seq"] for p in log] == list(range(1, len(log) + 1))
     assert len({p["box_id"] for p in log}) == len(log)
@@ -66,11 +68,16 @@ def fire(bases: list[str], sid: str, numbers: list[int], clients: int) -> list[h
         return [r for rs in pool.map(worker, range(clients)) for r in rs]
 
 
-def assert_acknowledged_in_log(responses: list[httpx.Response], log: list[dict[str, Any]]) -> None:
-    by_box = {p["box_id"]: p for p in log}
+def check_all_acknowledged(base: str, sid: str, responses: list[httpx.Response]) -> dict[str, Any]:
+    """Every request was answered 201 (the refusals are listed first: a refused box is not a lost one),
+    the log holds exactly those boxes, each as it was acknowledged, and it replays through the checker."""
+    refused = [(r.status_code, r.text[:300]) for r in responses if r.status_code != 201]
+    assert not refused, f"{len(refused)} of {len(responses)} requests refused: {refused[:5]}"
+    body = check_log(base, sid, expected_n=len(responses))
+    by_box = {p["box_id"]: p for p in body["placements"]}
     for r in responses:
-        assert r.status_code == 201, r.text
         assert by_box[r.json()["box_id"]] == r.json()
+    return body
 
 
 def test_many_simultaneous_requests_on_one_shipment(db_url: str, start_server: Callable[..., Server]) -> None:
@@ -78,8 +85,7 @@ def test_many_simultaneous_requests_on_one_shipment(db_url: str, start_server: C
     with httpx.Client(base_url=server.base, timeout=30) as c:
         sid = new_shipment(c, max_containers=16)["id"]
     responses = fire([server.base], sid, list(range(160)), clients=32)
-    body = check_log(server.base, sid, expected_n=160)
-    assert_acknowledged_in_log(responses, body["placements"])
+    check_all_acknowledged(server.base, sid, responses)
 
 
 def test_two_server_processes_on_one_database(db_url: str, start_server: Callable[..., Server]) -> None:
@@ -87,8 +93,7 @@ def test_two_server_processes_on_one_database(db_url: str, start_server: Callabl
     with httpx.Client(base_url=a.base, timeout=30) as c:
         sid = new_shipment(c, max_containers=16)["id"]
     responses = fire([a.base, b.base], sid, list(range(120)), clients=16)
-    body = check_log(a.base, sid, expected_n=120)
-    assert_acknowledged_in_log(responses, body["placements"])
+    body = check_all_acknowledged(a.base, sid, responses)
     # both servers answer the same log, and an idempotent repeat through the other one agrees
     assert httpx.get(f"{b.base}/v1/shipments/{sid}", headers=AUTH_A).json()["placements"] == body["placements"]
     first = body["placements"][0]
@@ -103,8 +108,7 @@ def test_uvicorn_workers(db_url: str, start_server: Callable[..., Server]) -> No
     with httpx.Client(base_url=server.base, timeout=30) as c:
         sid = new_shipment(c)["id"]
     responses = fire([server.base], sid, list(range(60)), clients=8)
-    body = check_log(server.base, sid, expected_n=60)
-    assert_acknowledged_in_log(responses, body["placements"])
+    check_all_acknowledged(server.base, sid, responses)
 
 
 def test_kill_9_loses_nothing_acknowledged(db_url: str, start_server: Callable[..., Server]) -> None:

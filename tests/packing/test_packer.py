@@ -2,12 +2,14 @@
 
 Each refusal is its domain error; idempotent repeats answer from the log; a second Packer on the same
 database plays another worker process (its appends make this one catch up, its close and delete are
-seen); a rival writer that appends before every attempt makes a placement give up with ShipmentBusy.
+seen); a rival writer that appends before every optimistic attempt makes a placement decide under the
+store's write lock (where the rival waits for it), and an order give up with ShipmentBusy.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime
 from pathlib import Path
 
@@ -16,6 +18,7 @@ import pytest
 from service.engine import Box, ContainerSpec
 from service.packing import (
     MAX_ATTEMPTS,
+    OPTIMISTIC_ATTEMPTS,
     BoxIdReused,
     BoxTooLarge,
     InvalidRequest,
@@ -249,15 +252,40 @@ def test_a_close_or_delete_by_another_process_is_seen(packer_for: Callable[..., 
 
 
 class Contended:
-    """A real store whose every append is preceded by a rival process placing a box in the same shipment."""
+    """A real store whose every optimistic append is preceded by a rival process placing a box in the same
+    shipment. Inside append_serialised's decision the rival tries once more, from a thread: it must wait
+    for the lock, so its box lands after the decided one."""
 
     def __init__(self, inner: Store, rival: Packer):
         self.inner, self.rival, self.rival_boxes = inner, rival, 0
+        self.rivals_under_lock: list[threading.Thread] = []
+
+    def _rival_places(self, shipment_id: str) -> None:
+        self.rival.place(A, shipment_id, f"rival-{self.rival_boxes}", Box(1, 1, 1))
+        self.rival_boxes += 1
 
     def append_placement(self, row: PlacementRow) -> None:
-        self.rival.place(A, row.shipment_id, f"rival-{self.rival_boxes}", Box(1, 1, 1))
-        self.rival_boxes += 1
+        self._rival_places(row.shipment_id)
         self.inner.append_placement(row)
+
+    def append_placements(self, rows: Sequence[PlacementRow]) -> None:
+        self._rival_places(rows[0].shipment_id)
+        self.inner.append_placements(rows)
+
+    def append_serialised(
+        self,
+        shipment_id: str,
+        after_seq: int,
+        decide: Callable[[bool | None, list[PlacementRow]], Sequence[PlacementRow]],
+    ) -> None:
+        def decide_with_a_rival(closed: bool | None, entries: list[PlacementRow]) -> Sequence[PlacementRow]:
+            rival = threading.Thread(target=self._rival_places, args=(shipment_id,))
+            rival.start()
+            rival.join(0.3)  # long enough for its append to reach the lock
+            self.rivals_under_lock.append(rival)
+            return decide(closed, entries)
+
+        self.inner.append_serialised(shipment_id, after_seq, decide_with_a_rival)
 
     def create_shipment(
         self, row: ShipmentRow, key: IdempotencyKey | None = None, max_open: int | None = None
@@ -295,23 +323,66 @@ class Contended:
         self.inner.close()
 
 
-def test_a_shipment_that_keeps_changing_is_busy(
-    packer_for: Callable[..., Packer], store_url: str, tmp_path: Path
-) -> None:
-    rival = packer_for(store_url)
-    store = Contended(open_store(store_url), rival)
-    contended = Packer(store, ModelRegistry.load(tmp_path / "no-models"), cache_bytes=64 * MiB)
+@pytest.fixture
+def contended(packer_for: Callable[..., Packer], store_url: str, tmp_path: Path) -> Iterator[tuple[Packer, Contended]]:
+    store = Contended(open_store(store_url), packer_for(store_url))
     try:
-        sid = create(contended)
-        with pytest.raises(ShipmentBusy, match=f"kept changing under {MAX_ATTEMPTS} attempts"):
-            contended.place(A, sid, "mine", Box(2, 2, 2))
-        snap = rival.get(A, sid)
-        assert store.rival_boxes == MAX_ATTEMPTS == snap.boxes_placed
-        assert "mine" not in {r.box_id for r in snap.placements}
-        store.append_placement = store.inner.append_placement  # type: ignore[method-assign]  # the rival stops
-        assert contended.place(A, sid, "mine", Box(2, 2, 2)).row.seq == MAX_ATTEMPTS + 1
+        yield Packer(store, ModelRegistry.load(tmp_path / "no-models"), cache_bytes=64 * MiB), store
     finally:
         store.close()
+
+
+def test_a_placement_that_keeps_losing_races_decides_under_the_lock(contended: tuple[Packer, Contended]) -> None:
+    packer, store = contended
+    sid = create(packer)
+    placed = packer.place(A, sid, "mine", Box(2, 2, 2))
+    # it lost OPTIMISTIC_ATTEMPTS races, then decided with the rival's next append waiting on the lock
+    assert placed.row.seq == OPTIMISTIC_ATTEMPTS + 1
+    store.rivals_under_lock[0].join(10)
+    snap = store.rival.get(A, sid)
+    assert [r.box_id for r in snap.placements] == [*(f"rival-{n}" for n in range(OPTIMISTIC_ATTEMPTS)), "mine",
+                                                     f"rival-{OPTIMISTIC_ATTEMPTS}"]
+    assert packer.place(A, sid, "mine", Box(2, 2, 2)).created is False  # a retry answers from the log
+
+
+def test_a_pick_that_keeps_losing_races_decides_under_the_lock(contended: tuple[Packer, Contended]) -> None:
+    packer, store = contended
+    sid = create(packer)
+    picked = packer.pick(A, sid, [("p", Box(2, 2, 2)), ("q", Box(3, 3, 3))])
+    assert picked.row.seq == OPTIMISTIC_ATTEMPTS + 1
+    store.rivals_under_lock[0].join(10)
+    assert store.rival.get(A, sid).boxes_placed == OPTIMISTIC_ATTEMPTS + 2
+
+
+def test_a_closed_shipment_is_answered_from_under_the_lock(
+    contended: tuple[Packer, Contended], packer_for: Callable[..., Packer], store_url: str
+) -> None:
+    packer, store = contended
+    sid = create(packer)
+    other = packer_for(store_url)
+    real = store._rival_places
+
+    def rival_then_close(shipment_id: str) -> None:
+        real(shipment_id)
+        if store.rival_boxes == OPTIMISTIC_ATTEMPTS:
+            other.close(A, shipment_id)  # before the locked attempt reads the shipment
+
+    store._rival_places = rival_then_close  # type: ignore[method-assign]
+    with pytest.raises(ShipmentIsClosed):
+        packer.place(A, sid, "mine", Box(2, 2, 2))
+    assert "mine" not in {r.box_id for r in other.get(A, sid).placements}
+
+
+def test_an_order_that_keeps_losing_races_is_busy(contended: tuple[Packer, Contended]) -> None:
+    packer, store = contended
+    sid = create(packer)
+    with pytest.raises(ShipmentBusy, match=f"kept changing under {MAX_ATTEMPTS} attempts"):
+        packer.order(A, sid, [("o1", Box(2, 2, 2)), ("o2", Box(3, 3, 3))], "given")
+    snap = store.rival.get(A, sid)
+    assert store.rival_boxes == MAX_ATTEMPTS == snap.boxes_placed
+    assert not {"o1", "o2"} & {r.box_id for r in snap.placements}
+    store.append_placements = store.inner.append_placements  # type: ignore[method-assign]  # the rival stops
+    assert [p.seq for p in packer.order(A, sid, [("o1", Box(2, 2, 2))], "given").rows] == [MAX_ATTEMPTS + 1]
 
 
 def test_closing_drops_the_cached_state_and_rows_count_in_the_budget(
