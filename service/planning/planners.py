@@ -14,9 +14,15 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "given": every box in the listed order, each decision a look-ahead over the next boxes of
   the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own.
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
-  placed greedily with the policy; the best by the roll-out value is kept. The first ordering always
+  placed greedily with the policy; the best by the value below is kept. The first ordering always
   runs to the end; a further one only when the time it took so far says it fits the budget
-  (free_budget). Where boxes have weights or max_loads, BEARING_ORDERING is tried first. With several
+  (free_budget). The budget left after the sort keys goes to perturbations of the best order so far
+  (a few boxes each moved a few places; at most FREE_RESTARTS), each placed greedily and kept when it
+  packs better (a hill climb), until the plan holds every box in as few containers as their volume
+  allows. The perturbations draw from a generator seeded by the boxes' sizes: the same order gets
+  the same plan whenever as many passes fit its budget. The value: (placed volume, lower cost,
+  fewer containers, less volume in the last container). Where boxes have weights or max_loads,
+  BEARING_ORDERING is tried first. With several
   container types, each ordering is tried with the cheapest-type rule and then with each type preferred
   for every new container (where it holds the box; state.prefer), the budget multiplied by those
   choices (at most ORDER_FREE_SECONDS' ceiling); the value then puts the lower total cost before fewer
@@ -27,7 +33,9 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 
 from __future__ import annotations
 
+import random
 import time
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -45,6 +53,17 @@ ORDER_GIVEN_SECONDS = 8.0
 """Budget of an order in the given sequence: past it, decisions no longer look ahead."""
 ORDER_FREE_SECONDS = (0.9, 9.0)
 """Budget of a free order: 0.9 s for up to 400 boxes, rising linearly to 9 s at 5000 (free_budget)."""
+
+FREE_RESTARTS = 200
+"""Perturbed orders a free order tries at most, after its sort keys."""
+FREE_WORK = 1500
+"""Box placements the perturbations of a free order may make in all (FREE_WORK // n orders of n boxes,
+at most FREE_RESTARTS): a count, not a time, so that a dry run and the real order agree; the time
+budget still stops them on a slow machine."""
+FREE_SHIFT = 8
+"""How many places a perturbation moves a box at most."""
+FREE_SHIFT_SHARE = 20
+"""A perturbation moves 1 to 1 + n / FREE_SHIFT_SHARE of the n boxes."""
 
 Value = tuple[int, int, float]
 
@@ -65,6 +84,9 @@ class Plan:
     state: ShipmentState
     """The state after every step (a copy: the state planned from is unchanged)."""
     orderings_tried: int = 1
+    """Free orders: the sort keys tried (each one greedy pass)."""
+    perturbations_tried: int = 0
+    """Free orders: the perturbed orders tried after the sort keys (each one greedy pass)."""
 
     @property
     def containers_used(self) -> int:
@@ -247,9 +269,12 @@ def _greedy(
     return _place_in_order(state, boxes, order, lambda trial, i: policy.choose(trial, boxes[i]))
 
 
-def _value(plan: Plan) -> tuple[int, float, int]:
-    """Placed volume, then the lower cost of the containers (container types), then fewer containers."""
-    return int(plan.state.packed_volume.sum()), -plan.state.cost, -plan.state.n_open
+def _value(plan: Plan) -> tuple[int, float, int, int]:
+    """Placed volume, then the lower cost of the containers (container types), then fewer containers,
+    then less volume in the last container (the one a better plan would save)."""
+    state = plan.state
+    last = int(state.packed_volume[state.n_open - 1]) if state.n_open else 0
+    return int(state.packed_volume.sum()), -state.cost, -state.n_open, -last
 
 
 def plan_free(
@@ -272,14 +297,47 @@ def plan_free(
         trials = [(key, prefer) for _, key in orderings for prefer in choices]
         if seconds is None:
             budget = min(ORDER_FREE_SECONDS[1], budget * len(choices))
-    for key, prefer in trials:
+    def fits_budget() -> bool:
         elapsed = time.perf_counter() - started
-        if tried and elapsed * (tried + 1) / tried > budget:
+        return not tried or elapsed * (tried + 1) / tried <= budget
+
+    best_trial: tuple[list[int], int | None] = ([], None)
+    for key, prefer in trials:
+        if not fits_budget():
             break
         order = sorted(range(len(boxes)), key=lambda i: key(boxes[i]), reverse=True)
         plan = _greedy(policy, state, boxes, order, prefer)
         tried += 1
         if best is None or _value(plan) > _value(best):
-            best = plan
+            best, best_trial = plan, (order, prefer)
     assert best is not None
-    return Plan(best.steps, best.unplaced, best.state, tried)
+    # the rest of the budget: the best order so far, perturbed (a few boxes moved a little earlier or
+    # later), kept when it packs better; the random numbers come from the boxes, so the same order
+    # gets the same plan
+    rng = random.Random(zlib.crc32(repr([b.sides for b in boxes]).encode()))
+    orderings = tried
+    restarts = min(FREE_RESTARTS, FREE_WORK // max(1, len(boxes)))
+    while tried - orderings < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
+        order = _perturbed(best_trial[0], rng)
+        plan = _greedy(policy, state, boxes, order, best_trial[1])
+        tried += 1
+        if _value(plan) > _value(best):
+            best, best_trial = plan, (order, best_trial[1])
+    return Plan(best.steps, best.unplaced, best.state, orderings, tried - orderings)
+
+
+def _perturbed(order: Sequence[int], rng: random.Random) -> list[int]:
+    """`order` with a few boxes (1 to 1 + n / FREE_SHIFT_SHARE) each moved up to FREE_SHIFT places."""
+    out = list(order)
+    for _ in range(1 + rng.randrange(1 + len(out) // FREE_SHIFT_SHARE)):
+        i = rng.randrange(len(out))
+        j = min(len(out) - 1, max(0, i + rng.randint(-FREE_SHIFT, FREE_SHIFT)))
+        out.insert(j, out.pop(i))
+    return out
+
+
+def _complete(plan: Plan) -> bool:
+    """Nothing left to gain: every box placed in as few containers as their volume allows (one type)."""
+    if plan.unplaced or not plan.state.uniform:
+        return False
+    return plan.state.n_open <= -(-int(plan.state.packed_volume.sum()) // plan.state.container.volume)

@@ -9,7 +9,7 @@ import pytest
 
 from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, warm_up
 from service.planning import LOOKAHEAD_K, candidates, lookahead, pick, plan_free, plan_given
-from service.planning.planners import FREE_ORDERINGS, _greedy, _rollout, _value
+from service.planning.planners import FREE_ORDERINGS, FREE_RESTARTS, FREE_WORK, _greedy, _rollout, _value
 from service.policies import DeepestBottomLeft, FeatureScore, FirstFit, Policy, WallE, make_policy
 from tests.checker import GivenBox, replay
 from tests.engine.helpers import as_row, assert_unchanged, snapshot
@@ -141,18 +141,28 @@ def test_a_whole_order_is_executable_and_accounts_for_every_box(name: str, plann
     assert plan.fill == pytest.approx(volume / (plan.containers_used * SPEC.volume))
 
 
-def test_a_free_order_is_the_best_of_its_orderings() -> None:
+def test_a_free_order_is_the_best_of_its_orderings_then_climbs() -> None:
     policy = FeatureScore()
     bs = boxes(seed=7)
     state = ShipmentState(SPEC, 4, "corners")
     plan = plan_free(policy, state, bs, seconds=60.0)
     assert plan.orderings_tried == len(FREE_ORDERINGS)
-    for _, key in FREE_ORDERINGS:
-        order = sorted(range(len(bs)), key=lambda i: key(bs[i]), reverse=True)
-        assert _value(plan) >= _value(_greedy(policy, state, bs, order))
+    best_sorted = max(
+        _value(_greedy(policy, state, bs, sorted(range(len(bs)), key=lambda i: key(bs[i]), reverse=True)))
+        for _, key in FREE_ORDERINGS
+    )
+    assert _value(plan) >= best_sorted
+    # then the hill climb: as many perturbations as its work allows, or stopped at the volume bound
+    bound = -(-sum(b.volume for b in bs) // SPEC.volume)
+    allowed = min(FREE_RESTARTS, FREE_WORK // len(bs))
+    assert plan.perturbations_tried == allowed or (not plan.unplaced and plan.containers_used == bound)
+    # its random numbers come from the boxes: the same order, the same plan
+    again = plan_free(policy, state, bs, seconds=60.0)
+    assert again.steps == plan.steps and again.perturbations_tried == plan.perturbations_tried
     # with no time at all, one ordering still runs to the end
     quick = plan_free(policy, state, bs, seconds=0.0)
-    assert quick.orderings_tried == 1 and len(quick.steps) + len(quick.unplaced) == len(bs)
+    assert quick.orderings_tried == 1 and quick.perturbations_tried == 0
+    assert len(quick.steps) + len(quick.unplaced) == len(bs)
     assert np.isfinite(quick.fill)
 
 
