@@ -297,6 +297,7 @@ def plan_free(
         trials = [(key, prefer) for _, key in orderings for prefer in choices]
         if seconds is None:
             budget = min(ORDER_FREE_SECONDS[1], budget * len(choices))
+
     def fits_budget() -> bool:
         elapsed = time.perf_counter() - started
         return not tried or elapsed * (tried + 1) / tried <= budget
@@ -311,19 +312,17 @@ def plan_free(
         if best is None or _value(plan) > _value(best):
             best, best_trial = plan, (order, prefer)
     assert best is not None
-    # the rest of the budget: the best order so far, perturbed (a few boxes moved a little earlier or
-    # later), kept when it packs better; the random numbers come from the boxes, so the same order
-    # gets the same plan
+    # then the hill climb: the best order so far, perturbed, kept when it packs better (FREE_WORK)
     rng = random.Random(zlib.crc32(repr([b.sides for b in boxes]).encode()))
-    orderings = tried
+    by_keys = tried
     restarts = min(FREE_RESTARTS, FREE_WORK // max(1, len(boxes)))
-    while tried - orderings < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
+    while tried - by_keys < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
         order = _perturbed(best_trial[0], rng)
         plan = _greedy(policy, state, boxes, order, best_trial[1])
         tried += 1
         if _value(plan) > _value(best):
             best, best_trial = plan, (order, best_trial[1])
-    return Plan(best.steps, best.unplaced, best.state, orderings, tried - orderings)
+    return Plan(best.steps, best.unplaced, best.state, by_keys, tried - by_keys)
 
 
 def _perturbed(order: Sequence[int], rng: random.Random) -> list[int]:
