@@ -81,8 +81,18 @@ class PackMan:
         return q.reshape(-1)
 
     def choose(self, state: ShipmentState, box: Box) -> Placement | None:
-        candidates = self._ranker.rank(state, box, self.k)
+        ranked = self.rank(state, box, 1)
+        return ranked[0] if ranked else None
+
+    def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
+        """The k best placements as the model sees them: its choice first, then the rest of its K
+        candidates by Q (ties to the better heuristic rank), then (k > K) the heuristic's next ones.
+        What the planners roll out (look-ahead, orders); rank(…, 1) is choose."""
+        candidates = self._ranker.rank(state, box, max(self.k, k))
         if len(candidates) <= 1:
-            return candidates[0] if candidates else None
-        q = self.q_values(candidate_features(state, box, candidates, self.reduction, self.k, self.feature_set))
-        return candidates[pick(q, self.min_advantage)]
+            return candidates[:k]
+        scored = candidates[: self.k]
+        q = self.q_values(candidate_features(state, box, scored, self.reduction, self.k, self.feature_set))
+        chosen = pick(q, self.min_advantage)
+        rest = sorted((i for i in range(len(scored)) if i != chosen), key=lambda i: (-float(q[i]), i))
+        return [scored[chosen], *(scored[i] for i in rest), *candidates[self.k :]][:k]

@@ -76,7 +76,10 @@ def buffer_rows(policy_name: str, eps: list[Episode], sizes: list[int]) -> list[
 
 
 def order_rows(policy_name: str, counts: list[int], seed: int) -> list[str]:
-    rows = ["| boxes | budget s | orderings | seconds | containers | volume bound | fill % |", "|---" * 7 + "|"]
+    rows = [
+        "| boxes | budget s | orderings | perturbations | seconds | containers | volume bound | fill % |",
+        "|---" * 8 + "|",
+    ]
     for count in counts:
         boxes: list[Box] = []
         n_containers = 10
@@ -91,8 +94,10 @@ def order_rows(policy_name: str, counts: list[int], seed: int) -> list[str]:
             plan = planning.plan_free(make_policy(policy_name), state, boxes, seconds=budget)
             seconds = time.perf_counter() - t0
             shown = planning.planners.free_budget(count) if budget is None else budget
-            rows.append(f"| {count} | {shown:.2f} | {plan.orderings_tried} | {seconds:.2f} | {plan.containers_used} "
-                        f"| {bound} | {100 * plan.fill:.1f} |")
+            rows.append(
+                f"| {count} | {shown:.2f} | {plan.orderings_tried} | {plan.perturbations_tried} | {seconds:.2f} "
+                f"| {plan.containers_used} | {bound} | {100 * plan.fill:.1f} |"
+            )
     return rows
 
 

@@ -166,6 +166,27 @@ def test_committed_model_places_a_cut_episode_legally(registry: ModelRegistry, m
     )
 
 
+@pytest.mark.parametrize("model_id", COMMITTED)
+def test_rank_puts_the_choice_first_then_the_candidates_by_q(registry: ModelRegistry, model_id: str) -> None:
+    policy = PackMan(registry, registry.resolve(model_id))
+    ranker = candidate_policy(policy.candidates)
+    ep = next(cut_episodes(1, seed=3))
+    state = ShipmentState(ep.container, ep.max_containers)
+    for box in ep.boxes[:40]:
+        top_k = ranker.rank(state, box, policy.k)
+        ranked = policy.rank(state, box, policy.k + 2)
+        chosen = policy.choose(state, box)
+        assert chosen is not None and ranked[0] == chosen
+        assert sorted(map(repr, ranked[: len(top_k)])) == sorted(map(repr, top_k))  # the same K, reordered
+        assert ranked[len(top_k) :] == ranker.rank(state, box, policy.k + 2)[len(top_k) :]
+        if len(top_k) > 2:
+            q = policy.q_values(features.candidate_features(
+                state, box, top_k, policy.reduction, policy.k, policy.feature_set))
+            by_q = [float(q[top_k.index(p)]) for p in ranked[1 : len(top_k)]]
+            assert by_q == sorted(by_q, reverse=True)
+        state.place(chosen)
+
+
 def test_packman_keeps_payload_and_loads(registry: ModelRegistry) -> None:
     """Its candidates come from the constrained ranking: weighted parcels replay with their loads."""
     policy = PackMan(registry, registry.resolve(None))
