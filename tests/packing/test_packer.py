@@ -360,17 +360,27 @@ def test_a_closed_shipment_is_answered_from_under_the_lock(
     packer, store = contended
     sid = create(packer)
     other = packer_for(store_url)
-    real = store._rival_places
+    packer.place(A, sid, "early", Box(2, 2, 2))  # cached here, placed after three lost races
+    locked: list[bool | None] = []
 
-    def rival_then_close(shipment_id: str) -> None:
-        real(shipment_id)
-        if store.rival_boxes == OPTIMISTIC_ATTEMPTS:
-            other.close(A, shipment_id)  # before the locked attempt reads the shipment
+    def close_then_decide(
+        shipment_id: str, after_seq: int, decide: Callable[[bool | None, list[PlacementRow]], Sequence[PlacementRow]]
+    ) -> None:
+        other.close(A, shipment_id)  # after the lost races, before the locked attempt reads the shipment
 
-    store._rival_places = rival_then_close  # type: ignore[method-assign]
+        def seen(closed: bool | None, entries: list[PlacementRow]) -> Sequence[PlacementRow]:
+            locked.append(closed)
+            return decide(closed, entries)
+
+        store.inner.append_serialised(shipment_id, after_seq, seen)
+
+    store.append_serialised = close_then_decide  # type: ignore[method-assign]
     with pytest.raises(ShipmentIsClosed):
         packer.place(A, sid, "mine", Box(2, 2, 2))
+    assert locked == [True]  # the locked attempt read the shipment closed and decided nothing
     assert "mine" not in {r.box_id for r in other.get(A, sid).placements}
+    # a retry of a box placed before the close still answers from the log
+    assert packer.place(A, sid, "early", Box(2, 2, 2)).created is False
 
 
 def test_an_order_that_keeps_losing_races_is_busy(contended: tuple[Packer, Contended]) -> None:
