@@ -354,8 +354,9 @@ def test_a_pick_that_keeps_losing_races_decides_under_the_lock(contended: tuple[
     assert store.rival.get(A, sid).boxes_placed == OPTIMISTIC_ATTEMPTS + 2
 
 
-def test_a_closed_shipment_is_answered_from_under_the_lock(
-    contended: tuple[Packer, Contended], packer_for: Callable[..., Packer], store_url: str
+@pytest.mark.parametrize("change", ["close", "delete"])
+def test_a_closed_or_deleted_shipment_is_answered_from_under_the_lock(
+    contended: tuple[Packer, Contended], packer_for: Callable[..., Packer], store_url: str, change: str
 ) -> None:
     packer, store = contended
     sid = create(packer)
@@ -366,7 +367,11 @@ def test_a_closed_shipment_is_answered_from_under_the_lock(
     def close_then_decide(
         shipment_id: str, after_seq: int, decide: Callable[[bool | None, list[PlacementRow]], Sequence[PlacementRow]]
     ) -> None:
-        other.close(A, shipment_id)  # after the lost races, before the locked attempt reads the shipment
+        # after the lost races, before the locked attempt reads the shipment
+        if change == "close":
+            other.close(A, shipment_id)
+        else:
+            other.delete(A, shipment_id)
 
         def seen(closed: bool | None, entries: list[PlacementRow]) -> Sequence[PlacementRow]:
             locked.append(closed)
@@ -375,6 +380,11 @@ def test_a_closed_shipment_is_answered_from_under_the_lock(
         store.inner.append_serialised(shipment_id, after_seq, seen)
 
     store.append_serialised = close_then_decide  # type: ignore[method-assign]
+    if change == "delete":
+        with pytest.raises(ShipmentNotFound):
+            packer.place(A, sid, "mine", Box(2, 2, 2))
+        assert locked == [None]  # the locked attempt found no shipment and decided nothing
+        return
     with pytest.raises(ShipmentIsClosed):
         packer.place(A, sid, "mine", Box(2, 2, 2))
     assert locked == [True]  # the locked attempt read the shipment closed and decided nothing
