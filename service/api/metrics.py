@@ -6,6 +6,10 @@
 - packing_placements_total{policy}: placements acknowledged (201).
 - packing_rejections_total{policy, reason}: boxes refused after validation, by reason
   ("no-feasible-position", "box-too-large").
+- packing_lost_races_total: optimistic appends that lost to another writer (another worker or replica
+  appended to the same shipment first), each followed by a catch-up and a new decision.
+- packing_serialised_decisions_total: placements and picks that, after three lost races, decided with
+  the store's write lock held (a sign of several writers on one shipment).
 - packing_live_shipments / packing_live_state_bytes: the heightmap cache (gauges, read at scrape).
 
 With PACKING_WORKERS > 1 each worker process has its own registry and a scrape reaches one of
@@ -39,6 +43,14 @@ class Metrics:
             "packing_rejections", "Boxes refused after validation, by policy and reason", ("policy", "reason"),
             registry=self.registry,
         )
+        self.lost_races = Counter(
+            "packing_lost_races", "Optimistic appends that lost to another writer", registry=self.registry
+        )
+        self.serialised_decisions = Counter(
+            "packing_serialised_decisions",
+            "Placements and picks decided with the store's write lock held after lost races",
+            registry=self.registry,
+        )
         self.live_shipments = Gauge(
             "packing_live_shipments", "Shipments whose state is cached in this process", registry=self.registry
         )
@@ -53,6 +65,12 @@ class Metrics:
 
     def rejected(self, policy: str, reason: str) -> None:
         self.rejections.labels(policy=policy, reason=reason).inc()
+
+    def lost_race(self) -> None:
+        self.lost_races.inc()
+
+    def serialised(self) -> None:
+        self.serialised_decisions.inc()
 
     def bind_cache(self, info: Callable[[], tuple[int, int]]) -> None:
         self.live_shipments.set_function(lambda: float(info()[0]))

@@ -107,12 +107,24 @@ class PackingEvents(Protocol):
     def rejected(self, policy: str, reason: str) -> None:
         """A box was refused after validation; reason "no-feasible-position" or "box-too-large"."""
 
+    def lost_race(self) -> None:
+        """An optimistic append lost to another writer (the decision is made again)."""
+
+    def serialised(self) -> None:
+        """A placement or pick decided with the store's write lock held, after OPTIMISTIC_ATTEMPTS lost races."""
+
 
 class NoEvents:
     def placed(self, policy: str) -> None:
         pass
 
     def rejected(self, policy: str, reason: str) -> None:
+        pass
+
+    def lost_race(self) -> None:
+        pass
+
+    def serialised(self) -> None:
         pass
 
 
@@ -574,6 +586,7 @@ class Packer:
                     append(planned.rows)
                 except (SeqConflict, BoxIdConflict):
                     # another process appended first (maybe this very box): catch up, decide again
+                    self.events.lost_race()
                     live = self._caught_up(live.row)
                     lost += 1
                     continue
@@ -599,6 +612,7 @@ class Packer:
     ) -> T:
         """One decide-and-append inside store.append_serialised (caller holds the stripe lock): the
         catch-up, the checks of _optimistic and the decision all see the log as the lock holds it."""
+        self.events.serialised()
         answer: list[Callable[[], T]] = []
         planned_rows: list[_Planned[T]] = []
 

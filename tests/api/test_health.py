@@ -103,6 +103,9 @@ def test_metrics_count_requests_placements_and_rejections(client: TestClient) ->
     # ids never become label values
     assert sid not in text
     assert re.search(r"packing_live_shipments \d", text)
+    # one writer: no race lost, nothing decided under the store's lock
+    assert re.search(r"^packing_lost_races_total 0\.0$", text, re.MULTILINE)
+    assert re.search(r"^packing_serialised_decisions_total 0\.0$", text, re.MULTILINE)
 
 
 def test_docs_and_openapi(client: TestClient) -> None:

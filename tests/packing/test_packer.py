@@ -48,12 +48,20 @@ class Events:
     def __init__(self) -> None:
         self.placed_for: list[str] = []
         self.rejected_for: list[tuple[str, str]] = []
+        self.lost_races = 0
+        self.serialised_decisions = 0
 
     def placed(self, policy: str) -> None:
         self.placed_for.append(policy)
 
     def rejected(self, policy: str, reason: str) -> None:
         self.rejected_for.append((policy, reason))
+
+    def lost_race(self) -> None:
+        self.lost_races += 1
+
+    def serialised(self) -> None:
+        self.serialised_decisions += 1
 
 
 @pytest.fixture
@@ -327,7 +335,8 @@ class Contended:
 def contended(packer_for: Callable[..., Packer], store_url: str, tmp_path: Path) -> Iterator[tuple[Packer, Contended]]:
     store = Contended(open_store(store_url), packer_for(store_url))
     try:
-        yield Packer(store, ModelRegistry.load(tmp_path / "no-models"), cache_bytes=64 * MiB), store
+        packer = Packer(store, ModelRegistry.load(tmp_path / "no-models"), cache_bytes=64 * MiB, events=Events())
+        yield packer, store
     finally:
         store.close()
 
@@ -343,6 +352,9 @@ def test_a_placement_that_keeps_losing_races_decides_under_the_lock(contended: t
     assert [r.box_id for r in snap.placements] == [*(f"rival-{n}" for n in range(OPTIMISTIC_ATTEMPTS)), "mine",
                                                      f"rival-{OPTIMISTIC_ATTEMPTS}"]
     assert packer.place(A, sid, "mine", Box(2, 2, 2)).created is False  # a retry answers from the log
+    events = packer.events
+    assert isinstance(events, Events)
+    assert (events.lost_races, events.serialised_decisions, events.placed_for) == (OPTIMISTIC_ATTEMPTS, 1, ["walle"])
 
 
 def test_a_pick_that_keeps_losing_races_decides_under_the_lock(contended: tuple[Packer, Contended]) -> None:
