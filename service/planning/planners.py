@@ -16,19 +16,18 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
   placed greedily with the policy; the best by the value below is kept. The first ordering always
   runs to the end; a further one only when the time it took so far says it fits the budget
-  (free_budget). The budget left after the sort keys goes to perturbations of the best order so far
-  (a few boxes each moved a few places; at most FREE_RESTARTS), each placed greedily and kept when it
-  packs better (a hill climb), until the plan holds every box in as few containers as their volume
-  allows. The perturbations draw from a generator seeded by the boxes' sizes: the same order gets
-  the same plan whenever as many passes fit its budget. The value: (placed volume, lower cost,
-  fewer containers, less volume in the last container). Where boxes have weights or max_loads,
-  BEARING_ORDERING is tried first. With several
-  container types, each ordering is tried with the cheapest-type rule and then with each type preferred
-  for every new container (where it holds the box; state.prefer), the budget multiplied by those
-  choices (at most ORDER_FREE_SECONDS' ceiling); the value then puts the lower total cost before fewer
-  containers: (placed volume, -cost, -containers). The returned
-  steps are in loading order and were applied in that order by the
-  engine, so every box rests only on boxes loaded before it.
+  (free_budget). Then a hill climb: the best order so far with a few boxes moved a few places, placed
+  greedily and kept when it packs better, for at most FREE_WORK box placements in all, while the
+  budget lasts, and until the plan holds every box in as few containers as their volume allows. Its
+  random numbers come from a generator seeded by the boxes' sizes, so the same order gets the same
+  plan whenever as many passes fit its budget (a dry run and the real order agree). The value:
+  (placed volume, lower cost, fewer containers, less volume in the last container). Where boxes have
+  weights or max_loads, BEARING_ORDERING is tried first. With several container types, each ordering
+  is tried with the cheapest-type rule and then with each type preferred for every new container
+  (where it holds the box; state.prefer), the budget multiplied by those choices (at most
+  ORDER_FREE_SECONDS' ceiling); the hill climb keeps the best trial's rule. The returned steps are in
+  loading order and were applied in that order by the engine, so every box rests only on boxes
+  loaded before it.
 """
 
 from __future__ import annotations
