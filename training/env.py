@@ -302,12 +302,18 @@ def decode_position(action: np.ndarray, state: ShipmentState, box: Box) -> tuple
     return o, x, y
 
 
+def fitting_index(state: ShipmentState, box: Box, extent: tuple[int, int, int]) -> int:
+    """The index among the box's fitting orientations (state.fitting_extents) of the one with extent
+    (dx, dy, dz); ValueError where none has it."""
+    ext, _ = state.fitting_extents(box)
+    return [tuple(int(v) for v in row) for row in ext].index(extent)
+
+
 def encode_position(p: Placement, state: ShipmentState, box: Box) -> np.ndarray:
     """The action in [-1, 1]^3 that decode_position maps to placement p (the centre of its orientation's
     slice): what behavioural cloning regresses on."""
     ext, _ = state.fitting_extents(box)
-    extents = [tuple(int(v) for v in row) for row in ext]
-    o = extents.index((p.dx, p.dy, p.dz))
+    o = fitting_index(state, box, (p.dx, p.dy, p.dz))
     spec = state.container
     span_x, span_y = spec.length - p.dx, spec.width - p.dy
     ax = 2 * p.x / span_x - 1 if span_x else 0.0

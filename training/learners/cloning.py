@@ -44,7 +44,14 @@ from service.engine import Box, Placement, ShipmentState, Support, kernels, warm
 from service.policies import FeatureScore
 from training.anchors import container_heights, placement_at, pooled_view
 from training.datasets import Episode, cut_packing
-from training.env import MAX_ORIENTATIONS, PositionRules, decode_position, encode_position, orientation_slots
+from training.env import (
+    MAX_ORIENTATIONS,
+    PositionRules,
+    decode_position,
+    encode_position,
+    fitting_index,
+    orientation_slots,
+)
 from training.seeds import TRAIN_SEED_MIN, VAL_SEED, SeedOverlap, check_training_seeds
 
 from .common import (
@@ -53,8 +60,9 @@ from .common import (
     PositionPolicy,
     curve_png,
     learner_episode,
+    learner_validation,
+    mean_fill,
     parse_args,
-    play,
     run_folder,
     seed_everything,
     write_json,
@@ -178,8 +186,7 @@ class Demo:
 
 def _record(rows: list[Any], state: ShipmentState, box: Box, p: Placement, frames: int, keep: bool) -> None:
     act = encode_position(p, state, box)
-    ext, _ = state.fitting_extents(box)
-    o = [tuple(int(v) for v in r) for r in ext].index((p.dx, p.dy, p.dz))
+    o = fitting_index(state, box, (p.dx, p.dy, p.dz))
     rows.append((clone_input(state, p.container, box, frames), act[:2], o, (state.copy(), p.container, box, p)
                  if keep else None))
 
@@ -195,8 +202,7 @@ def perfect_demo(seed: int, frames: int, rng: np.random.Generator, keep: bool = 
         sides = [piece.dx, piece.dy, piece.dz]
         shown = [sides[i] for i in rng.permutation(3)]
         box = Box(*shown)
-        ext, _ = state.fitting_extents(box)
-        o = [tuple(int(v) for v in r) for r in ext].index((piece.dx, piece.dy, piece.dz))
+        o = fitting_index(state, box, (piece.dx, piece.dy, piece.dz))
         p = placement_at(state, piece.c, box, o, piece.x, piece.y)
         assert p is not None and p.z == piece.z, "the bottom-up perfect packing is feasible step by step"
         _record(rows, state, box, p, frames, keep)
@@ -327,10 +333,10 @@ def policy_from(path: Path, correction: bool, name: str) -> PositionPolicy:
 def validation_fill(path: Path, episodes: int = 1) -> dict[str, Any]:
     """Fill of the served clone, with and without correction, on cut validation episodes."""
     out: dict[str, Any] = {}
+    eps = learner_validation("cut", episodes)
     for correction in (False, True):
         policy = policy_from(path, correction, "bc")
-        fills = [play(policy, learner_episode("cut", VAL_SEED + i), "corners").fill for i in range(episodes)]
-        out["corrected" if correction else "plain"] = {"fill": float(np.mean(fills)), **policy.tally.rates()}
+        out["corrected" if correction else "plain"] = {"fill": mean_fill(policy, eps), **policy.tally.rates()}
     return out
 
 

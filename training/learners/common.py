@@ -286,3 +286,13 @@ def play(policy: Any, episode: Episode, support: Any) -> ShipmentState:
             continue
         state.place(p)
     return state
+
+
+def mean_fill(policy: Any, episodes: Sequence[Episode], support: Any = "corners") -> float:
+    """The policy's mean fill over the episodes, each played by `play` (one policy object throughout)."""
+    return float(np.mean([play(policy, ep, support).fill for ep in episodes]))
+
+
+def served_validation(policy: Any, episodes: Sequence[Episode]) -> dict[str, Any]:
+    """A validation row of a served learner: val_fill (mean_fill) and its tally's rates as val_<rate>."""
+    return {"val_fill": mean_fill(policy, episodes), **{f"val_{k}": v for k, v in policy.tally.rates().items()}}

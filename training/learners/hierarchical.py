@@ -36,7 +36,7 @@ from torch import nn
 
 from service.engine import Box, Placement, ShipmentState, warm_up
 from training.anchors import best_in_window, target_container
-from training.env import POSITION_OBS, PositionEnv, PositionRules, position_observation
+from training.env import POSITION_OBS, PositionEnv, PositionRules, fitting_index, position_observation
 from training.seeds import check_training_seeds
 
 from .common import (
@@ -46,9 +46,9 @@ from .common import (
     curve_png,
     learner_validation,
     parse_args,
-    play,
     run_folder,
     seed_everything,
+    served_validation,
     write_json,
 )
 from .policy_gradient import mlp
@@ -129,6 +129,13 @@ def cell_in(state: ShipmentState, c: int, box: Box, window: Window) -> Placement
     return best_in_window(state, c, box, x0, x1 - 1, y0, y1 - 1)
 
 
+@torch.no_grad()
+def q_values(net: nn.Module, obs: np.ndarray) -> np.ndarray:
+    """The 4 Q-values of one observation."""
+    out: np.ndarray = net(torch.from_numpy(obs).unsqueeze(0))[0].numpy()
+    return out
+
+
 class QNets:
     """One level's Q-network, its target and optimiser."""
 
@@ -144,11 +151,6 @@ class QNets:
         self.done = np.zeros(args.buffer, dtype=np.float32)
         self.ptr = self.size = self.updates = 0
         self.args = args
-
-    @torch.no_grad()
-    def q(self, obs: np.ndarray) -> np.ndarray:
-        out: np.ndarray = self.net(torch.from_numpy(obs).unsqueeze(0))[0].numpy()
-        return out
 
     def add(self, obs: np.ndarray, act: int, rew: float, nxt: np.ndarray, done: bool) -> None:
         i = self.ptr
@@ -188,11 +190,6 @@ class HierarchicalPolicy:
     name: str = "hierarchical"
     tally: Tally = field(default_factory=Tally)
 
-    @torch.no_grad()
-    def _q(self, net: nn.Module, obs: np.ndarray) -> np.ndarray:
-        out: np.ndarray = net(torch.from_numpy(obs).unsqueeze(0))[0].numpy()
-        return out
-
     def choose(self, state: ShipmentState, box: Box) -> Placement | None:
         c = target_container(state, box)
         if c is None:
@@ -200,9 +197,9 @@ class HierarchicalPolicy:
         self.tally.decisions += 1
         whole = full_window(state)
         tries = 0
-        for q in np.argsort(-self._q(self.macro, position_observation(state, c, box)), kind="stable"):
+        for q in np.argsort(-q_values(self.macro, position_observation(state, c, box)), kind="stable"):
             win = quadrant(whole, int(q))
-            for s in np.argsort(-self._q(self.micro, position_observation(state, c, box, window=win)), kind="stable"):
+            for s in np.argsort(-q_values(self.micro, position_observation(state, c, box, window=win)), kind="stable"):
                 p = cell_in(state, c, box, quadrant(win, int(s)))
                 tries += 1
                 self.tally.tries += 1
@@ -218,9 +215,7 @@ class HierarchicalPolicy:
 
 
 def validate(macro: QNets, micro: QNets, args: Args, episodes: Sequence[Any]) -> dict[str, Any]:
-    policy = HierarchicalPolicy(macro.net, micro.net, args.retries)
-    fills = [play(policy, ep, "corners").fill for ep in episodes]
-    return {"val_fill": float(np.mean(fills)), **{f"val_{k}": v for k, v in policy.tally.rates().items()}}
+    return served_validation(HierarchicalPolicy(macro.net, micro.net, args.retries), episodes)
 
 
 def train(args: Args) -> Path:
@@ -239,7 +234,7 @@ def train(args: Args) -> Path:
     step, episode, best = 0, 0, -1.0
 
     def pick(nets: QNets, obs: np.ndarray, eps: float) -> int:
-        return int(rng.integers(4)) if rng.random() < eps else int(np.argmax(nets.q(obs)))
+        return int(rng.integers(4)) if rng.random() < eps else int(np.argmax(q_values(nets.net, obs)))
 
     while not budget.over(step) and episode < args.max_episodes:
         env.reset(seed=args.seed + episode, options={"index": episode})
@@ -303,9 +298,7 @@ def p_cell(state: ShipmentState, box: Box, p: Placement | None) -> tuple[int, in
     """The (fitting orientation, x, y) of a chosen placement for PositionEnv.step_cell; (-1, 0, 0) for none."""
     if p is None:
         return -1, 0, 0
-    ext, _ = state.fitting_extents(box)
-    o = [tuple(int(v) for v in row) for row in ext].index((p.dx, p.dy, p.dz))
-    return o, p.x, p.y
+    return fitting_index(state, box, (p.dx, p.dy, p.dz)), p.x, p.y
 
 
 def save(path: Path, macro: QNets, micro: QNets, args: Args) -> None:

@@ -46,9 +46,9 @@ from .common import (
     curve_png,
     learner_validation,
     parse_args,
-    play,
     run_folder,
     seed_everything,
+    served_validation,
     write_json,
 )
 
@@ -253,9 +253,7 @@ def served(actor: Actor, rules: PositionRules, noise: float, name: str) -> Posit
 
 
 def validate(actor: Actor, args: Args, episodes: Sequence[Any]) -> dict[str, Any]:
-    policy = served(actor, args.rules(), args.noise, args.algo)
-    fills = [play(policy, ep, "corners").fill for ep in episodes]
-    return {"val_fill": float(np.mean(fills)), **{f"val_{k}": v for k, v in policy.tally.rates().items()}}
+    return served_validation(served(actor, args.rules(), args.noise, args.algo), episodes)
 
 
 def train(args: Args) -> Path:
