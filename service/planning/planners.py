@@ -240,10 +240,14 @@ def _place_in_order(
     boxes: Sequence[Box],
     order: Sequence[int],
     decide: Callable[[ShipmentState, int], Placement | None],
+    prefer: int | None = None,
 ) -> Plan:
     """Place boxes[i] for i in `order` on a copy of `state`, each where decide(copy, i) says; a box it
-    answers None for (or that fits no empty container) is unplaced."""
+    answers None for (or that fits no empty container) is unplaced. `prefer`: the container type the
+    copy opens new containers with (state.prefer), where given."""
     trial = state.copy()
+    if prefer is not None:
+        trial.prefer = prefer
     steps: list[tuple[int, Placement]] = []
     unplaced: list[int] = []
     for i in order:
@@ -262,10 +266,7 @@ def _place_in_order(
 def _greedy(
     policy: Policy, state: ShipmentState, boxes: Sequence[Box], order: Sequence[int], prefer: int | None = None
 ) -> Plan:
-    if prefer is not None:
-        state = state.copy()
-        state.prefer = prefer
-    return _place_in_order(state, boxes, order, lambda trial, i: policy.choose(trial, boxes[i]))
+    return _place_in_order(state, boxes, order, lambda trial, i: policy.choose(trial, boxes[i]), prefer)
 
 
 def _value(plan: Plan) -> tuple[int, float, int, int]:
@@ -288,14 +289,13 @@ def plan_free(
     orderings: Sequence[tuple[str, Callable[[Box], tuple[float, ...]]]] = (
         (BEARING_ORDERING, *FREE_ORDERINGS) if weighed else FREE_ORDERINGS
     )
-    trials: list[tuple[Callable[[Box], tuple[float, ...]], int | None]] = [(key, None) for _, key in orderings]
-    if not state.uniform and len(state.sequence) < state.max_containers:
-        # container types: each ordering also with each type preferred for new containers, in as much
-        # more time (up to the budget's ceiling)
-        choices = (None, *range(len(state.types)))
-        trials = [(key, prefer) for _, key in orderings for prefer in choices]
-        if seconds is None:
-            budget = min(ORDER_FREE_SECONDS[1], budget * len(choices))
+    # container types: each ordering also with each type preferred for new containers, in as much more
+    # time (up to the budget's ceiling)
+    typed = not state.uniform and len(state.sequence) < state.max_containers
+    choices: tuple[int | None, ...] = (None, *range(len(state.types))) if typed else (None,)
+    trials = [(key, prefer) for _, key in orderings for prefer in choices]
+    if typed and seconds is None:
+        budget = min(ORDER_FREE_SECONDS[1], budget * len(choices))
 
     def fits_budget() -> bool:
         elapsed = time.perf_counter() - started
