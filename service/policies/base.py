@@ -204,11 +204,14 @@ def _scan_containers(
     out = np.empty(5, dtype=np.int64)
     support = int(state.support)
     if mode == kernels.MODE_FIRST:  # orientation outermost, then container (kernels.scan)
+        prepared: dict[int, tuple[np.ndarray, tuple]] = {}  # each container's copies, made once when first scanned
         for o in range(len(ext)):
+            one = np.ascontiguousarray(ext[o : o + 1])
             for c, spec in containers:
-                one = np.ascontiguousarray(ext[o : o + 1])
-                limits = state.limits_of(box, c, spec)
-                if kernels.scan(state.stack_of(c, spec), 0, 1, spec.height, one, support, mode, out, limits):
+                if c not in prepared:
+                    prepared[c] = (state.stack_of(c, spec), state.limits_of(box, c, spec))
+                stack, limits = prepared[c]
+                if kernels.scan(stack, 0, 1, spec.height, one, support, mode, out, limits):
                     return np.array([c, out[1], out[2], out[3], o], dtype=np.int64)
         return None
     best: tuple[tuple[int, ...], np.ndarray] | None = None
