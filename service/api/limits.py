@@ -108,8 +108,7 @@ def shipment_shape(body: ShipmentCreate, settings: Settings) -> ShipmentShape:
         )
         for t in specs:
             _check_footprint(grid, f"container type {t.name!r}", (t.length, t.width, t.height), settings)
-        # the arrays of a shipment of several types are padded to the largest length and width
-        container = ContainerSpec(*(max(getattr(t, d) for t in specs) for d in ("length", "width", "height")))
+        container = ContainerSpec.frame(specs)  # what the shipment's arrays are padded to
         _check_footprint(grid, "the container types' largest length x largest width",
                          (container.length, container.width, 1), settings)
     sequence = tuple(names.index(n) for n in body.container_sequence or ())

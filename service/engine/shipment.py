@@ -123,9 +123,7 @@ class ShipmentState:
             raise InvalidInput(f"max_containers must be an integer >= 1, got {max_containers!r}")
         self.types: tuple[ContainerSpec, ...] = tuple(types) if types else (container,)
         if len(self.types) > 1:
-            container = ContainerSpec(
-                max(t.length for t in self.types), max(t.width for t in self.types), max(t.height for t in self.types)
-            )
+            container = ContainerSpec.frame(self.types)
         if any(not 0 <= t < len(self.types) for t in sequence):
             raise InvalidInput(f"the container sequence names types 0..{len(self.types) - 1} only, got {sequence!r}")
         self.sequence: tuple[int, ...] = tuple(sequence)

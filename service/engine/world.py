@@ -133,6 +133,14 @@ class ContainerSpec:
         """Number of heightmap cells, length x width."""
         return self.length * self.width
 
+    @staticmethod
+    def frame(types: Collection[ContainerSpec]) -> ContainerSpec:
+        """The box around several container types (each side its largest): what the arrays of a shipment
+        of several types are padded to."""
+        return ContainerSpec(
+            max(t.length for t in types), max(t.width for t in types), max(t.height for t in types)
+        )
+
 
 @dataclass(frozen=True)
 class Orientation:
