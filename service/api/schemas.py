@@ -165,7 +165,7 @@ class ShipmentCreate(_Strict):
     resolution: Measure | None = None
     """The grid cell's side, in `unit` (null: 1 cm, i.e. 10 for mm, 0.3937... for in). Boxes are
     rounded up to whole cells, containers down; finer cells decide slower (see the README)."""
-    max_weight: Annotated[float, Field(strict=True, gt=0, le=MAX_KG, allow_inf_nan=False)] | None = None
+    max_weight: Payload | None = None
     """The container's payload, kg: a box that would take a container's load of boxes over it goes
     elsewhere; null: no limit."""
     max_containers: StrictPositive = 16
