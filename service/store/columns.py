@@ -320,6 +320,15 @@ def with_types(row: ShipmentRow, values: Sequence[Sequence[Any]]) -> ShipmentRow
     return dataclasses.replace(row, types=types)
 
 
+def with_types_of(rows: Sequence[ShipmentRow], values: Sequence[Sequence[Any]]) -> list[ShipmentRow]:
+    """Each shipment of a page with its container types, from one read of the container_types rows of
+    all of them (in shipment, then position order): the page costs one query more, not one per row."""
+    by_shipment: dict[str, list[Sequence[Any]]] = {}
+    for v in values:
+        by_shipment.setdefault(v[0], []).append(v)
+    return [with_types(r, by_shipment.get(r.id, [])) if r.n_types else r for r in rows]
+
+
 def placement_values(row: PlacementRow) -> tuple[Any, ...]:
     p = row.placement
     # int()/float() because policies may hand over numpy scalars, which the drivers do not all bind

@@ -94,6 +94,7 @@ from .columns import (
     shipment_values,
     type_values,
     with_types,
+    with_types_of,
 )
 from .errors import BoxIdConflict, ConflictError, QuotaReached, SeqConflict, ShipmentClosed, StoreError
 from .rows import IdempotencyKey, PlacementRow, ShipmentPage, ShipmentRow, check_next_seq, check_run
@@ -370,6 +371,10 @@ class PostgresStore:
             f"SELECT {', '.join(CONTAINER_TYPE_COLUMNS)} FROM {q}container_types "
             "WHERE shipment_id = %s ORDER BY position"
         )
+        self._sql_types_of_page = (
+            f"SELECT {', '.join(CONTAINER_TYPE_COLUMNS)} FROM {q}container_types "
+            "WHERE shipment_id = ANY(%s) ORDER BY shipment_id, position"
+        )
         self._sql_types_insert = (
             f"INSERT INTO {q}container_types ({', '.join(CONTAINER_TYPE_COLUMNS)}) "
             f"VALUES ({', '.join(['%s'] * len(CONTAINER_TYPE_COLUMNS))})"
@@ -536,8 +541,10 @@ class PostgresStore:
         where, params = page_where(page, "%s", lambda value: value)
         sql = f"{self._sql_shipment_select} WHERE {where} ORDER BY created_at DESC, id DESC LIMIT %s"
         with self._connection() as conn:
-            rows = conn.execute(sql, (*params, page.limit)).fetchall()
-            return [self._typed(conn, shipment_from(r)) for r in rows]
+            rows = [shipment_from(r) for r in conn.execute(sql, (*params, page.limit)).fetchall()]
+            typed = [r.id for r in rows if r.n_types]
+            values = conn.execute(self._sql_types_of_page, (typed,)).fetchall() if typed else []
+        return with_types_of(rows, values)
 
     def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
         shipments = 0

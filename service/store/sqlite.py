@@ -54,6 +54,7 @@ from .columns import (
     shipment_values,
     type_values,
     with_types,
+    with_types_of,
 )
 from .errors import (
     BoxIdConflict,
@@ -330,7 +331,15 @@ class SqliteStore:
     def list_shipments(self, page: ShipmentPage) -> list[ShipmentRow]:
         where, params = page_where(page, "?", _stored)
         sql = f"{_SHIPMENT_SELECT} WHERE {where} ORDER BY created_at DESC, id DESC LIMIT ?"
-        return [self._typed(shipment_from(_from_db(r))) for r in self._query(sql, (*params, page.limit))]
+        with self._connection() as conn:
+            rows = [shipment_from(_from_db(r)) for r in conn.execute(sql, (*params, page.limit)).fetchall()]
+            typed = [r.id for r in rows if r.n_types]
+            values = conn.execute(
+                f"SELECT {', '.join(CONTAINER_TYPE_COLUMNS)} FROM container_types "
+                f"WHERE shipment_id IN ({', '.join('?' * len(typed))}) ORDER BY shipment_id, position",
+                typed,
+            ).fetchall() if typed else []
+        return with_types_of(rows, values)
 
     def purge(self, closed_before: datetime, keys_before: datetime) -> tuple[int, int]:
         cutoff = _iso(closed_before)

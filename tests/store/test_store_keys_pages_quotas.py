@@ -10,6 +10,7 @@ from datetime import timedelta
 
 import pytest
 
+from service.engine import ContainerSpec
 from service.store import (
     IdempotencyKey,
     IdempotencyKeyConflict,
@@ -197,3 +198,23 @@ def test_listing_is_served_by_an_index(store: Store, store_url: str, ta: str) ->
                 plan = " ".join(str(r[0]) for r in rows)
         assert index in plan, plan
         assert "TEMP B-TREE" not in plan and "Sort" not in plan.split("Index")[0], plan  # no sort step
+
+
+def test_a_page_carries_each_shipment_s_container_types(store: Store, ta: str) -> None:
+    carton = ContainerSpec(40, 30, 30, name="carton", cost=1.0)
+    crate = ContainerSpec(80, 60, 40, max_weight=200.0, name="crate", cost=2.5)
+    pallet = ContainerSpec(120, 80, 150, name="pallet", cost=4.0)
+    t0 = now() - DAY
+    made = [
+        shipment_row(ta, created_at=t0, container=ContainerSpec.frame((carton, crate)), types=(carton, crate)),
+        shipment_row(ta, created_at=t0 + timedelta(seconds=1)),
+        shipment_row(ta, created_at=t0 + timedelta(seconds=2), container=ContainerSpec.frame((pallet, carton, crate)),
+                     types=(pallet, carton, crate), sequence=(2, 0)),
+    ]
+    for r in made:
+        store.create_shipment(r)
+    page = store.list_shipments(ShipmentPage(ta, limit=10))
+    assert [r.id for r in page] == [r.id for r in reversed(made)]
+    # the same rows as one read each gives, types in position order
+    assert page == [store.get_shipment(ta, r.id) for r in reversed(made)]
+    assert [[t.name for t in r.types] for r in page] == [["pallet", "carton", "crate"], [], ["carton", "crate"]]
