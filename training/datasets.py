@@ -279,6 +279,24 @@ def br_like_episodes(episodes: int, seed: int = 0, n_types: int | None = None) -
         yield Episode(f"brlike-{seed}-{e}", container, 1, tuple(boxes[i] for i in order))
 
 
+def imm_like_episodes(episodes: int, seed: int = 0) -> Iterator[Episode]:
+    """Generated instances in the style of thpack9 (Ivancic et al.; for tuning, never the reported file):
+    one container type with sides of 10..70 cells, 2 to 5 box kinds, each side a fifth to seven tenths
+    of a container side (a kind may turn any way up), 20 to 60 copies of each; up to 64 containers, the
+    figure is how many are used. Boxes arrive in random order."""
+    for e in range(episodes):
+        rng = np.random.default_rng([seed, e, 9])
+        length, width, height = (int(v) for v in rng.integers(10, 71, 3))
+        container = ContainerSpec(length, width, height)
+        boxes: list[Box] = []
+        for _ in range(int(rng.integers(2, 6))):
+            turned = rng.permutation((length, width, height))
+            a, b, c = (max(1, round(float(side) * rng.uniform(0.2, 0.7))) for side in turned)
+            boxes.extend([Box(a, b, c)] * int(rng.integers(20, 61)))
+        order = rng.permutation(len(boxes))
+        yield Episode(f"immlike-{seed}-{e}", container, 64, tuple(boxes[i] for i in order))
+
+
 @dataclass(frozen=True)
 class ThpackProblem:
     file: int
@@ -344,7 +362,8 @@ def thpack_episodes(
 
 
 DATASETS = (
-    "cut", "rs", "rs-upright", "parcels", *WEIGHTED_PARCELS, "parcels-types", "br-like", "imm", "thpack1..thpack9",
+    "cut", "rs", "rs-upright", "parcels", *WEIGHTED_PARCELS, "parcels-types", "br-like", "imm-like", "imm",
+    "thpack1..thpack9",
     "br1..br7",
 )
 """The dataset names `episodes` takes (imm = thpack9, the Ivancic multi-container problems)."""
@@ -367,6 +386,8 @@ def episodes(name: str, count: int, seed: int = 0) -> Iterator[Episode]:
         return weighted_parcel_episodes(count, seed, payload, max_loads, fragile_share, name)
     if name == "br-like":
         return br_like_episodes(count, seed)
+    if name == "imm-like":
+        return imm_like_episodes(count, seed)
     if name == "imm":
         return thpack_episodes(9, count, seed)
     for prefix in ("thpack", "br"):

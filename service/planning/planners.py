@@ -16,7 +16,11 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
   placed greedily with the policy; the best by the value below is kept. The first ordering always
   runs to the end; a further one only when the time it took so far says it fits the budget
-  (free_budget). Then a hill climb: the best order so far with a few boxes moved a few places, placed
+  (free_budget). Where the order has one container type and its boxes repeat (on average at least
+  BLOCK_COPIES copies of each kind), block building (blocks.py) is tried too: right after the first
+  ordering each anchor order x block score, after the last ordering BLOCK_RESTARTS randomised builds
+  (seeded like the climb below), while the budget lasts; the gaps blocks leave are filled by the
+  policy. Then a hill climb: the best greedy order so far with a few boxes moved a few places, placed
   greedily and kept when it packs better, for at most FREE_WORK box placements in all, while the
   budget lasts, and until the plan holds every box in as few containers as their volume allows. Its
   random numbers come from a generator seeded by the boxes' sizes, so the same order gets the same
@@ -41,6 +45,9 @@ from dataclasses import dataclass
 from service.engine import Box, InvalidInput, Placement, ShipmentState
 from service.policies import Policy
 
+from . import blocks
+from .blocks import ANCHOR_ORDERS, BLOCK_SCORES, BlockScore
+
 LOOKAHEAD_K = 3
 """Candidates of the box in hand that are rolled out (3: about 4 ms p50 at depth 5 on 16 x 80x45x45,
 inside the 5 ms budget; tests/benchmarks/bench_planning.py)."""
@@ -59,6 +66,12 @@ FREE_WORK = 1500
 """Box placements the perturbations of a free order may make in all (FREE_WORK // n orders of n boxes,
 at most FREE_RESTARTS): a count, not a time, so that a dry run and the real order agree; the time
 budget still stops them on a slow machine."""
+BLOCK_RESTARTS = 48
+"""Randomised block-building restarts a free order of one container type tries at most (blocks.py): a
+count, seeded by the boxes' sizes, for the same reason as FREE_WORK."""
+BLOCK_COPIES = 2
+"""Block building is tried where the boxes come in kinds of at least this many copies on average (a
+block of one box is a single placement, which the sort keys already try, with the policy)."""
 FREE_SHIFT = 8
 """How many places a perturbation moves a box at most."""
 FREE_SHIFT_SHARE = 20
@@ -86,6 +99,8 @@ class Plan:
     """Free orders: the sort keys tried (each one greedy pass)."""
     perturbations_tried: int = 0
     """Free orders: the perturbed orders tried after the sort keys (each one greedy pass)."""
+    blocks_tried: int = 0
+    """Free orders: the block-building constructions tried (blocks.py)."""
 
     @property
     def containers_used(self) -> int:
@@ -301,27 +316,63 @@ def plan_free(
         elapsed = time.perf_counter() - started
         return not tried or elapsed * (tried + 1) / tried <= budget
 
+    def keep(plan: Plan) -> bool:
+        nonlocal best, tried
+        tried += 1
+        if best is None or _value(plan) > _value(best):
+            best = plan
+            return True
+        return False
+
+    rng = random.Random(zlib.crc32(repr([b.sides for b in boxes]).encode()))
+    # block building (blocks.py) for a single container type: each anchor order and block score, then
+    # randomised restarts
+    block_builds: list[tuple[str, BlockScore, random.Random | None]] = []
+    if state.uniform and len(set(boxes)) * BLOCK_COPIES <= len(boxes):
+        block_builds = [(order, score, None) for order in ANCHOR_ORDERS for _, score in BLOCK_SCORES]
+        block_builds += [
+            (ANCHOR_ORDERS[r % len(ANCHOR_ORDERS)], BLOCK_SCORES[(r // len(ANCHOR_ORDERS)) % len(BLOCK_SCORES)][1], rng)
+            for r in range(BLOCK_RESTARTS)
+        ]
+    n_blocks = 0
+
+    def build_blocks(until: int) -> None:
+        nonlocal n_blocks
+        while n_blocks < min(until, len(block_builds)) and fits_budget() and not (best and _complete(best)):
+            order, score, restart_rng = block_builds[n_blocks]
+            steps, unplaced, after = blocks.build(policy, state, boxes, order, score, restart_rng)
+            keep(Plan(tuple(steps), tuple(unplaced), after))
+            n_blocks += 1
+
+    # the climb starts from the best greedy order (a block plan has no order to perturb)
     best_trial: tuple[list[int], int | None] = ([], None)
-    for key, prefer in trials:
+    best_greedy: Plan | None = None
+    by_keys = 0
+    for n, (key, prefer) in enumerate(trials):
         if not fits_budget():
             break
         order = sorted(range(len(boxes)), key=lambda i: key(boxes[i]), reverse=True)
         plan = _greedy(policy, state, boxes, order, prefer)
-        tried += 1
-        if best is None or _value(plan) > _value(best):
-            best, best_trial = plan, (order, prefer)
+        keep(plan)
+        if best_greedy is None or _value(plan) > _value(best_greedy):
+            best_greedy, best_trial = plan, (order, prefer)
+        by_keys += 1
+        if n == 0:
+            build_blocks(len(ANCHOR_ORDERS) * len(BLOCK_SCORES))  # right after the first sort key
+    build_blocks(len(block_builds))
     assert best is not None
-    # then the hill climb: the best order so far, perturbed, kept when it packs better (FREE_WORK)
-    rng = random.Random(zlib.crc32(repr([b.sides for b in boxes]).encode()))
-    by_keys = tried
+    # then the hill climb: the best sorted order so far, perturbed, kept when it packs better (FREE_WORK)
+    climbed = 0
     restarts = min(FREE_RESTARTS, FREE_WORK // max(1, len(boxes)))
-    while tried - by_keys < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
+    while climbed < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
         order = _perturbed(best_trial[0], rng)
+        climbed += 1
         plan = _greedy(policy, state, boxes, order, best_trial[1])
-        tried += 1
-        if _value(plan) > _value(best):
-            best, best_trial = plan, (order, best_trial[1])
-    return Plan(best.steps, best.unplaced, best.state, by_keys, tried - by_keys)
+        keep(plan)
+        assert best_greedy is not None
+        if _value(plan) > _value(best_greedy):
+            best_greedy, best_trial = plan, (order, best_trial[1])
+    return Plan(best.steps, best.unplaced, best.state, by_keys, climbed, n_blocks)
 
 
 def _perturbed(order: Sequence[int], rng: random.Random) -> list[int]:

@@ -220,6 +220,19 @@ def test_br_like_is_shaped_like_the_br_files() -> None:
         assert max(counts) <= 2.5 * min(counts)  # about as many boxes of each type
 
 
+def test_imm_like_is_shaped_like_thpack9() -> None:
+    eps = list(episodes("imm-like", 8, seed=2000))
+    assert [e.boxes for e in eps] == [e.boxes for e in episodes("imm-like", 8, seed=2000)]
+    for e in eps:
+        sides = (e.container.length, e.container.width, e.container.height)
+        assert all(10 <= s <= 70 for s in sides) and e.max_containers == 64
+        counts = Counter(e.boxes)
+        assert 2 <= len(counts) <= 5 and all(20 <= n <= 60 for n in counts.values())
+        for b in counts:  # every kind fits the container, a fifth to seven tenths of a side each way
+            assert all(x <= y for x, y in zip(sorted(b.sides), sorted(sides), strict=True))
+            assert all(0.2 * min(sides) - 1 <= s <= 0.7 * max(sides) + 1 for s in b.sides)
+
+
 # -- weighted parcels ------------------------------------------------------------------------------
 
 

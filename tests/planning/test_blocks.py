@@ -1,0 +1,110 @@
+"""Block building for free orders (service.planning.blocks): every plan replays under the independent
+checker in its loading order, uses every box once, and packs repeated boxes as a unit where the
+one-box-at-a-time greedy cannot see that they repeat."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from service.engine import Box, ContainerSpec, ShipmentState, Support, warm_up
+from service.planning import blocks, plan_free
+from service.planning.planners import BLOCK_RESTARTS, _greedy
+from service.policies import FeatureScore, FirstFit, WallE
+from tests.checker import GivenBox, replay
+from tests.engine.helpers import as_row
+from training.datasets import episodes
+
+# the IMM problem that showed it (thpack9, the 10th): two of these fit a 40 x 36 x 52 container side by
+# side on their 20 x 40 sides, one alone when it stands on its 32 x 20 side as the policy puts it
+TRUCK = ContainerSpec(40, 36, 52)
+SLAB = Box(40, 32, 20)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm() -> None:
+    warm_up()
+
+
+def legal(spec: ContainerSpec, support: str, boxes: list[Box], steps: list, max_containers: int) -> None:
+    rows = [as_row(p) for _, p in steps]
+    given = [GivenBox(boxes[i].length, boxes[i].width, boxes[i].height, frozenset(boxes[i].vertical)) for i, _ in steps]
+    replay((spec.length, spec.width, spec.height), rows, support=support, max_containers=max_containers, boxes=given)
+
+
+def test_repeated_boxes_go_in_as_blocks_where_the_greedy_wastes_containers() -> None:
+    bs = [SLAB] * 6
+    state = ShipmentState(TRUCK, 8, "corners")
+    greedy = _greedy(FeatureScore(), state, bs, list(range(6)))
+    assert greedy.containers_used == 6  # the policy alone: one slab per container
+    plan = plan_free(FeatureScore(), state, bs, seconds=5.0)
+    assert plan.containers_used == 3 and not plan.unplaced
+    assert plan.blocks_tried >= 1
+    legal(TRUCK, "corners", bs, list(plan.steps), 8)
+
+
+@pytest.mark.parametrize("order", blocks.ANCHOR_ORDERS)
+@pytest.mark.parametrize("score", [name for name, _ in blocks.BLOCK_SCORES])
+@pytest.mark.parametrize("support", ["corners", "full", "none"])
+def test_every_build_replays_and_places_each_box_once(order: str, score: str, support: str) -> None:
+    ep = next(iter(episodes("br-like", 1, 2000)))
+    bs = list(ep.boxes)
+    scoring = dict(blocks.BLOCK_SCORES)[score]
+    state = ShipmentState(ep.container, 3, support)
+    steps, unplaced, after = blocks.build(FirstFit(), state, bs, order, scoring)
+    assert state.n_open == 0  # the state built from is unchanged
+    placed = [i for i, _ in steps]
+    assert sorted(placed + unplaced) == list(range(len(bs)))
+    assert after.n_open >= 1 and after.packed_volume.sum() == sum(bs[i].volume for i in placed)
+    legal(ep.container, support, bs, steps, 3)
+
+
+def test_randomised_restarts_replay_and_repeat_with_the_same_seed() -> None:
+    ep = next(iter(episodes("br-like", 1, 2001)))
+    bs = list(ep.boxes)
+    state = ShipmentState(ep.container, 2, Support.CORNERS)
+    score = blocks.BLOCK_SCORES[0][1]
+    a = blocks.build(WallE(), state, bs, "level", score, random.Random(5))
+    b = blocks.build(WallE(), state, bs, "level", score, random.Random(5))
+    assert a[0] == b[0]
+    legal(ep.container, "corners", bs, a[0], 2)
+
+
+def test_a_build_continues_a_started_shipment_and_skips_what_fits_nowhere() -> None:
+    state = ShipmentState(TRUCK, 2, "corners")
+    first = FeatureScore().choose(state, SLAB)
+    assert first is not None
+    state.place(first, SLAB)
+    bs = [Box(10, 10, 10)] * 12 + [Box(41, 10, 10, vertical=frozenset({"height"}))]
+    steps, unplaced, after = blocks.build(FeatureScore(), state, bs, "level", blocks.BLOCK_SCORES[0][1])
+    assert unplaced == [12]  # 41 cm along x in a 40 x 36 container, kept upright: no orientation fits
+    assert len(steps) == 12 and after.n_open == 1  # the cubes fill the space beside and above the slab
+    rows = [as_row(first)] + [as_row(p) for _, p in steps]
+    given = [GivenBox(40, 32, 20, frozenset(SLAB.vertical))] + [GivenBox(10, 10, 10, frozenset(bs[0].vertical))] * 12
+    replay((40, 36, 52), rows, support="corners", max_containers=2, boxes=given)
+
+
+def test_orders_of_distinct_boxes_skip_block_building() -> None:
+    bs = [Box(3 + i % 5, 2 + i % 7, 4 + i % 3) for i in range(10)]
+    assert len(set(bs)) * 2 > len(bs)
+    plan = plan_free(FeatureScore(), ShipmentState(ContainerSpec(20, 15, 15), 4, "corners"), bs, seconds=5.0)
+    assert plan.blocks_tried == 0
+
+
+def test_free_orders_with_repeats_try_every_build_when_time_allows_and_stop_at_the_volume_bound() -> None:
+    spec = ContainerSpec(20, 15, 15)
+    # 7 x 6 x 6 in 20 x 15 x 15: 3 x 2 x 2 = 12 per container (by volume 17), so 30 need 3 where the
+    # volume bound says 2: no plan reaches it and every build runs
+    bs = [Box(7, 6, 6)] * 30
+    state = ShipmentState(spec, 6, "corners")
+    plan = plan_free(FeatureScore(), state, bs, seconds=60.0)
+    assert plan.blocks_tried == len(blocks.ANCHOR_ORDERS) * len(blocks.BLOCK_SCORES) + BLOCK_RESTARTS
+    assert plan.containers_used == 3 and not plan.unplaced
+    again = plan_free(FeatureScore(), state, bs, seconds=60.0)
+    assert again.steps == plan.steps
+    legal(spec, "corners", bs, list(plan.steps), 6)
+    # boxes that fill containers to their volume bound end the search at the first plan that does
+    cubes = [Box(5, 5, 5)] * 36  # 3 x 4 x 3 per container: exactly 1 container
+    quick = plan_free(FeatureScore(), ShipmentState(spec, 2, "corners"), cubes, seconds=60.0)
+    assert quick.containers_used == 1 and quick.blocks_tried <= 1
