@@ -63,6 +63,12 @@ RANDOM_P^i (1 - RANDOM_P). Measured on BR-like instances of the tuning seeds, 16
 RANDOM_P = 0.5
 
 
+KIND_JITTER = 0.5
+"""A randomised KINDS_FIRST build ranks the kinds by volume times a factor uniform in 1 -/+ this (on
+imm-like instances of the tuning seeds, 30 problems, 24 builds each: 0 -> 657 containers, 0.3 -> 650,
+0.6 -> 646, 1.0 -> 650, 2.0 -> 649)."""
+
+
 def _anchors(hm: np.ndarray, dead: set[tuple[int, int, int]], order: str) -> list[tuple[int, int, int]]:
     """(x, y, z) back-left corners of flat regions, not dead, in `order`."""
     left = np.ones_like(hm, dtype=bool)
@@ -269,10 +275,14 @@ def _by_kind(
     rng: random.Random | None,
     steps: list[tuple[int, Placement]],
 ) -> None:
-    """Kind after kind, larger boxes first (first-fit decreasing, with blocks): each kind's blocks go to
-    the first open container with an anchor (lowest level first) that takes one, a new container when
-    none does."""
-    for kind in sorted(kinds, key=lambda b: (-b.volume, -max(b.sides))):
+    """Kind after kind, larger boxes first (first-fit decreasing, with blocks; with `rng` the order is
+    shaken by KIND_JITTER): each kind's blocks go to the first open container with an anchor (lowest
+    level first) that takes one, a new container when none does."""
+    def size(b: Box) -> tuple[float, int]:
+        jitter = 1.0 if rng is None else rng.uniform(1 - KIND_JITTER, 1 + KIND_JITTER)
+        return (-b.volume * jitter, -max(b.sides))
+
+    for kind in sorted(kinds, key=size):
         left = kinds[kind]
         only = {kind: left}
         full: set[int] = set()  # containers with no anchor for this kind (flat regions only shrink)
