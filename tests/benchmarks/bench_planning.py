@@ -7,7 +7,8 @@ Cases, support "corners", 16 containers of 80 x 45 x 45 with the cut dataset's b
       and the competitive ratio, for K in --ks (the default K is service.planning.LOOKAHEAD_K);
   buffer pick: ms per pick (planning.pick) and the ratio, for buffers in --buffers (the budget: 10);
   free orders of 400 and 5000 cut boxes (max_containers raised to hold them): seconds for the whole
-      plan (planning.plan_free with its default budget, and with one ordering only), containers, fill.
+      plan (planning.plan_free with its default budget, and with one ordering only), containers, fill;
+  the same for 400 and 5000 boxes of a few repeated kinds (where block building runs).
 Targets on the project's 2-core machine: look-ahead of 5 <= 5 ms p50, a pick from 10 <= 10 ms p50,
 a free order of 400 boxes <= 1 s and of 5000 <= 10 s.
 
@@ -27,8 +28,9 @@ import numpy as np
 from service import planning
 from service.engine import Box, ContainerSpec, ShipmentState, warm_up
 from service.policies import DEFAULT_POLICY, make_policy
-from training.datasets import Episode, cut_episodes
+from training.datasets import Episode, cut_episodes, episodes
 from training.evaluate import run_episode
+from training.seeds import TUNING_SEED
 
 CUT_CONTAINER = ContainerSpec(80, 45, 45)
 
@@ -77,8 +79,9 @@ def buffer_rows(policy_name: str, eps: list[Episode], sizes: list[int]) -> list[
 
 def order_rows(policy_name: str, counts: list[int], seed: int) -> list[str]:
     rows = [
-        "| boxes | budget s | orderings | perturbations | seconds | containers | volume bound | fill % |",
-        "|---" * 8 + "|",
+        "| boxes | budget s | orderings | perturbations | block builds | seconds | containers | volume bound "
+        "| fill % |",
+        "|---" * 9 + "|",
     ]
     for count in counts:
         boxes: list[Box] = []
@@ -86,18 +89,39 @@ def order_rows(policy_name: str, counts: list[int], seed: int) -> list[str]:
         while len(boxes) < count:
             boxes = list(next(iter(cut_episodes(1, seed=seed, n_containers=n_containers))).boxes)
             n_containers *= 2
-        boxes = boxes[:count]
-        bound = -(-sum(b.volume for b in boxes) // CUT_CONTAINER.volume)
-        for budget in (0.0, None):
-            state = ShipmentState(CUT_CONTAINER, max(16, 3 * bound), "corners")
-            t0 = time.perf_counter()
-            plan = planning.plan_free(make_policy(policy_name), state, boxes, seconds=budget)
-            seconds = time.perf_counter() - t0
-            shown = planning.planners.free_budget(count) if budget is None else budget
-            rows.append(
-                f"| {count} | {shown:.2f} | {plan.orderings_tried} | {plan.perturbations_tried} | {seconds:.2f} "
-                f"| {plan.containers_used} | {bound} | {100 * plan.fill:.1f} |"
-            )
+        rows += _order_rows(policy_name, CUT_CONTAINER, boxes[:count])
+    return rows
+
+
+def repeated_rows(policy_name: str, counts: list[int], seed: int) -> list[str]:
+    """Free orders of a few kinds of boxes, each repeated (an imm-like instance of a tuning seed, its
+    kinds cycled up to the count), where block building runs."""
+    ep = next(iter(episodes("imm-like", 1, TUNING_SEED + seed)))
+    kinds = list(dict.fromkeys(ep.boxes))
+    rows = [
+        f"{len(kinds)} kinds in {ep.container.length}x{ep.container.width}x{ep.container.height} containers\n",
+        "| boxes | budget s | orderings | perturbations | block builds | seconds | containers | volume bound "
+        "| fill % |",
+        "|---" * 9 + "|",
+    ]
+    for count in counts:
+        rows += _order_rows(policy_name, ep.container, [kinds[i % len(kinds)] for i in range(count)])
+    return rows
+
+
+def _order_rows(policy_name: str, container: ContainerSpec, boxes: list[Box]) -> list[str]:
+    rows = []
+    bound = -(-sum(b.volume for b in boxes) // container.volume)
+    for budget in (0.0, None):
+        state = ShipmentState(container, max(16, 3 * bound), "corners")
+        t0 = time.perf_counter()
+        plan = planning.plan_free(make_policy(policy_name), state, boxes, seconds=budget)
+        seconds = time.perf_counter() - t0
+        shown = planning.planners.free_budget(len(boxes)) if budget is None else budget
+        rows.append(
+            f"| {len(boxes)} | {shown:.2f} | {plan.orderings_tried} | {plan.perturbations_tried} "
+            f"| {plan.blocks_tried} | {seconds:.2f} | {plan.containers_used} | {bound} | {100 * plan.fill:.1f} |"
+        )
     return rows
 
 
@@ -119,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(buffer_rows(args.policy, eps, [int(b) for b in args.buffers.split(",")])))
     print("\n## free orders of cut boxes, 80x45x45 containers (budget 0: one ordering)\n")
     print("\n".join(order_rows(args.policy, [int(c) for c in args.orders.split(",")], args.seed)))
+    print("\n## free orders of repeated boxes (block building; budget 0: one ordering)\n")
+    print("\n".join(repeated_rows(args.policy, [int(c) for c in args.orders.split(",")], args.seed)))
     return 0
 
 

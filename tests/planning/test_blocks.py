@@ -5,6 +5,8 @@ one-box-at-a-time greedy cannot see that they repeat."""
 from __future__ import annotations
 
 import random
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -108,3 +110,16 @@ def test_free_orders_with_repeats_try_every_build_when_time_allows_and_stop_at_t
     cubes = [Box(5, 5, 5)] * 36  # 3 x 4 x 3 per container: exactly 1 container
     quick = plan_free(FeatureScore(), ShipmentState(spec, 2, "corners"), cubes, seconds=60.0)
     assert quick.containers_used == 1 and quick.blocks_tried <= 1
+
+
+def test_the_planning_benchmark_prints_the_repeated_boxes_rows() -> None:
+    """tests/benchmarks/bench_planning.py's free orders of repeated boxes, in small."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_planning
+
+    rows = bench_planning.repeated_rows("first_fit", [60], seed=0)
+    table = [r for r in rows if r.startswith("| 60 |")]
+    assert len(table) == 2  # budget 0 (one ordering) and the default budget
+    quick, full = ([c.strip() for c in r.strip("|").split("|")] for r in table)
+    assert quick[2:5] == ["1", "0", "0"]  # one ordering, no climb, no block build
+    assert int(full[4]) >= 1 and int(full[6]) <= int(quick[6])  # blocks tried, never more containers
