@@ -7,12 +7,16 @@ The seed's idea ("What if we learnt a function to get stability scores?"): the t
 and the box as input planes, a score for every cell as output, so ranking costs one forward pass
 instead of scoring every anchor. Choices where the seed is silent:
 
-- Input planes (5, L, W): heights / H; the box's footprint as a top view at the origin (1 on
+- Input planes (7, L, W): heights / H; the box's footprint as a top view at the origin (1 on
   [0, dx) x [0, dy), the seed's second channel); dz / H, dx / L and dy / W as constant planes (the
-  footprint plane alone gives a fully convolutional net no way to see dx at a far anchor).
+  footprint plane alone gives a fully convolutional net no way to see dx at a far anchor); x / L and
+  y / W, the cell's coordinates (S has the term -a4 (x + y) / (L + W), which a translation-equivariant
+  net cannot see away from the walls, nor can it see x + dx <= L without x).
 - Output at cell (x, y): the score of the box's minimum corner at (x, y). Labels are WallE's own S
-  (the default `walle`, scale-free units) from the engine's kernels (training.anchors.score_maps), for
-  container index 0; an anchor where the box cannot rest (or past L - dx) is "infeasible".
+  (the default `walle`, scale-free units) from the engine's kernels (training.anchors), scored as if
+  the container were container index 0 (S's i + j counts c * L for container c, a constant offset of
+  the whole map that the top view does not show), kept in float32; an anchor where the box cannot rest
+  (or past L - dx) is "infeasible".
 - Heads: "classes" (the seed's form): 1 + `classes` classes, 0 = infeasible, 1..classes = S in
   quantile bins of the training labels (the seed's twelve score classes, here bins of the real S, whose
   range is not the seed's integers). "regression": a feasibility logit and S standardised by the
@@ -52,7 +56,15 @@ from torch import nn
 
 from service.engine import Box, Placement, ShipmentState, warm_up
 from service.policies.base import placement_from
-from training.anchors import REFERENCE, cells_scores, container_heights, score_maps, target_container
+from training.anchors import (
+    REFERENCE,
+    _score_maps,
+    cells_scores,
+    container_heights,
+    score_maps,
+    target_container,
+    walle_scorer,
+)
 
 from .common import (
     Budget,
@@ -67,7 +79,7 @@ from .common import (
 )
 
 HEADS = ("classes", "regression")
-N_PLANES = 5
+N_PLANES = 7
 
 
 @dataclass
@@ -126,7 +138,7 @@ class Sample:
     ext: np.ndarray
     """int64 (O, 3)."""
     scores: np.ndarray
-    """float16 (O, L, W): S, -inf where infeasible."""
+    """float32 (O, L, W): S as in container index 0 (`labels_of`), -inf where infeasible."""
 
     @property
     def feasible(self) -> np.ndarray:
@@ -143,7 +155,21 @@ def planes(heights: np.ndarray, height: int, ext: np.ndarray) -> np.ndarray:
         out[o, 2] = dz / height
         out[o, 3] = dx / length
         out[o, 4] = dy / width
+    out[:, 5] = (np.arange(length, dtype=np.float32) / length)[:, None]
+    out[:, 6] = (np.arange(width, dtype=np.float32) / width)[None, :]
     return out
+
+
+def labels_of(state: ShipmentState, c: int, box: Box) -> np.ndarray:
+    """float32 (O, L, W): S of every anchor of container c's top view, scored as container index 0 (the
+    maps of score_maps(state, c, box) less their constant c * L share of the i + j term)."""
+    ext, _ = state.fitting_extents(box)
+    spec = state.container
+    levels = np.full((len(ext), spec.length, spec.width), -1, dtype=np.int32)
+    scores = np.full((len(ext), spec.length, spec.width), -np.inf, dtype=np.float32)
+    scorer, weights = walle_scorer(REFERENCE)
+    _score_maps(container_heights(state, c), 0, ext, spec.height, int(state.support), scorer, weights, levels, scores)
+    return scores
 
 
 def collect(episodes: Sequence[Any], per_episode: int, rng: np.random.Generator) -> list[Sample]:
@@ -159,10 +185,10 @@ def collect(episodes: Sequence[Any], per_episode: int, rng: np.random.Generator)
             if p is None:
                 continue
             if i in picks:
-                maps = score_maps(state, p.container, box)
+                ext, _ = state.fitting_extents(box)
                 hm = container_heights(state, p.container)
-                labels = maps.scores.astype(np.float16)
-                samples.append(Sample(hm.astype(np.int16), ep.container.height, maps.ext, labels))
+                labels = labels_of(state, p.container, box)
+                samples.append(Sample(hm.astype(np.int16), ep.container.height, ext, labels))
             state.place(p)
     return samples
 
