@@ -43,18 +43,26 @@ across the container's length, for long trucks). KINDS_FIRST: kind after kind, l
 into the first open container that takes a block of it (first-fit decreasing over several containers,
 where filling one container at a time leaves the large boxes for the last ones)."""
 
-BlockScore = Callable[[int, int, int, int], tuple[float, ...]]
-"""(one box's volume, the block's volume, the block's footprint area, the flat area available at the
-block's width) -> key, higher is better."""
+BlockScore = Callable[[int, int, int], tuple[float, ...]]
+"""(one box's volume, the block's volume, the volume it strands) -> key, higher is better. A block
+strands the strip it leaves beside it on the flat region (along x, and along y where the region is as
+long as the block) when the strip is narrower than any remaining box's narrowest side, and the space
+above it when that is lower than any remaining box's lowest extent: nothing could go there."""
 
 BLOCK_SCORES: tuple[tuple[str, BlockScore], ...] = (
-    ("volume", lambda box, vol, area, flat: (vol, area)),
-    ("largest box", lambda box, vol, area, flat: (box, vol)),
+    ("volume less stranded", lambda box, vol, stranded: (vol - stranded, vol)),
+    ("largest box, volume less stranded", lambda box, vol, stranded: (box, vol - stranded)),
 )
-"""How the block at an anchor is chosen: the largest volume, or the kind with the largest boxes first (as
-sorting by volume does), then the block's volume. (Measured on BR-like instances of the tuning seeds, 3 to
-20 kinds: also scoring by the share of the flat region covered packed 10-20 points less.)"""
-
+"""How the block at an anchor is chosen: the most volume net of what it strands; or the kind with the
+largest boxes first (as sorting by volume does), then that. Measured on the tuning seeds (BR-like: 3
+instances for each of 3, 8, 15 and 20 kinds, the better of "level" and "wall"; imm-like: 30 problems,
+the best of the three orders), BR-like fill % / imm-like containers:
+- the block's volume alone: 82.5 / 665 (12 randomised restarts: 86.3 %);
+- net of the strips it strands: 86.0 / 656 (88.5 %); counting the strips twice: 85.0 / 658;
+- net of the strips and of the space above (kept): 86.3 / 656 (88.8 %);
+- the largest box first, then volume: 83.2 / 667; then volume net of strips and space above (kept):
+  83.9 / 640 (85.9 %).
+Scoring by the share of the flat region covered packed 10-20 points less."""
 
 RANDOM_TOP = 3
 """Blocks a randomised restart chooses among at each step, the i-th best with probability about
@@ -113,6 +121,10 @@ def _best_block(
     if runs.size == 0:
         return None
     height = state.container.height
+    # what any remaining box could still use: a strip narrower than `narrowest`, or a space lower than
+    # `lowest`, is stranded
+    narrowest = min(int(b.extents[:, :2].min()) for b, left in kinds.items() if left)
+    lowest = min(int(b.extents[:, 2].min()) for b, left in kinds.items() if left)
     options: list[tuple[tuple[float, ...], int, Box, np.ndarray, int, int, int]] = []
     for kind, left in kinds.items():
         if not left:
@@ -133,11 +145,16 @@ def _best_block(
                 nx_max = min(reach // dx, copies // ny)
                 if nx_max < 1:
                     break
-                flat = reach * ny * dy
                 for nx in range(1, nx_max + 1):
                     nz = min(nz_max, copies // (nx * ny))
                     vol = nx * ny * nz * box_volume
-                    key = score(box_volume, vol, nx * dx * ny * dy, flat)
+                    side_x, side_y = reach - nx * dx, int(np.count_nonzero(runs >= nx * dx)) - ny * dy
+                    strip = (side_x * ny * dy if 0 < side_x < narrowest else 0) + (
+                        side_y * nx * dx if 0 < side_y < narrowest else 0
+                    )
+                    above = height - z - nz * dz
+                    stranded = strip * nz * dz + (above * nx * dx * ny * dy if 0 < above < lowest else 0)
+                    key = score(box_volume, vol, stranded)
                     options.append((key, -len(options), kind, ext, nx, ny, nz))
     if not options:
         return None

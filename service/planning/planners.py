@@ -14,24 +14,24 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "given": every box in the listed order, each decision a look-ahead over the next boxes of
   the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own.
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
-  placed greedily with the policy; the best by the value below is kept. The first ordering always
-  runs to the end; a further one only when the time it took so far says it fits the budget
-  (free_budget). Where the order has one container type and its boxes repeat (on average at least
-  BLOCK_COPIES copies of each kind), block building (blocks.py) is tried too: right after the first
-  ordering each anchor order x block score, after the last ordering BLOCK_RESTARTS randomised builds
-  (seeded like the climb below), while the budget lasts; the gaps blocks leave are filled by the
-  policy. Then a hill climb: the best greedy order so far with a few boxes moved a few places, placed
-  greedily and kept when it packs better, for at most FREE_WORK box placements in all, while the
-  budget lasts, and until the plan holds every box in as few containers as their volume allows. Its
-  random numbers come from a generator seeded by the boxes' sizes, so the same order gets the same
-  plan whenever as many passes fit its budget (a dry run and the real order agree). The value:
+  placed greedily with the policy; the best by the value below is kept. The first ordering always runs
+  to the end; a further one only when the time it took so far says it fits the budget (free_budget).
+  Where the order has one container type and its boxes repeat (on average at least BLOCK_COPIES copies
+  of each kind), block building (blocks.py) is tried too: before the orderings each anchor order x block
+  score (the first of them is then the trial that always runs), after the last ordering BLOCK_RESTARTS
+  randomised builds of the anchor order and score that built best (seeded like the climb below), while
+  the budget lasts; the gaps blocks leave are
+  filled by the policy. Then a hill climb: the best greedy order so far with a few boxes moved a few
+  places, placed greedily and kept when it packs better, for at most FREE_WORK box placements in all,
+  while the budget lasts, and until the plan holds every box in as few containers as their volume
+  allows. Its random numbers come from a generator seeded by the boxes' sizes, so the same order gets
+  the same plan whenever as many passes fit its budget (a dry run and the real order agree). The value:
   (placed volume, lower cost, fewer containers, less volume in the last container). Where boxes have
-  weights or max_loads, BEARING_ORDERING is tried first. With several container types, each ordering
-  is tried with the cheapest-type rule and then with each type preferred for every new container
-  (where it holds the box; state.prefer), the budget multiplied by those choices (at most
-  ORDER_FREE_SECONDS' ceiling); the hill climb keeps the best trial's rule. The returned steps are in
-  loading order and were applied in that order by the engine, so every box rests only on boxes
-  loaded before it.
+  weights or max_loads, BEARING_ORDERING is tried first. With several container types, each ordering is
+  tried with the cheapest-type rule and then with each type preferred for every new container (where it
+  holds the box; state.prefer), the budget multiplied by those choices (at most ORDER_FREE_SECONDS'
+  ceiling); the hill climb keeps the best trial's rule. The returned steps are in loading order and were
+  applied in that order by the engine, so every box rests only on boxes loaded before it.
 """
 
 from __future__ import annotations
@@ -326,29 +326,36 @@ def plan_free(
 
     rng = random.Random(zlib.crc32(repr([b.sides for b in boxes]).encode()))
     # block building (blocks.py) for a single container type: each anchor order and block score, then
-    # randomised restarts
-    block_builds: list[tuple[str, BlockScore, random.Random | None]] = []
-    if state.uniform and len(set(boxes)) * BLOCK_COPIES <= len(boxes):
-        block_builds = [(order, score, None) for order in ANCHOR_ORDERS for _, score in BLOCK_SCORES]
-        block_builds += [
-            (ANCHOR_ORDERS[r % len(ANCHOR_ORDERS)], BLOCK_SCORES[(r // len(ANCHOR_ORDERS)) % len(BLOCK_SCORES)][1], rng)
-            for r in range(BLOCK_RESTARTS)
-        ]
+    # randomised restarts of the way that built the best of them
+    ways = [(order, score) for order in ANCHOR_ORDERS for _, score in BLOCK_SCORES]
+    repeats = state.uniform and len(set(boxes)) * BLOCK_COPIES <= len(boxes)
+    n_builds = len(ways) + BLOCK_RESTARTS if repeats else 0
     n_blocks = 0
+    best_way: tuple[Plan, tuple[str, BlockScore]] | None = None
 
     def build_blocks(until: int) -> None:
-        nonlocal n_blocks
-        while n_blocks < min(until, len(block_builds)) and fits_budget() and not (best and _complete(best)):
-            order, score, restart_rng = block_builds[n_blocks]
-            steps, unplaced, after = blocks.build(policy, state, boxes, order, score, restart_rng)
-            keep(Plan(tuple(steps), tuple(unplaced), after))
+        nonlocal n_blocks, best_way
+        while n_blocks < min(until, n_builds) and fits_budget() and not (best and _complete(best)):
+            deterministic = n_blocks < len(ways)
+            if deterministic:
+                order, score = ways[n_blocks]
+            else:
+                assert best_way is not None
+                order, score = best_way[1]
+            steps, unplaced, after = blocks.build(policy, state, boxes, order, score, None if deterministic else rng)
+            plan = Plan(tuple(steps), tuple(unplaced), after)
+            keep(plan)
+            if deterministic and (best_way is None or _value(plan) > _value(best_way[0])):
+                best_way = (plan, (order, score))
             n_blocks += 1
 
+    # the deterministic block builds first: they cost a fraction of a greedy pass of a slow policy
+    build_blocks(len(ways))
     # the climb starts from the best greedy order (a block plan has no order to perturb)
     best_trial: tuple[list[int], int | None] = ([], None)
     best_greedy: Plan | None = None
     by_keys = 0
-    for n, (key, prefer) in enumerate(trials):
+    for key, prefer in trials:
         if not fits_budget():
             break
         order = sorted(range(len(boxes)), key=lambda i: key(boxes[i]), reverse=True)
@@ -357,19 +364,16 @@ def plan_free(
         if best_greedy is None or _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, prefer)
         by_keys += 1
-        if n == 0:
-            build_blocks(len(ANCHOR_ORDERS) * len(BLOCK_SCORES))  # right after the first sort key
-    build_blocks(len(block_builds))
+    build_blocks(n_builds)
     assert best is not None
     # then the hill climb: the best sorted order so far, perturbed, kept when it packs better (FREE_WORK)
     climbed = 0
     restarts = min(FREE_RESTARTS, FREE_WORK // max(1, len(boxes)))
-    while climbed < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
+    while best_greedy is not None and climbed < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
         order = _perturbed(best_trial[0], rng)
         climbed += 1
         plan = _greedy(policy, state, boxes, order, best_trial[1])
         keep(plan)
-        assert best_greedy is not None
         if _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, best_trial[1])
     return Plan(best.steps, best.unplaced, best.state, by_keys, climbed, n_blocks)

@@ -121,5 +121,5 @@ def test_the_planning_benchmark_prints_the_repeated_boxes_rows() -> None:
     table = [r for r in rows if r.startswith("| 60 |")]
     assert len(table) == 2  # budget 0 (one ordering) and the default budget
     quick, full = ([c.strip() for c in r.strip("|").split("|")] for r in table)
-    assert quick[2:5] == ["1", "0", "0"]  # one ordering, no climb, no block build
-    assert int(full[4]) >= 1 and int(full[6]) <= int(quick[6])  # blocks tried, never more containers
+    assert quick[2:5] == ["0", "0", "1"]  # with no time, only the first block build
+    assert int(full[2]) >= 1 and int(full[6]) <= int(quick[6])  # orderings tried too, never more containers
