@@ -26,9 +26,11 @@ vertical dimensions, weight, max_load).
 
 from __future__ import annotations
 
+import bisect
 import heapq
 import random
 from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -77,91 +79,181 @@ imm-like instances of the tuning seeds, 30 problems, 24 builds each: 0 -> 657 co
 0.6 -> 646, 1.0 -> 650, 2.0 -> 649)."""
 
 
-def _anchors(hm: np.ndarray, dead: set[tuple[int, int, int]], order: str) -> list[tuple[int, int, int]]:
-    """(x, y, z) back-left corners of flat regions, not dead, in `order`."""
-    left = np.ones_like(hm, dtype=bool)
-    left[1:, :] = hm[1:, :] != hm[:-1, :]
-    back = np.ones_like(hm, dtype=bool)
-    back[:, 1:] = hm[:, 1:] != hm[:, :-1]
-    xs, ys = np.nonzero(left & back)
-    zs = hm[xs, ys]
-    keys = np.lexsort((ys, zs, xs)) if order == "wall" else np.lexsort((ys, xs, zs))
-    out = []
-    for k in keys:
-        a = (int(xs[k]), int(ys[k]), int(zs[k]))
-        if a not in dead:
-            out.append(a)
-    return out
+class _TopView:
+    """The anchors of one container's top view, kept up to date block by block: recomputing them over
+    the whole heightmap at every step cost more than the rest of a step (a 587 x 233 truck is 137k
+    cells, and a block changes a small part of it). Only valid while every change to the container's
+    heights is reported to `changed` (the builds' own blocks; the policy fills a container's gaps only
+    when the build is done with it)."""
+
+    def __init__(self, hm: np.ndarray):
+        self.corners: dict[tuple[int, int], int] = {}
+        """(x, y) -> z of every back-left corner of a flat region."""
+        self._runs: dict[tuple[int, int, int], list[int]] = {}
+        """_runs_x at anchors asked before (kind after kind asks the same anchors again)."""
+        self._find(hm, 0, 0, hm.shape[0], hm.shape[1])
+
+    def changed(self, hm: np.ndarray, x0: int, y0: int, x1: int, y1: int, level: bool) -> None:
+        """The heights changed at most in [x0, x1) x [y0, y1), all to one level where `level`: recompute
+        the corners there and in the cells just past it (x = x1, y = y1), whose neighbours at x - 1 or
+        y - 1 changed."""
+        length, width = hm.shape
+        xb, yb = min(x1 + 1, length), min(y1 + 1, width)
+        for key in [k for k in self.corners if x0 <= k[0] < xb and y0 <= k[1] < yb]:
+            del self.corners[key]
+        # an anchor's runs read only hm[x:, y:]
+        for anchor in [a for a in self._runs if a[0] < x1 and a[1] < y1]:
+            del self._runs[anchor]
+        if level:
+            # every cell of a level rectangle but its first has a neighbour at x - 1 or y - 1 at the same
+            # level, inside it: only the first, and the cells past it, need looking at (a whole block
+            # leaves a level top, and is most of the area a build changes)
+            self._find(hm, x0, y0, x0 + 1, y0 + 1)
+            self._find(hm, x1, y0, xb, yb)
+            self._find(hm, x0, y1, xb, yb)
+        else:
+            self._find(hm, x0, y0, xb, yb)
+
+    def _find(self, hm: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Add the corners in [x0, x1) x [y0, y1) (an empty range adds none)."""
+        if x0 >= x1 or y0 >= y1:
+            return
+        xa, ya = max(x0 - 1, 0), max(y0 - 1, 0)  # with the neighbours at x0 - 1 and y0 - 1
+        sub = hm[xa:x1, ya:y1]
+        left = np.ones(sub.shape, dtype=bool)  # at x = 0 the wall
+        left[1:, :] = sub[1:, :] != sub[:-1, :]
+        back = np.ones(sub.shape, dtype=bool)
+        back[:, 1:] = sub[:, 1:] != sub[:, :-1]
+        corner = (left & back)[x0 - xa :, y0 - ya :]
+        for x, y in zip(*(i.tolist() for i in np.nonzero(corner)), strict=True):
+            self.corners[x + x0, y + y0] = int(hm[x + x0, y + y0])
+
+    def runs(self, hm: np.ndarray, x: int, y: int, z: int) -> list[int]:
+        """_runs_x(hm, x, y, z) (the caller does not change the list)."""
+        found = self._runs.get((x, y, z))
+        if found is None:
+            found = self._runs[x, y, z] = _runs_x(hm, x, y, z)
+        return found
+
+    def anchors(self, dead: set[tuple[int, int, int]], order: str) -> list[tuple[int, int, int]]:
+        """(x, y, z) back-left corners of flat regions, not dead, in `order` ("wall": x, z, y; else z, x,
+        y; no two corners share (x, y), so the order is total)."""
+        found = [(x, y, z) for (x, y), z in self.corners.items() if (x, y, z) not in dead]
+        if order == "wall":
+            found.sort(key=lambda a: (a[0], a[2], a[1]))
+        else:
+            found.sort(key=lambda a: (a[2], a[0], a[1]))
+        return found
 
 
-def _runs_x(hm: np.ndarray, x: int, y: int, z: int) -> np.ndarray:
+def _runs_x(hm: np.ndarray, x: int, y: int, z: int) -> list[int]:
     """For each width w = 1, 2, ...: how far along x from (x, y) the level stays z over the rows y..y+w-1
     (the staircase of the flat region at the anchor); ends where it drops to 0."""
-    level = hm[x:, y:] == z  # (L - x, W - y)
-    # run length along x of each row's prefix of cells at level z
-    not_level = ~level
-    first_break = np.where(not_level.any(axis=0), not_level.argmax(axis=0), level.shape[0])
-    runs = np.minimum.accumulate(first_break)
-    stop = np.flatnonzero(runs == 0)
-    return runs[: stop[0]] if stop.size else runs
+    # the staircase lies within the run along x of row y and the run along y of column x (the first
+    # width whose run is 0): scan only that rectangle, not all of hm[x:, y:]
+    breaks = np.flatnonzero(hm[x:, y] != z)
+    reach = int(breaks[0]) if breaks.size else hm.shape[0] - x
+    if reach == 0:
+        return []
+    breaks = np.flatnonzero(hm[x, y:] != z)
+    widths = int(breaks[0]) if breaks.size else hm.shape[1] - y
+    not_level = hm[x : x + reach, y : y + widths] != z
+    first_break = np.where(not_level.any(axis=0), not_level.argmax(axis=0), reach)
+    runs: list[int] = np.minimum.accumulate(first_break).tolist()
+    return runs
+
+
+class _Shape(NamedTuple):
+    """What the block search needs of a kind, worked out once per build."""
+
+    extents: list[tuple[int, int, int, np.ndarray]]
+    """(dx, dy, dz, extent row) of each orientation that fits the container (none: the kind fits none)."""
+    narrowest: int
+    """Its narrowest side in any orientation (the strips it could use)."""
+    lowest: int
+    """Its lowest extent in any orientation (the space above it could use)."""
+
+
+def _shapes(state: ShipmentState, kinds: dict[Box, list[int]]) -> list[tuple[Box, list[int], _Shape]]:
+    """(kind, its copies left, its shape) in the order of `kinds`: the copies are the lists of `kinds`,
+    so the table follows their pops."""
+    table = []
+    for kind, left in kinds.items():
+        try:
+            exts, _ = kind.fitting_extents(state.container)
+        except InvalidInput:
+            exts = np.zeros((0, 3), dtype=np.int64)
+        fitting = [(int(e[0]), int(e[1]), int(e[2]), e) for e in exts]
+        table.append((kind, left, _Shape(fitting, int(kind.extents[:, :2].min()), int(kind.extents[:, 2].min()))))
+    return table
 
 
 def _best_block(
     state: ShipmentState,
-    hm: np.ndarray,
-    anchor: tuple[int, int, int],
-    kinds: dict[Box, list[int]],
+    runs: list[int],
+    z: int,
+    kinds: list[tuple[Box, list[int], _Shape]],
     score: BlockScore,
     rng: random.Random | None = None,
 ) -> tuple[Box, np.ndarray, int, int, int] | None:
-    """The best (kind, extent, nx, ny, nz) at the anchor, or None when no box fits its flat region. With
-    `rng`, one of the RANDOM_TOP best (a randomised restart)."""
-    x, y, z = anchor
-    runs = _runs_x(hm, x, y, z)
-    if runs.size == 0:
+    """The best (kind, extent, nx, ny, nz) for the flat region at level z whose staircase is `runs`
+    (_runs_x), or None when no box fits it. With `rng`, one of the RANDOM_TOP best (a randomised
+    restart)."""
+    n_runs = len(runs)
+    if n_runs == 0:
         return None
-    height = state.container.height
+    headroom = state.container.height - z
     # what any remaining box could still use: a strip narrower than `narrowest`, or a space lower than
     # `lowest`, is stranded
-    narrowest = min(int(b.extents[:, :2].min()) for b, left in kinds.items() if left)
-    lowest = min(int(b.extents[:, 2].min()) for b, left in kinds.items() if left)
+    narrowest = min(shape.narrowest for _, left, shape in kinds if left)
+    lowest = min(shape.lowest for _, left, shape in kinds if left)
+    falling: list[int] | None = None
+    # (key, -index, block): the index (enumeration order) breaks ties, so no two options compare equal
+    # and max / nlargest never look past it
     options: list[tuple[tuple[float, ...], int, Box, np.ndarray, int, int, int]] = []
-    for kind, left in kinds.items():
+    for kind, left, shape in kinds:
         if not left:
             continue
         copies = len(left)
-        try:
-            exts, _ = kind.fitting_extents(state.container)
-        except InvalidInput:
-            continue
-        for ext in exts:
-            dx, dy, dz = int(ext[0]), int(ext[1]), int(ext[2])
-            nz_max = (height - z) // dz
-            if nz_max < 1 or dy > runs.size or runs[dy - 1] < dx:
+        for dx, dy, dz, ext in shape.extents:
+            nz_max = headroom // dz
+            if nz_max < 1 or dy > n_runs or runs[dy - 1] < dx:
                 continue
+            if falling is None:
+                falling = [-r for r in runs]  # ascending (runs never grows), for bisect
             box_volume = dx * dy * dz
-            for ny in range(1, min(copies, runs.size // dy) + 1):
-                reach = int(runs[ny * dy - 1])
+            # wide[nx - 1]: how many widths reach at least nx * dx (for every nx any ny allows)
+            wide = [bisect.bisect_right(falling, -nx * dx) for nx in range(1, min(runs[dy - 1] // dx, copies) + 1)]
+            for ny in range(1, min(copies, n_runs // dy) + 1):
+                ny_dy = ny * dy
+                reach = runs[ny_dy - 1]
                 nx_max = min(reach // dx, copies // ny)
                 if nx_max < 1:
                     break
                 for nx in range(1, nx_max + 1):
-                    nz = min(nz_max, copies // (nx * ny))
-                    vol = nx * ny * nz * box_volume
-                    side_x, side_y = reach - nx * dx, int(np.count_nonzero(runs >= nx * dx)) - ny * dy
-                    strip = (side_x * ny * dy if 0 < side_x < narrowest else 0) + (
-                        side_y * nx * dx if 0 < side_y < narrowest else 0
-                    )
-                    above = height - z - nz * dz
-                    stranded = strip * nz * dz + (above * nx * dx * ny * dy if 0 < above < lowest else 0)
-                    key = score(box_volume, vol, stranded)
+                    nz = copies // (nx * ny)
+                    if nz > nz_max:
+                        nz = nz_max
+                    nx_dx = nx * dx
+                    side_x, side_y = reach - nx_dx, wide[nx - 1] - ny_dy
+                    strip = 0
+                    if 0 < side_x < narrowest:
+                        strip = side_x * ny_dy
+                    if 0 < side_y < narrowest:
+                        strip += side_y * nx_dx
+                    nz_dz = nz * dz
+                    above = headroom - nz_dz
+                    stranded = strip * nz_dz
+                    if 0 < above < lowest:
+                        stranded += above * nx_dx * ny_dy
+                    key = score(box_volume, nx * ny * nz * box_volume, stranded)
                     options.append((key, -len(options), kind, ext, nx, ny, nz))
     if not options:
         return None
     if rng is None:
-        best = max(options, key=lambda o: o[:2])
+        best = max(options)
     else:
-        top = heapq.nlargest(RANDOM_TOP, options, key=lambda o: o[:2])
+        top = heapq.nlargest(RANDOM_TOP, options)
         i = 0
         while i < len(top) - 1 and rng.random() < RANDOM_P:
             i += 1
@@ -186,28 +278,32 @@ def _heights(state: ShipmentState, c: int) -> np.ndarray:
 def _place_block(
     trial: ShipmentState,
     c: int,
+    view: _TopView,
     anchor: tuple[int, int, int],
     block: tuple[Box, np.ndarray, int, int, int],
     left: list[int],
     steps: list[tuple[int, Placement]],
 ) -> int:
     """Place the block's boxes bottom layer first (each through the engine); how many it placed (a box
-    the engine refuses ends the block)."""
+    the engine refuses ends the block). `view` (container c's) learns where the heights changed."""
     kind, ext, nx, ny, nz = block
     x, y, z = anchor
     dx, dy, dz = int(ext[0]), int(ext[1]), int(ext[2])
     name = _orientation_name(kind, ext)
     placed = 0
-    for k in range(nz):
-        for i in range(nx):
-            for j in range(ny):
-                p = Placement(c, x + i * dx, y + j * dy, z + k * dz, dx, dy, dz, name)
-                try:
+    try:
+        for k in range(nz):
+            for i in range(nx):
+                for j in range(ny):
+                    p = Placement(c, x + i * dx, y + j * dy, z + k * dz, dx, dy, dz, name)
                     trial.place(p, kind)
-                except InvalidInput:
-                    return placed
-                steps.append((left.pop(), p))
-                placed += 1
+                    steps.append((left.pop(), p))
+                    placed += 1
+    except InvalidInput:
+        pass
+    if placed:
+        # a whole block leaves its footprint level at z + nz * dz (its top layer covers it)
+        view.changed(trial.heights[c], x, y, x + nx * dx, y + ny * dy, placed == nx * ny * nz)
     return placed
 
 
@@ -264,20 +360,22 @@ def _by_container(
 ) -> None:
     """Container after container: the best block of any kind at the first anchor that takes one, until
     none does; then the policy fills the gaps and the next container opens."""
+    table = _shapes(trial, kinds)
     c = 0
     while any(kinds.values()) and c < trial.max_containers:
         dead: set[tuple[int, int, int]] = set()
+        view = _TopView(_heights(trial, c))
         while any(kinds.values()):
             hm = _heights(trial, c)
             chosen = None
-            for anchor in _anchors(hm, dead, anchor_order):
-                chosen = _best_block(trial, hm, anchor, kinds, score, rng)
+            for anchor in view.anchors(dead, anchor_order):
+                chosen = _best_block(trial, view.runs(hm, *anchor), anchor[2], table, score, rng)
                 if chosen is not None:
                     break
                 dead.add(anchor)
             if chosen is None:
                 break
-            if not _place_block(trial, c, anchor, chosen, kinds[chosen[0]], steps):
+            if not _place_block(trial, c, view, anchor, chosen, kinds[chosen[0]], steps):
                 dead.add(anchor)
         if c >= trial.n_open:
             break  # a fresh container took nothing: what is left fits no container
@@ -299,9 +397,11 @@ def _by_kind(
         jitter = 1.0 if rng is None else rng.uniform(1 - KIND_JITTER, 1 + KIND_JITTER)
         return (-b.volume * jitter, -max(b.sides))
 
+    rows = {row[0]: row for row in _shapes(trial, kinds)}
+    views: dict[int, _TopView] = {}  # each container's, across the kinds (only blocks change it here)
     for kind in sorted(kinds, key=size):
         left = kinds[kind]
-        only = {kind: left}
+        only = [rows[kind]]
         full: set[int] = set()  # containers with no anchor for this kind (flat regions only shrink)
         dead: dict[int, set[tuple[int, int, int]]] = {}
         while left:
@@ -311,10 +411,13 @@ def _by_kind(
                     continue
                 hm = _heights(trial, c)
                 gone = dead.setdefault(c, set())
-                for anchor in _anchors(hm, gone, "level"):
-                    chosen = _best_block(trial, hm, anchor, only, score, rng)
+                view = views.get(c)
+                if view is None:
+                    view = views[c] = _TopView(hm)
+                for anchor in view.anchors(gone, "level"):
+                    chosen = _best_block(trial, view.runs(hm, *anchor), anchor[2], only, score, rng)
                     if chosen is not None:
-                        placed = _place_block(trial, c, anchor, chosen, left, steps)
+                        placed = _place_block(trial, c, view, anchor, chosen, left, steps)
                         if placed:
                             break
                     gone.add(anchor)
