@@ -14,8 +14,10 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "given": every box in the listed order, each decision a look-ahead over the next boxes of
   the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own.
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
-  placed greedily with the policy; the best by the value below is kept. The first ordering always runs
-  to the end; a further one only when the time it took so far says it fits the budget (free_budget).
+  placed greedily with the policy; the best by the value below is kept. The first ordering runs
+  to the end (after the first block build, below, where there is one); a further pass only when the
+  time so far plus the longest pass of its kind (greedy or block
+  build) fits the budget (free_budget).
   Where the order has one container type and its boxes repeat (on average at least BLOCK_COPIES copies
   of each kind), block building (blocks.py) is tried too: before the orderings each anchor order x block
   score (the first of them is then the trial that always runs), after the last ordering BLOCK_RESTARTS
@@ -312,9 +314,16 @@ def plan_free(
     if typed and seconds is None:
         budget = min(ORDER_FREE_SECONDS[1], budget * len(choices))
 
-    def fits_budget() -> bool:
+    # the longest pass of each kind so far: a block build may cost a fifth of a greedy pass, so an
+    # average over both would let a greedy pass overrun the budget
+    longest = {"blocks": 0.0, "greedy": 0.0}
+
+    def fits_budget(kind: str = "greedy") -> bool:
         elapsed = time.perf_counter() - started
-        return not tried or elapsed * (tried + 1) / tried <= budget
+        return not tried or elapsed + longest[kind] <= budget
+
+    def timed(kind: str, started_at: float) -> None:
+        longest[kind] = max(longest[kind], time.perf_counter() - started_at)
 
     def keep(plan: Plan) -> bool:
         nonlocal best, tried
@@ -335,7 +344,8 @@ def plan_free(
 
     def build_blocks(until: int) -> None:
         nonlocal n_blocks, best_way
-        while n_blocks < min(until, n_builds) and fits_budget() and not (best and _complete(best)):
+        while n_blocks < min(until, n_builds) and fits_budget("blocks") and not (best and _complete(best)):
+            t0 = time.perf_counter()
             deterministic = n_blocks < len(ways)
             if deterministic:
                 order, score = ways[n_blocks]
@@ -344,6 +354,7 @@ def plan_free(
                 order, score = best_way[1]
             steps, unplaced, after = blocks.build(policy, state, boxes, order, score, None if deterministic else rng)
             plan = Plan(tuple(steps), tuple(unplaced), after)
+            timed("blocks", t0)
             keep(plan)
             if deterministic and (best_way is None or _value(plan) > _value(best_way[0])):
                 best_way = (plan, (order, score))
@@ -358,8 +369,10 @@ def plan_free(
     for key, prefer in trials:
         if not fits_budget():
             break
+        t0 = time.perf_counter()
         order = sorted(range(len(boxes)), key=lambda i: key(boxes[i]), reverse=True)
         plan = _greedy(policy, state, boxes, order, prefer)
+        timed("greedy", t0)
         keep(plan)
         if best_greedy is None or _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, prefer)
@@ -370,9 +383,11 @@ def plan_free(
     climbed = 0
     restarts = min(FREE_RESTARTS, FREE_WORK // max(1, len(boxes)))
     while best_greedy is not None and climbed < restarts and len(boxes) > 1 and fits_budget() and not _complete(best):
+        t0 = time.perf_counter()
         order = _perturbed(best_trial[0], rng)
         climbed += 1
         plan = _greedy(policy, state, boxes, order, best_trial[1])
+        timed("greedy", t0)
         keep(plan)
         if _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, best_trial[1])
