@@ -14,10 +14,9 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "given": every box in the listed order, each decision a look-ahead over the next boxes of
   the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own.
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
-  placed greedily with the policy; the best by the value below is kept. The first ordering runs
-  to the end (after the first block build, below, where there is one); a further pass only when the
-  time so far plus the longest pass of its kind (greedy or block
-  build) fits the budget (free_budget).
+  placed greedily with the policy; the best by the value below is kept. The first ordering runs to the
+  end (after the first block build, below, where there is one); a further pass only when the time so
+  far plus the longest pass of its kind (greedy or block build) fits the budget (free_budget).
   Where the order has one container type and its boxes repeat (on average at least BLOCK_COPIES copies
   of each kind), block building (blocks.py) is tried too: before the orderings each anchor order x block
   score (the first of them is then the trial that always runs), after the last ordering BLOCK_RESTARTS
