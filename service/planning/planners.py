@@ -16,7 +16,7 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
   placed greedily with the policy; the best by the value below is kept. The first ordering runs to the
   end (after the first block build, below, where there is one); a further pass only when the time so
-  far plus the longest pass of its kind (greedy or block build) fits the budget (free_budget).
+  far plus the mean pass of its kind (greedy or block build) fits the budget (free_budget).
   Where the order has one container type and its boxes repeat (on average at least BLOCK_COPIES copies
   of each kind), block building (blocks.py) is tried too: before the orderings each anchor order x block
   score (the first of them is then the trial that always runs), after the last ordering BLOCK_RESTARTS
@@ -313,16 +313,18 @@ def plan_free(
     if typed and seconds is None:
         budget = min(ORDER_FREE_SECONDS[1], budget * len(choices))
 
-    # the longest pass of each kind so far: a block build may cost a fifth of a greedy pass, so an
-    # average over both would let a greedy pass overrun the budget
-    longest = {"blocks": 0.0, "greedy": 0.0}
+    # the mean pass of each kind so far: a block build may cost a fifth of a greedy pass, so a mean over
+    # both would let a greedy pass overrun the budget
+    spent = {"blocks": [0.0, 0], "greedy": [0.0, 0]}
 
     def fits_budget(kind: str = "greedy") -> bool:
         elapsed = time.perf_counter() - started
-        return not tried or elapsed + longest[kind] <= budget
+        total, count = spent[kind]
+        return not tried or elapsed + (total / count if count else 0.0) <= budget
 
     def timed(kind: str, started_at: float) -> None:
-        longest[kind] = max(longest[kind], time.perf_counter() - started_at)
+        spent[kind][0] += time.perf_counter() - started_at
+        spent[kind][1] += 1
 
     def keep(plan: Plan) -> bool:
         nonlocal best, tried
