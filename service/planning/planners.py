@@ -15,24 +15,24 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
   the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own.
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
   placed greedily with the policy; the best by the value below is kept. The first ordering runs to the
-  end (after the first block build, below, where there is one); a further pass only when the time so
-  far plus the mean pass of its kind (greedy or block build) fits the budget (free_budget).
-  Where the order has one container type and its boxes repeat (on average at least BLOCK_COPIES copies
-  of each kind), block building (blocks.py) is tried too: before the orderings each anchor order x block
-  score (the first of them is then the trial that always runs), after the last ordering BLOCK_RESTARTS
-  randomised builds of the anchor order and score that built best (seeded like the climb below), while
-  the budget lasts; the gaps blocks leave are
-  filled by the policy. Then a hill climb: the best greedy order so far with a few boxes moved a few
-  places, placed greedily and kept when it packs better, for at most FREE_WORK box placements in all,
-  while the budget lasts, and until the plan holds every box in as few containers as their volume
-  allows. Its random numbers come from a generator seeded by the boxes' sizes, so the same order gets
-  the same plan whenever as many passes fit its budget (a dry run and the real order agree). The value:
-  (placed volume, lower cost, fewer containers, less volume in the last container). Where boxes have
-  weights or max_loads, BEARING_ORDERING is tried first. With several container types, each ordering is
-  tried with the cheapest-type rule and then with each type preferred for every new container (where it
-  holds the box; state.prefer), the budget multiplied by those choices (at most ORDER_FREE_SECONDS'
-  ceiling); the hill climb keeps the best trial's rule. The returned steps are in loading order and were
-  applied in that order by the engine, so every box rests only on boxes loaded before it.
+  end (after the first block build, below, where there is one); a further pass only when the time so far
+  plus the mean pass of its kind (greedy or block build) fits the budget (free_budget). Where the order
+  has one container type and its boxes repeat (on average at least BLOCK_COPIES copies of each kind),
+  block building (blocks.py) is tried too: before the orderings each anchor order x block score, within
+  half the budget (the first of them is then the trial that always runs), after the last ordering
+  BLOCK_RESTARTS randomised builds of the anchor order and score that built best (seeded like the climb
+  below), while the budget lasts; the gaps blocks leave are filled by the policy. Then a hill climb: the
+  best greedy order so far with a few boxes moved a few places, placed greedily and kept when it packs
+  better, for at most FREE_WORK box placements in all, while the budget lasts, and until the plan holds
+  every box in as few containers as their volume allows. Its random numbers come from a generator seeded
+  by the boxes' sizes, so the same order gets the same plan whenever as many passes fit its budget (a
+  dry run and the real order agree). The value: (placed volume, lower cost, fewer containers, less
+  volume in the last container). Where boxes have weights or max_loads, BEARING_ORDERING is tried first.
+  With several container types, each ordering is tried with the cheapest-type rule and then with each
+  type preferred for every new container (where it holds the box; state.prefer), the budget multiplied
+  by those choices (at most ORDER_FREE_SECONDS' ceiling); the hill climb keeps the best trial's rule.
+  The returned steps are in loading order and were applied in that order by the engine, so every box
+  rests only on boxes loaded before it.
 """
 
 from __future__ import annotations
@@ -317,10 +317,10 @@ def plan_free(
     # both would let a greedy pass overrun the budget
     spent = {"blocks": [0.0, 0], "greedy": [0.0, 0]}
 
-    def fits_budget(kind: str = "greedy") -> bool:
+    def fits_budget(kind: str = "greedy", share: float = 1.0) -> bool:
         elapsed = time.perf_counter() - started
         total, count = spent[kind]
-        return not tried or elapsed + (total / count if count else 0.0) <= budget
+        return not tried or elapsed + (total / count if count else 0.0) <= budget * share
 
     def timed(kind: str, started_at: float) -> None:
         spent[kind][0] += time.perf_counter() - started_at
@@ -343,9 +343,9 @@ def plan_free(
     n_blocks = 0
     best_way: tuple[Plan, tuple[str, BlockScore]] | None = None
 
-    def build_blocks(until: int) -> None:
+    def build_blocks(until: int, share: float) -> None:
         nonlocal n_blocks, best_way
-        while n_blocks < min(until, n_builds) and fits_budget("blocks") and not (best and _complete(best)):
+        while n_blocks < min(until, n_builds) and fits_budget("blocks", share) and not (best and _complete(best)):
             t0 = time.perf_counter()
             deterministic = n_blocks < len(ways)
             if deterministic:
@@ -361,8 +361,9 @@ def plan_free(
                 best_way = (plan, (order, score))
             n_blocks += 1
 
-    # the deterministic block builds first: they cost a fraction of a greedy pass of a slow policy
-    build_blocks(len(ways))
+    # the deterministic block builds first: they cost a fraction of a greedy pass of a slow policy; at most
+    # half the budget, so that the first greedy pass (of a cost not known yet) still fits on a large order
+    build_blocks(len(ways), 0.5)
     # the climb starts from the best greedy order (a block plan has no order to perturb)
     best_trial: tuple[list[int], int | None] = ([], None)
     best_greedy: Plan | None = None
@@ -378,7 +379,7 @@ def plan_free(
         if best_greedy is None or _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, prefer)
         by_keys += 1
-    build_blocks(n_builds)
+    build_blocks(n_builds, 1.0)
     assert best is not None
     # then the hill climb: the best sorted order so far, perturbed, kept when it packs better (FREE_WORK)
     climbed = 0
