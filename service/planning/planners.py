@@ -322,17 +322,14 @@ def plan_free(
         total, count = spent[kind]
         return not tried or elapsed + (total / count if count else 0.0) <= budget * share
 
-    def timed(kind: str, started_at: float) -> None:
+    def keep(plan: Plan, kind: str, started_at: float) -> None:
+        """Count the pass (and its time, for its kind) and keep its plan where it is the best so far."""
+        nonlocal best, tried
         spent[kind][0] += time.perf_counter() - started_at
         spent[kind][1] += 1
-
-    def keep(plan: Plan) -> bool:
-        nonlocal best, tried
         tried += 1
         if best is None or _value(plan) > _value(best):
             best = plan
-            return True
-        return False
 
     rng = random.Random(zlib.crc32(repr([b.sides for b in boxes]).encode()))
     # block building (blocks.py) for a single container type: each anchor order and block score, then
@@ -355,8 +352,7 @@ def plan_free(
                 order, score = best_way[1]
             steps, unplaced, after = blocks.build(policy, state, boxes, order, score, None if deterministic else rng)
             plan = Plan(tuple(steps), tuple(unplaced), after)
-            timed("blocks", t0)
-            keep(plan)
+            keep(plan, "blocks", t0)
             if deterministic and (best_way is None or _value(plan) > _value(best_way[0])):
                 best_way = (plan, (order, score))
             n_blocks += 1
@@ -374,8 +370,7 @@ def plan_free(
         t0 = time.perf_counter()
         order = sorted(range(len(boxes)), key=lambda i: key(boxes[i]), reverse=True)
         plan = _greedy(policy, state, boxes, order, prefer)
-        timed("greedy", t0)
-        keep(plan)
+        keep(plan, "greedy", t0)
         if best_greedy is None or _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, prefer)
         by_keys += 1
@@ -389,8 +384,7 @@ def plan_free(
         order = _perturbed(best_trial[0], rng)
         climbed += 1
         plan = _greedy(policy, state, boxes, order, best_trial[1])
-        timed("greedy", t0)
-        keep(plan)
+        keep(plan, "greedy", t0)
         if _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, best_trial[1])
     return Plan(best.steps, best.unplaced, best.state, by_keys, climbed, n_blocks)
