@@ -19,6 +19,7 @@ import logging
 import sys
 import threading
 from collections.abc import AsyncIterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 from datetime import timedelta
 from pathlib import Path
@@ -75,6 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         metrics.bind_cache(packer.cache_info)
         app.state.packer = packer
+        app.state.placement_pool = ThreadPoolExecutor(settings.placement_threads, thread_name_prefix="placement")
         _start_warm_up(app, with_packman=any(m.ok for m in registry.statuses()))
         stop_purge = _start_purge(packer, settings)
         log.info("packing service ready to accept requests (store %s)", _redacted(settings.database_url))
@@ -82,6 +84,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             stop_purge.set()
+            app.state.placement_pool.shutdown(wait=True)  # placements in flight finish before the store closes
             store.close()
 
     app = FastAPI(
@@ -100,6 +103,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (shipments, placements, containers, views, view_links, policies, health, docs):
         app.include_router(module.router)
     app.mount(STATIC_URL, StaticFiles(directory=STATIC_DIR), name="static")
+    if settings.fast_placements:
+        # inside the Guard (added first), which authenticates, checks the content type and limits the body
+        app.add_middleware(placements.PlacementFastPath)
     app.add_middleware(Guard, settings=settings, metrics=metrics)
     _document_limits(app, settings)
     return app

@@ -93,6 +93,12 @@ class Settings(BaseSettings):
     """HMAC key of the viewer's signed links; unset: a random key per process (see the module)."""
     view_link_ttl_s: int = Field(default=900, ge=10, le=7 * 24 * 3600)
     """How long a signed viewer link stays valid, seconds."""
+    fast_placements: bool = True
+    """Serve POST .../placements by its ASGI fast path (service.api.placements); false: by the FastAPI
+    route alone (the same answers, more server CPU per placement)."""
+    placement_threads: int = Field(default=16, ge=1, le=256)
+    """Threads of the fast path's pool: placements decided and committed at once (concurrent appends
+    share one SQLite commit, so fewer threads than concurrent clients means smaller batches)."""
     access_log: bool = False
     """uvicorn access log (off by default: one line per placement is a lot of I/O)."""
     log_level: str = "info"

@@ -1,17 +1,36 @@
 """/v1/shipments/{id}/placements: place one box (idempotent on box_id), optionally looking ahead;
 /v1/shipments/{id}/picks: place the one of the buffered boxes the service chooses;
-/v1/shipments/{id}/orders: a whole order, planned and committed in one transaction."""
+/v1/shipments/{id}/orders: a whole order, planned and committed in one transaction.
+
+The placement route is the hot one (a robot's every box), so it has a fast path, `PlacementFastPath`:
+an ASGI middleware inside the Guard that serves POST /v1/shipments/{id}/placements without FastAPI's
+routing, dependency solving and response validation (py-spy under load put those at about a third of
+the server's CPU per placement, more than the decision). It runs the same `_place` and the same
+`placement_view` as the route below, validates the body with the same model (json.loads, then
+`PlacementCreate.model_validate`, as FastAPI does), and renders refusals with the same
+`refusal_response`. A body that does not parse or validate is handed, replayed, to the FastAPI route,
+so every 400 / 422 answer is the route's own. PACKING_FAST_PLACEMENTS=false turns it off.
+"""
 
 from __future__ import annotations
 
+import asyncio
+import json
+import re
+from typing import Any
+
 from fastapi import APIRouter, Request, Response
+from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.engine import Grid
 from service.packing import OrderResult, PlaceResult
 
 from .deps import COMMON, Context, ShipmentPath, checked_id, context, created, placement_view
+from .guard import TENANT_KEY
 from .limits import checked_boxes, checked_upcoming, measured_box
+from .problems import refusal_response
 from .schemas import OrderCreate, OrderOut, PickCreate, PlacementCreate, PlacementOut
 
 router = APIRouter(prefix="/v1/shipments", tags=["placements"])
@@ -117,3 +136,76 @@ async def load_order(
         fill=result.fill,
         cost=result.cost,
     )
+
+
+_PLACEMENTS = re.compile(r"/v1/shipments/([^/]+)/placements")
+_JSON_HEADERS = [(b"content-type", b"application/json")]
+
+
+class PlacementFastPath:
+    """POST /v1/shipments/{id}/placements served straight from ASGI (see the module's doc); every
+    other request goes on to `app`. Sits inside the Guard, which has authenticated the tenant,
+    checked the content type and limits the body."""
+
+    def __init__(self, app: ASGIApp):
+        self.app = app
+        # the route this path stands in for: the Guard labels its latency metric with the route's path
+        self.route = next(r for r in router.routes if getattr(r, "endpoint", None) is place_box)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        match = _PLACEMENTS.fullmatch(scope["path"]) if scope["type"] == "http" else None
+        if match is None or scope["method"] != "POST" or TENANT_KEY not in scope:
+            await self.app(scope, receive, send)
+            return
+        chunks = []
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return  # the client is gone before sending its box: nothing to do
+            chunks.append(message.get("body", b""))
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        try:
+            parsed = PlacementCreate.model_validate(json.loads(body))
+        except (ValueError, ValidationError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+            # the route answers the same body with its own 400 / 422 problem
+            await self.app(scope, _replay(body, receive), send)
+            return
+        scope["route"] = self.route
+        # the app's own pool (service.app's lifespan) rather than anyio's shared limiter: run_in_executor is
+        # one hand-off, where anyio.to_thread costs several context lookups per call (each a getpid call)
+        pool = scope["app"].state.placement_pool
+        loop = asyncio.get_running_loop()
+        status, headers, content = await loop.run_in_executor(pool, self._answer, scope, match[1], parsed)
+        await send({"type": "http.response.start", "status": status, "headers": headers})
+        await send({"type": "http.response.body", "body": content})
+
+    def _answer(self, scope: Scope, shipment_id: str, body: PlacementCreate) -> tuple[int, list[Any], bytes]:
+        """(status, headers, body) of the answer, in the worker thread: decision, commit and rendering
+        in one hop off the event loop."""
+        state = scope["app"].state
+        try:
+            ctx = Context(scope[TENANT_KEY], state.packer, state.settings)
+            result, grid = _place(ctx, checked_id(shipment_id), body)
+            view = placement_view(result.row, grid, result.type_names)
+            content = view.__pydantic_serializer__.to_json(view)
+            headers = [*_JSON_HEADERS, (b"content-length", str(len(content)).encode())]
+            return (201 if result.created else 200), headers, content
+        except Exception as exc:
+            refusal = refusal_response(exc, "POST", scope["path"])
+            return refusal.status_code, refusal.raw_headers, bytes(refusal.body)
+
+
+def _replay(body: bytes, receive: Receive) -> Receive:
+    """A receive that hands the app the body already read, then the connection's own messages."""
+    sent = False
+
+    async def replay() -> Message:
+        nonlocal sent
+        if not sent:
+            sent = True
+            return {"type": "http.request", "body": body, "more_body": False}
+        return await receive()
+
+    return replay

@@ -216,28 +216,28 @@ def _allowed(request: Request, named: str) -> str:
     return ", ".join(m.upper() for m in sorted(methods, key=_METHOD_ORDER.index))
 
 
-async def _problem_handler(request: Request, exc: Exception) -> Response:
-    assert isinstance(exc, Problem)
-    return exc.response()
-
-
-async def _domain_handler(request: Request, exc: Exception) -> Response:
-    assert isinstance(exc, domain.PackingError)
-    kind, headers = DOMAIN_PROBLEMS[type(exc)]
-    if isinstance(exc, domain.RateLimited):
-        headers = {**headers, "Retry-After": str(exc.retry_after_s)}
-    return problem_response(kind, str(exc), headers)
-
-
-async def _internal_handler(request: Request, exc: Exception) -> Response:
-    log.exception("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
+def refusal_response(exc: Exception, method: str, path: str) -> Response:
+    """The problem+json answer to an error a route raised: a Problem, a refusal of the application
+    layer, else 500 (logged). Shared by the exception handlers and the placement fast path."""
+    if isinstance(exc, Problem):
+        return exc.response()
+    if isinstance(exc, domain.PackingError) and type(exc) in DOMAIN_PROBLEMS:
+        kind, headers = DOMAIN_PROBLEMS[type(exc)]
+        if isinstance(exc, domain.RateLimited):
+            headers = {**headers, "Retry-After": str(exc.retry_after_s)}
+        return problem_response(kind, str(exc), headers)
+    log.exception("unhandled error on %s %s", method, path, exc_info=exc)
     return problem_response(ProblemType.INTERNAL, "internal error; see the service log")
+
+
+async def _refusal_handler(request: Request, exc: Exception) -> Response:
+    return refusal_response(exc, request.method, request.url.path)
 
 
 def install_handlers(app: FastAPI) -> None:
     """Route every error the app can raise through problem+json."""
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(StarletteHTTPException, _http_handler)
-    app.add_exception_handler(Problem, _problem_handler)
-    app.add_exception_handler(domain.PackingError, _domain_handler)
-    app.add_exception_handler(Exception, _internal_handler)
+    app.add_exception_handler(Problem, _refusal_handler)
+    app.add_exception_handler(domain.PackingError, _refusal_handler)
+    app.add_exception_handler(Exception, _refusal_handler)

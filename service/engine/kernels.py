@@ -62,7 +62,8 @@ def rest_level(hm: np.ndarray, x: int, y: int, dx: int, dy: int, dz: int, height
     y1 = y + dy - 1
     if support == CORNERS:
         z = hm[x, y]
-        if hm[x1, y] != z or hm[x, y1] != z or hm[x1, y1] != z or z + dz > height:
+        # the height test first: in a nearly full container it refuses most anchors with one read
+        if z + dz > height or hm[x1, y1] != z or hm[x1, y] != z or hm[x, y1] != z:
             return -1
         for i in range(x, x1 + 1):
             for j in range(y, y1 + 1):
@@ -402,14 +403,19 @@ def rank_points(
         px = points[p, 1]
         py = points[p, 2]
         hm = heights[c]
+        length, width = hm.shape
         for o in range(ext.shape[0]):
             dx = ext[o, 0]
             dy = ext[o, 1]
             dz = ext[o, 2]
             for sx in range(-1, 2):
                 x = px + sx * dx
+                if x < 0 or x + dx > length:  # outside on x for every sy: most anchors near a wall end here
+                    continue
                 for sy in range(-1, 2):
                     y = py + sy * dy
+                    if y < 0 or y + dy > width:
+                        continue
                     z = rest_level(hm, x, y, dx, dy, dz, height, support)
                     if z < 0 or (weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False)):
                         continue

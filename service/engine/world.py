@@ -11,7 +11,7 @@ import enum
 import math
 from collections.abc import Collection
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -173,10 +173,6 @@ class Box:
     vertical: frozenset[str] = field(default=frozenset(DIMENSIONS))
     weight: float = 0.0
     max_load: float | None = None
-    _fits: dict[ContainerSpec, tuple[np.ndarray, np.ndarray]] = field(
-        default_factory=dict, init=False, repr=False, compare=False, hash=False
-    )
-    """fitting_extents per container type: a policy asks for them once per decision."""
 
     def __post_init__(self) -> None:
         for name in DIMENSIONS:
@@ -217,29 +213,15 @@ class Box:
         """`vertical` in canonical order (ordered_dimensions): how the placement log stores it."""
         return ordered_dimensions(self.vertical)
 
-    @cached_property
+    @property
     def orientations(self) -> tuple[Orientation, ...]:
         """Distinct orientations, in a fixed order: up = height, then width, then length."""
-        sides = {"length": self.length, "width": self.width, "height": self.height}
-        result: list[Orientation] = []
-        seen: set[tuple[int, int, int]] = set()
-        for up in ("height", "width", "length"):
-            if up not in self.vertical:
-                continue
-            a, b = (d for d in DIMENSIONS if d != up)
-            for along_x, along_y in ((a, b), (b, a)):
-                extent = (sides[along_x], sides[along_y], sides[up])
-                if extent in seen:
-                    continue
-                seen.add(extent)
-                name = _LETTER[along_x] + _LETTER[along_y] + _LETTER[up]
-                result.append(Orientation(name, *extent))
-        return tuple(result)
+        return _orientations(self.length, self.width, self.height, self.vertical)
 
-    @cached_property
+    @property
     def extents(self) -> np.ndarray:
         """Orientation extents as an int64 array of shape (n_orientations, 3): dx, dy, dz."""
-        return np.array([(o.dx, o.dy, o.dz) for o in self.orientations], dtype=np.int64)
+        return _extents(self.length, self.width, self.height, self.vertical)
 
     def fitting_extents(self, container: ContainerSpec) -> tuple[np.ndarray, np.ndarray]:
         """Extents of the orientations that fit an empty container, and their indices.
@@ -247,27 +229,64 @@ class Box:
         Raises InvalidInput when no orientation fits: the box is larger than the container, or heavier
         than its payload.
         """
-        cached = self._fits.get(container)
-        if cached is not None:
-            return cached
         if self.weight > container.payload + kernels.LOAD_TOLERANCE:
             raise InvalidInput(
                 f"box {self.length}x{self.width}x{self.height} weighs {self.weight:g} kg, over the payload of "
                 f"container {container.length}x{container.width}x{container.height} ({container.payload:g} kg)"
             )
-        ext = self.extents
-        ok = (ext[:, 0] <= container.length) & (ext[:, 1] <= container.width) & (ext[:, 2] <= container.height)
-        if not ok.any():
+        fitting = _fitting(self.length, self.width, self.height, self.vertical,
+                           container.length, container.width, container.height)
+        if fitting is None:
             raise InvalidInput(
                 f"box {self.length}x{self.width}x{self.height} (vertical: {sorted(self.vertical)}) does not fit "
                 f"container {container.length}x{container.width}x{container.height} in any allowed orientation"
             )
-        idx = np.flatnonzero(ok)
-        fitting = (np.ascontiguousarray(ext[idx]), idx)
-        # shared by every caller for this box: treat as read-only (not flagged so, because numba
-        # compiles separate, uncached-at-warm-up specialisations for read-only arrays)
-        self._fits[container] = fitting
         return fitting
+
+
+# A box's orientations depend on its sides and `vertical` only, so they are computed once per kind of box
+# and shared by every Box of that kind (a service builds a new Box per request; the same few sizes recur).
+# The arrays are shared: treat them as read-only (not flagged so, because numba compiles separate,
+# uncached-at-warm-up specialisations for read-only arrays).
+_KINDS_CACHED = 65536
+
+
+@lru_cache(maxsize=_KINDS_CACHED)
+def _orientations(length: int, width: int, height: int, vertical: frozenset[str]) -> tuple[Orientation, ...]:
+    sides = {"length": length, "width": width, "height": height}
+    result: list[Orientation] = []
+    seen: set[tuple[int, int, int]] = set()
+    for up in ("height", "width", "length"):
+        if up not in vertical:
+            continue
+        a, b = (d for d in DIMENSIONS if d != up)
+        for along_x, along_y in ((a, b), (b, a)):
+            extent = (sides[along_x], sides[along_y], sides[up])
+            if extent in seen:
+                continue
+            seen.add(extent)
+            name = _LETTER[along_x] + _LETTER[along_y] + _LETTER[up]
+            result.append(Orientation(name, *extent))
+    return tuple(result)
+
+
+@lru_cache(maxsize=_KINDS_CACHED)
+def _extents(length: int, width: int, height: int, vertical: frozenset[str]) -> np.ndarray:
+    orientations = _orientations(length, width, height, vertical)
+    return np.array([(o.dx, o.dy, o.dz) for o in orientations], dtype=np.int64)
+
+
+@lru_cache(maxsize=_KINDS_CACHED)
+def _fitting(
+    length: int, width: int, height: int, vertical: frozenset[str], c_length: int, c_width: int, c_height: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(extents, indices) of the orientations inside a c_length x c_width x c_height container; None if none."""
+    ext = _extents(length, width, height, vertical)
+    ok = (ext[:, 0] <= c_length) & (ext[:, 1] <= c_width) & (ext[:, 2] <= c_height)
+    if not ok.any():
+        return None
+    idx = np.flatnonzero(ok)
+    return np.ascontiguousarray(ext[idx]), idx
 
 
 @dataclass(frozen=True)
