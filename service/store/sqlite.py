@@ -493,17 +493,24 @@ class SqliteStore:
 def _append_one(conn: sqlite3.Connection, row: PlacementRow, values: tuple[Any, ...]) -> None:
     """Inside an open write transaction: check row against its shipment and log, then insert it."""
     sid = row.shipment_id
-    shipment = conn.execute("SELECT closed FROM shipments WHERE id = ?", (sid,)).fetchone()
-    if shipment is None:
+    # one statement for the three checks: under load each statement waits for the GIL again among the
+    # other threads, so a group commit's wall time grows with its statement count
+    closed, taken, last = conn.execute(_APPEND_CHECK, (sid, row.box_id)).fetchone()
+    if closed is None:
         raise ShipmentClosed(f"shipment {sid} does not exist")
-    if shipment[0]:
+    if closed:
         raise ShipmentClosed(f"shipment {sid} is closed")
-    taken = conn.execute("SELECT seq FROM placements WHERE shipment_id = ? AND box_id = ?", (sid, row.box_id))
-    if (found := taken.fetchone()) is not None:
-        raise BoxIdConflict(f"box {row.box_id!r} is already placement {found[0]} of shipment {sid}")
-    last = conn.execute("SELECT coalesce(max(seq), 0) FROM placements WHERE shipment_id = ?", (sid,))
-    check_next_seq(row, last.fetchone()[0])
+    if taken is not None:
+        raise BoxIdConflict(f"box {row.box_id!r} is already placement {taken} of shipment {sid}")
+    check_next_seq(row, last)
     conn.execute(_PLACEMENT_INSERT, values)
+
+
+_APPEND_CHECK = """SELECT (SELECT closed FROM shipments WHERE id = ?1),
+    (SELECT seq FROM placements WHERE shipment_id = ?1 AND box_id = ?2),
+    (SELECT coalesce(max(seq), 0) FROM placements WHERE shipment_id = ?1)"""
+"""(the shipment's closed flag or NULL when it does not exist, the seq holding this box_id or NULL, the
+last seq) of an append, inside its write transaction."""
 
 
 def _append_run(conn: sqlite3.Connection, rows: Sequence[PlacementRow]) -> None:
