@@ -55,8 +55,9 @@ def main(argv: list[str] | None = None) -> int:
             os.environ["PACKING_VIEW_LINK_SECRET"] = secrets.token_hex(32)
         uvicorn.run("service.app:app_from_env", factory=True, workers=settings.workers, **common)  # type: ignore[arg-type]
     else:
-        from service.app import create_app
+        from service.app import create_app, freeze_after_full_collections
 
+        freeze_after_full_collections()
         uvicorn.run(create_app(settings), **common)  # type: ignore[arg-type]
     return 0
 

@@ -115,6 +115,7 @@ def app_from_env() -> FastAPI:
     """Factory for `uvicorn --factory` (used by the multi-worker start): settings from the environment."""
     settings = Settings()
     configure_logging(settings.log_level)
+    freeze_after_full_collections()
     return create_app(settings)
 
 
@@ -191,6 +192,26 @@ def _start_warm_up(app: FastAPI, with_packman: bool) -> None:
             app.state.warm_error = f"kernel warm-up failed: {exc}"
 
     threading.Thread(target=run, name="warm-up", daemon=True).start()
+
+
+def _freeze_survivors(phase: str, info: dict[str, int]) -> None:
+    if phase == "stop" and info["generation"] == 2:
+        gc.freeze()
+
+
+def freeze_after_full_collections() -> None:
+    """After each full collection, move its survivors out of the collector's sight (gc.freeze), so that the
+    next full collection traverses only what was made since, not the whole cache of live shipments.
+
+    Measured under load (8 clients, a growing cache of open shipments): full collections paused every
+    thread for 20-58 ms, the service's worst answers. A frozen object is still freed by its reference
+    count when the cache drops it (a live shipment's state, log and rows hold no reference cycle: checked
+    with the collector off); it is only never examined for cycles again, so a cycle that later turns to
+    garbage with a frozen object in it stays. For a server process (`python -m service` and each worker of
+    app_from_env), which holds one app for its life; not for a process that builds app after app (tests),
+    whose dropped apps are such cycles. Installed once per process."""
+    if _freeze_survivors not in gc.callbacks:
+        gc.callbacks.append(_freeze_survivors)
 
 
 def _redacted(url: str) -> str:
