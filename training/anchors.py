@@ -46,7 +46,7 @@ def walle_scorer(walle: WallE = REFERENCE) -> tuple[int, np.ndarray]:
 
 
 @njit(cache=True, nogil=True)
-def _score_maps(
+def heightmap_score_maps(
     hm: np.ndarray,
     c: int,
     ext: np.ndarray,
@@ -57,6 +57,9 @@ def _score_maps(
     levels: np.ndarray,
     scores: np.ndarray,
 ) -> None:
+    """Fill levels[o, x, y] (resting level) and scores[o, x, y] (the scorer's score, as container `c`) at every
+    legal anchor of the heightmap `hm`, per orientation row of `ext`; illegal anchors keep what they held.
+    score_maps is this for a state's container; the stability net's labels score every container as c = 0."""
     scratch = np.empty(N_FEATURES, dtype=np.float64)
     for o in range(ext.shape[0]):
         dx = ext[o, 0]
@@ -192,7 +195,9 @@ def score_maps(state: ShipmentState, c: int, box: Box, walle: WallE = REFERENCE)
     levels = np.full((len(ext), spec.length, spec.width), -1, dtype=np.int32)
     scores = np.full((len(ext), spec.length, spec.width), -np.inf, dtype=np.float32)
     scorer, weights = walle_scorer(walle)
-    _score_maps(container_heights(state, c), c, ext, spec.height, int(state.support), scorer, weights, levels, scores)
+    heightmap_score_maps(
+        container_heights(state, c), c, ext, spec.height, int(state.support), scorer, weights, levels, scores
+    )
     return ScoreMaps(levels, scores, ext, orient_idx)
 
 

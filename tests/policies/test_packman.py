@@ -14,7 +14,7 @@ import pytest
 from service.engine import Box, ContainerSpec, ShipmentState
 from service.policies import WallESeed, features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry
-from service.policies.packman import PackMan, candidate_policy
+from service.policies.packman import CANDIDATE_POLICIES, PackMan, candidate_policy
 from tests.checker import replay
 from tests.engine.helpers import as_row, given, replayed
 from training.datasets import cut_episodes, episodes, thpack_episodes
@@ -281,3 +281,10 @@ def test_committed_model_session_passes_the_check(registry: ModelRegistry, model
     features.check_session_inputs(registry.session(model_id), feature_set)
     assert manifest["reduction"] in features.REDUCTIONS
     assert manifest["n_features"] == features.n_features(feature_set)
+
+
+def test_the_candidates_a_manifest_may_name_are_the_policies_packman_builds() -> None:
+    # features.CANDIDATES (what a manifest is checked against) and packman's builders are two lists: one order
+    assert tuple(CANDIDATE_POLICIES) == features.CANDIDATES
+    for name in features.CANDIDATES:
+        assert candidate_policy(name).name == name

@@ -58,9 +58,9 @@ from service.engine import Box, Placement, ShipmentState, warm_up
 from service.policies.base import placement_from
 from training.anchors import (
     REFERENCE,
-    _score_maps,
     cells_scores,
     container_heights,
+    heightmap_score_maps,
     score_maps,
     target_container,
     walle_scorer,
@@ -168,7 +168,9 @@ def labels_of(state: ShipmentState, c: int, box: Box) -> np.ndarray:
     levels = np.full((len(ext), spec.length, spec.width), -1, dtype=np.int32)
     scores = np.full((len(ext), spec.length, spec.width), -np.inf, dtype=np.float32)
     scorer, weights = walle_scorer(REFERENCE)
-    _score_maps(container_heights(state, c), 0, ext, spec.height, int(state.support), scorer, weights, levels, scores)
+    heightmap_score_maps(
+        container_heights(state, c), 0, ext, spec.height, int(state.support), scorer, weights, levels, scores
+    )
     return scores
 
 
