@@ -16,6 +16,7 @@ from typing import Annotated, Any
 
 from fastapi import Depends, Path, Query, Request
 from pydantic import BaseModel
+from starlette.types import Scope
 
 from service.engine import Grid
 from service.engine.units import plain
@@ -59,8 +60,13 @@ class Context:
 
 
 def context(request: Request) -> Context:
-    state = request.app.state
-    return Context(request.scope[TENANT_KEY], state.packer, state.settings)
+    return scope_context(request.scope)
+
+
+def scope_context(scope: Scope) -> Context:
+    """The context of an ASGI request scope (the Guard has put its tenant there)."""
+    state = scope["app"].state
+    return Context(scope[TENANT_KEY], state.packer, state.settings)
 
 
 ShipmentPath = Annotated[str, Path(description="Shipment id (32 hex digits)")]

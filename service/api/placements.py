@@ -27,7 +27,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from service.engine import Grid
 from service.packing import OrderResult, PlaceResult
 
-from .deps import COMMON, Context, ShipmentPath, checked_id, context, created, placement_view
+from .deps import COMMON, Context, ShipmentPath, checked_id, context, created, placement_view, scope_context
 from .guard import TENANT_KEY
 from .limits import checked_boxes, checked_upcoming, measured_box
 from .problems import refusal_response
@@ -177,23 +177,25 @@ class PlacementFastPath:
         # one hand-off, where anyio.to_thread costs several context lookups per call (each a getpid call)
         pool = scope["app"].state.placement_pool
         loop = asyncio.get_running_loop()
-        status, headers, content = await loop.run_in_executor(pool, self._answer, scope, match[1], parsed)
+        status, headers, content = await loop.run_in_executor(
+            pool, self._answer, scope_context(scope), scope["path"], match[1], parsed
+        )
         await send({"type": "http.response.start", "status": status, "headers": headers})
         await send({"type": "http.response.body", "body": content})
 
-    def _answer(self, scope: Scope, shipment_id: str, body: PlacementCreate) -> tuple[int, list[Any], bytes]:
+    def _answer(
+        self, ctx: Context, path: str, shipment_id: str, body: PlacementCreate
+    ) -> tuple[int, list[Any], bytes]:
         """(status, headers, body) of the answer, in the worker thread: decision, commit and rendering
         in one hop off the event loop."""
-        state = scope["app"].state
         try:
-            ctx = Context(scope[TENANT_KEY], state.packer, state.settings)
             result, grid = _place(ctx, checked_id(shipment_id), body)
             view = placement_view(result.row, grid, result.type_names)
             content = view.__pydantic_serializer__.to_json(view)
             headers = [*_JSON_HEADERS, (b"content-length", str(len(content)).encode())]
             return (201 if result.created else 200), headers, content
         except Exception as exc:
-            refusal = refusal_response(exc, "POST", scope["path"])
+            refusal = refusal_response(exc, "POST", path)
             return refusal.status_code, refusal.raw_headers, bytes(refusal.body)
 
 
