@@ -1,12 +1,15 @@
 """Tune a scored heuristic's weights on tuning seeds only: feature_score (service/policies/scored.py,
-every kernels.FEATURES term) or walle (scale-free WallE, its five terms).
+every kernels.FEATURES term and the RERANK_TERMS) or walle (scale-free WallE, its five terms).
 
     python -m training.tune_policy --out training/tuned/feature_score.json                 # ~15 min, 2 cores
     python -m training.tune_policy --policy walle --out training/tuned/walle.json
+    python -m training.tune_policy --grid dead_top=0,0.5,1,2 dead_side=0,0.5,1,2 \
+        --out training/tuned/feature_score_dead.json                                    # ~2 min
 
-Cross-entropy search over the weights of kernels.FEATURES: each generation samples `population`
-weight vectors around the mean (the mean itself included), scores each on the tuning suites, and
-moves the mean and spread to the `elite` best. Weight vectors are normalised to unit length (a
+Cross-entropy search over the weights of TERMS (kernels.FEATURES, then feature_score's
+RERANK_TERMS): each generation samples `population` weight vectors around the mean (the mean
+itself included), scores each on the tuning suites, and moves the mean and spread to the `elite`
+best. Weight vectors are normalised to unit length (a
 score's scale does not change a ranking).
 
 Objective, per weight vector: the weighted mean fill % over the tuning suites, minus the points by
@@ -33,13 +36,15 @@ import numpy as np
 
 from service.engine import Support, kernels, warm_up
 from service.policies import FeatureScore, WallE, make_policy
-from service.policies.scored import DEFAULT_WEIGHTS
+from service.policies.scored import DEFAULT_WEIGHTS, RERANK_TERMS
 from service.policies.walle import FREE_ALPHAS, FREE_TERMS, free_weights
 
 from .datasets import Episode, episodes
 from .evaluate import run_episode
 from .seeds import TRAIN_SEED_MIN, TUNING_SEED, SeedOverlap
 
+TERMS = (*kernels.FEATURES, *RERANK_TERMS)
+"""What the search weighs, in vector order."""
 REFERENCES = ("dbl", "hm", "first_fit", "column_building", "walle_seed")
 
 
@@ -84,7 +89,7 @@ def _init(seed: int, quick: bool) -> None:
 
 
 Spec = str | tuple[str, tuple[float, ...]]
-"""A reference policy by name, or (tuned policy, one weight per kernels.FEATURES entry)."""
+"""A reference policy by name, or (tuned policy, one weight per TERMS entry)."""
 
 
 def _policy(spec: Spec) -> Any:
@@ -93,11 +98,11 @@ def _policy(spec: Spec) -> Any:
     name, weights = spec
     if name == "walle":
         # WallE's alphas carry the signs of S: -a1 G_var + a2 G_high + a3 G_flush - a4 ij - a5 z
-        signed = dict(zip(kernels.FEATURES, weights, strict=True))
+        signed = dict(zip(TERMS, weights, strict=True))
         base = free_weights((1.0, 1.0, 1.0, 1.0, 1.0))
         alphas = tuple(signed[t] * base[kernels.FEATURES.index(t)] for t in FREE_TERMS)
         return WallE(alphas=alphas)
-    return FeatureScore(weights=dict(zip(kernels.FEATURES, weights, strict=True)))
+    return FeatureScore(weights=dict(zip(TERMS, weights, strict=True)))
 
 
 def _task(args: tuple[Spec, int, int]) -> tuple[int, float]:
@@ -134,8 +139,25 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--rng", type=int, default=0, help="seed of the search's own sampling")
     p.add_argument("--jobs", type=int, default=2, help="worker processes")
     p.add_argument("--quick", action="store_true", help="one episode per suite (a smoke run)")
+    p.add_argument("--grid", nargs="+", metavar="TERM=V1,V2,...", default=None,
+                   help="instead of the search: the shipped weights with these TERMS set to every combination "
+                        "of the listed values (e.g. dead_top=0.5,1,2 dead_side=0.5,1,2), each scored")
     p.add_argument("--out", type=Path, default=Path("runs/tune-feature-score.json"))
     return p.parse_args(argv)
+
+
+def parse_grid(items: Sequence[str]) -> list[dict[str, float]]:
+    """TERM=V1,V2,... items -> every combination, one {term: value} per point, in listed order."""
+    axes: list[tuple[str, list[float]]] = []
+    for item in items:
+        term, sep, listed = item.partition("=")
+        if not sep or term not in TERMS:
+            raise ValueError(f"grid axis must be TERM=V1,V2,... with TERM one of {', '.join(TERMS)}: {item!r}")
+        axes.append((term, [float(v) for v in listed.split(",")]))
+    points: list[dict[str, float]] = [{}]
+    for term, values in axes:
+        points = [point | {term: v} for point in points for v in values]
+    return points
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -143,8 +165,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.elite < 1 or args.population <= args.elite or args.iterations < 1:
         print("error: need iterations >= 1 and population > elite >= 1", file=sys.stderr)
         return 2
+    try:
+        if args.grid is not None:
+            parse_grid(args.grid)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     started = time.time()
-    names = kernels.FEATURES
+    names = TERMS
     with get_context("spawn").Pool(args.jobs, initializer=_init, initargs=(args.seed, args.quick)) as pool:
         refs: dict[str, float] = {}
         ref_fills = {}
@@ -153,10 +181,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"reference {ref}: {json.dumps({k: round(v, 2) for k, v in ref_fills[ref].items()})}", flush=True)
             for k, v in ref_fills[ref].items():
                 refs[k] = max(refs.get(k, 0.0), v)
+        if args.grid is not None:
+            return _grid(pool, args, refs, ref_fills, started)
         rng = np.random.default_rng(args.rng)
         mean = np.zeros(len(names))
         if args.policy == "walle":  # the hand-converted seed weights, over WallE's five terms only
-            mean = free_weights(FREE_ALPHAS)
+            mean[: kernels.N_FEATURES] = free_weights(FREE_ALPHAS)
             tuned = np.array([n in FREE_TERMS for n in names])
         else:  # ij is redundant with x and y when containers fill in order
             if args.start == "shipped":  # warm start: the weights the service ships now
@@ -188,15 +218,41 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"generation {it}: best {scored[0][0]:.2f} (so far {best[0]:.2f}) "
                   f"{json.dumps({k: round(v, 1) for k, v in scored[0][2].items()})}", flush=True)
     weights = {n: round(float(x), 4) for n, x, t in zip(names, best[1], tuned, strict=True) if t}
-    record = {
+    _write_record(args, started, {
         "weights": weights, "objective": best[0], "fills": best[2], "references": ref_fills,
-        "best_reference": refs, "history": history, "args": {k: str(v) for k, v in vars(args).items()},
+        "best_reference": refs, "history": history,
+    })
+    print(f"best weights {json.dumps(weights)}\nwrote {args.out}")
+    return 0
+
+
+def _write_record(args: argparse.Namespace, started: float, record: dict[str, Any]) -> None:
+    """The record, with the run's arguments, tuning suites and duration, to args.out."""
+    record |= {
+        "args": {k: str(v) for k, v in vars(args).items()},
         "suites": [s.__dict__ | {"support": s.support.label} for s in TUNING_SUITES],
         "seconds": time.time() - started,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1))
-    print(f"best weights {json.dumps(weights)}\nwrote {args.out}")
+
+
+def _grid(pool: Any, args: argparse.Namespace, refs: dict[str, float], ref_fills: dict[str, Any],
+          started: float) -> int:
+    """Score the shipped weights with each grid point's terms set; record every point, best first."""
+    points: list[dict[str, Any]] = []
+    for point in parse_grid(args.grid):
+        weights = DEFAULT_WEIGHTS | point
+        fills = score(pool, ("feature_score", tuple(weights.get(n, 0.0) for n in TERMS)), args.quick)
+        j = objective(fills, refs)
+        points.append({"set": point, "objective": j, "fills": fills})
+        print(f"{json.dumps(point)}: objective {j:.3f} {json.dumps({k: round(v, 2) for k, v in fills.items()})}",
+              flush=True)
+    points.sort(key=lambda t: -float(t["objective"]))
+    _write_record(args, started, {
+        "grid": points, "base_weights": DEFAULT_WEIGHTS, "references": ref_fills, "best_reference": refs,
+    })
+    print(f"best point {json.dumps(points[0]['set'])}\nwrote {args.out}")
     return 0
 
 

@@ -733,3 +733,26 @@ def warm_up() -> None:
                 rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, out_s, out_i, lim)
         for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST, MODE_DBL, MODE_HM):
             scan(heights, 0, 2, 9, ext, support, mode, out, lim)
+
+
+@njit(cache=True, nogil=True)
+def reach_floor(sides: np.ndarray, n: int) -> np.ndarray:
+    """best[v] for v in 0..n: the largest length <= v that a row of the given sides fills exactly
+    (each side used any number of times), so v - best[v] is what such a row cannot use of a gap of v.
+
+    sides: int64 (m,), each >= 1. Returns int64 (n + 1,); best[0] = 0.
+    """
+    filled = np.zeros(n + 1, dtype=np.bool_)
+    filled[0] = True
+    for v in range(1, n + 1):
+        for s in sides:
+            if s <= v and filled[v - s]:
+                filled[v] = True
+                break
+    best = np.zeros(n + 1, dtype=np.int64)
+    last = 0
+    for v in range(n + 1):
+        if filled[v]:
+            last = v
+        best[v] = last
+    return best

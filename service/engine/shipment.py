@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 
@@ -149,6 +150,11 @@ class ShipmentState:
         # valid until the next placement, which clears it. Repeated misfits of one box type (BR's
         # skip-and-continue protocol, repeated 422s) then skip the full every-cell search.
         self._unfit_open: set[bytes] = set()
+        self._sides: set[int] = set()
+        """Every side length (cells) of the boxes placed so far: what rows of later boxes may be made of."""
+        self._sides_key: tuple[int, ...] = ()
+        self._box_kinds: set[tuple[int, int, int]] = set()
+        """The distinct boxes placed so far, by their sorted sides."""
 
     def copy(self) -> ShipmentState:
         """An independent copy: placing into it never changes this state (look-ahead roll-outs).
@@ -175,6 +181,9 @@ class ShipmentState:
         other.room = self.room.copy()
         other._bearing = None if self._bearing is None else self._bearing.copy()
         other._unfit_open = set(self._unfit_open)
+        other._sides = set(self._sides)
+        other._sides_key = self._sides_key
+        other._box_kinds = set(self._box_kinds)
         return other
 
     # -- reading -----------------------------------------------------------------------------------
@@ -361,6 +370,22 @@ class ShipmentState:
             return f"{box.weight:g} kg there would overload a box below it (max_load)"
         return None
 
+    def reach(self, box: Box) -> np.ndarray:
+        """kernels.reach_floor over the sides of every box placed so far and of `box`, up to the largest
+        side of any container type: best[v] is the longest row of such sides that fits a gap of v cells
+        exactly, so a gap of v leaves v - best[v] cells that no row of boxes seen so far can fill."""
+        key = self._sides_key
+        if not self._sides.issuperset(box.sides):
+            key = tuple(sorted(self._sides.union(box.sides)))
+        return _reach_table(key, max(max(t.length, t.width, t.height) for t in self.types))
+
+    @property
+    def repetition(self) -> float:
+        """1 - distinct boxes / boxes placed (by sorted sides): 0 while every box so far was new, towards 1
+        when a few kinds repeat (how far the boxes seen so far predict the next ones)."""
+        n = len(self.placements)
+        return 1.0 - len(self._box_kinds) / n if n else 0.0
+
     def _heights_for(self, c: int) -> np.ndarray:
         if c < self.n_open:
             return self.heights[c]
@@ -414,6 +439,11 @@ class ShipmentState:
         self.packed_volume[p.container] += p.volume
         self.placements.append(p)
         self._unfit_open.clear()
+        self._box_kinds.add(_kind(p.dx, p.dy, p.dz))
+        sides = self._sides
+        if p.dx not in sides or p.dy not in sides or p.dz not in sides:
+            sides.update((p.dx, p.dy, p.dz))
+            self._sides_key = tuple(sorted(sides))
 
     def _start_bearing(self) -> None:
         """Begin load-bearing bookkeeping: who tops each cell, from the placements so far (in order)."""
@@ -444,6 +474,23 @@ class ShipmentState:
             grown = np.zeros((max(need, 2 * self.points.shape[0]), 3), dtype=np.int32)
             grown[: self.n_points] = self.points[: self.n_points]
             self.points = grown
+
+
+def _kind(a: int, b: int, c: int) -> tuple[int, int, int]:
+    if a > b:
+        a, b = b, a
+    if b > c:
+        b, c = c, b
+    if a > b:
+        a, b = b, a
+    return (a, b, c)
+
+
+@lru_cache(maxsize=1024)
+def _reach_table(sides: tuple[int, ...], n: int) -> np.ndarray:
+    best = kernels.reach_floor(np.asarray(sides, dtype=np.int64), n)
+    best.flags.writeable = False
+    return best
 
 
 def _unfit_key(ext: np.ndarray, weight: float) -> bytes:

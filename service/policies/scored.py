@@ -9,11 +9,17 @@ Where it is cheap (L x W x orientations <= cells_below, e.g. a 10 x 10 bin) ever
 searched, elsewhere the seed's corner points (with the every-cell fallback before a new container
 opens, as for WallE). Containers fill in order: any candidate in an earlier container outranks every
 candidate in a later one. Ties: lower x, then y, then the earlier orientation.
+
+What a placement leaves for later boxes (RERANK_TERMS): the kernel's best `rerank` candidates are
+re-scored with the gaps above the box and to the far walls that no row of the sides seen so far can
+fill, weighed by how much the flow repeats itself (ShipmentState.repetition: 0 while every box is new,
+so mixed parcels and cut pieces are ranked as before; near 1 for a few SKUs, where a stack of 39 cm
+boxes under a 220 cm roof wastes 25 cm a column and a stack of 24 cm ones 4 cm).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -35,19 +41,35 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "dz": 0.1098,
     "upright": -0.0616,
     "across": -0.0368,
+    "dead_top": 1.0,
+    "dead_side": 2.0,
 }
 """Weight per kernels.FEATURES name (missing names weigh 0), as training/tuned/feature_score.json
 records them: low resting levels, side contact with walls and neighbours, a level bottom, little
 trapped void, the near end and side of the container first (walls build along its length), boxes
 lying rather than standing on end. (g_var weighs positive: with contact in the score, a box sunk into
 a pit scores well.) The search started from the previous weights (those without the two orientation
-terms); a second search from these found nothing better in 14 generations."""
+terms); a second search from these found nothing better in 14 generations. dead_top and dead_side
+(RERANK_TERMS) came later, by a grid over both with the other weights fixed (training/tuned/
+feature_score_dead.json and feature_score_dead_1000.json, two tuning seeds): see the README."""
+
+
+RERANK_TERMS = (
+    "dead_top",  # (g - best[g]) / H, g = H - (z + dz): the gap above the box that no stack of the sides seen can fill
+    "dead_side",  # the same for the gaps to the far walls, (gx - best[gx]) / L + (gy - best[gy]) / W
+)
+"""Terms about what a placement leaves for later boxes, weighed after the kernel's ranking (see rank):
+best is ShipmentState.reach, the longest row of the sides seen so far (every placed box's and this one's)
+that a gap holds. A gap no such row fills is space later boxes like these cannot use: with a few box
+kinds, the stack heights and row lengths that add up to the container's sides."""
 
 
 @dataclass
 class FeatureScore:
     weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
-    """Weight per kernels.FEATURES name; missing names weigh 0."""
+    """Weight per kernels.FEATURES or RERANK_TERMS name; missing names weigh 0."""
+    rerank: int = 10
+    """How many of the kernel's best candidates the RERANK_TERMS re-order (when one of them weighs)."""
     cells_below: int = 2048
     """Search every cell when L x W x orientations is at most this (a 10 x 10 bin: 600 anchors), else
     the seed's points; 0: always the points."""
@@ -56,14 +78,20 @@ class FeatureScore:
     name: str = field(default="feature_score", init=False)
 
     def __post_init__(self) -> None:
-        unknown = set(self.weights) - set(kernels.FEATURES)
+        unknown = set(self.weights) - set(kernels.FEATURES) - set(RERANK_TERMS)
         if unknown:
-            raise ValueError(f"unknown features {sorted(unknown)}; known: {', '.join(kernels.FEATURES)}")
+            known = ", ".join((*kernels.FEATURES, *RERANK_TERMS))
+            raise ValueError(f"unknown features {sorted(unknown)}; known: {known}")
+        if self.rerank < 1:
+            raise ValueError("rerank must be >= 1")
         if not all(np.isfinite(v) for v in self.weights.values()):
             raise ValueError("weights must be finite")
         self._weights = np.zeros(kernels.N_FEATURES, dtype=np.float64)
         for name, value in self.weights.items():
-            self._weights[kernels.FEATURES.index(name)] = value
+            if name in kernels.FEATURES:
+                self._weights[kernels.FEATURES.index(name)] = value
+        self._dead_top = float(self.weights.get("dead_top", 0.0))
+        self._dead_side = float(self.weights.get("dead_side", 0.0))
 
     @property
     def score_weights(self) -> tuple[float, ...]:
@@ -79,9 +107,42 @@ class FeatureScore:
         return ranked[0] if ranked else None
 
     def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
-        """The k best feasible placements by the weighted features, best first."""
+        """The k best feasible placements by the weighted features, best first.
+
+        With RERANK_TERMS weighed, the kernel ranks max(k, rerank) candidates by the kernel features and
+        their scores gain the RERANK_TERMS; they are re-ordered by the same key as the kernel's (the
+        earlier container first when in_order, then the score; ties keep the kernel's order)."""
         ext, _ = state.fitting_extents(box)
-        return rank_candidates(
-            state, box, k, scorer=kernels.SCORE_FEATURES, weights=self._weights, in_order=self.in_order,
-            search=self.search_for(state.container, len(ext)),
+        # the sides seen predict the next boxes only as far as the flow repeats itself: with no box
+        # repeated so far the terms weigh nothing and the kernel's ranking stands
+        repetition = state.repetition
+        dead = repetition > 0.0 and (self._dead_top != 0.0 or self._dead_side != 0.0)
+        ranked = rank_candidates(
+            state, box, max(k, self.rerank) if dead else k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
+            in_order=self.in_order, search=self.search_for(state.container, len(ext)),
         )
+        if not dead or not ranked:
+            return ranked
+        best = state.reach(box)
+        dead_top, dead_side = self._dead_top * repetition, self._dead_side * repetition
+        rescored = []
+        for p in ranked:
+            spec = self._spec(state, box, p.container)
+            top, gx, gy = spec.height - p.z - p.dz, spec.length - p.x - p.dx, spec.width - p.y - p.dy
+            score = (p.score or 0.0) - dead_top * (top - best[top]) / spec.height - dead_side * (
+                (gx - best[gx]) / spec.length + (gy - best[gy]) / spec.width
+            )
+            rescored.append(replace(p, score=float(score)))
+        order = sorted(
+            range(len(rescored)),
+            key=lambda i: (rescored[i].container if self.in_order else 0, -(rescored[i].score or 0.0), i),
+        )
+        return [rescored[i] for i in order[:k]]
+
+    @staticmethod
+    def _spec(state: ShipmentState, box: Box, c: int) -> ContainerSpec:
+        """Container c's type, the one a new container would take for `box` when c is the next one."""
+        if state.uniform or c < state.n_open:
+            return state.spec_of(c)
+        t = state.new_type(box)
+        return state.container if t is None else state.types[t]

@@ -93,6 +93,15 @@ class Oracle:
         self.weights: list[float] = []
         self.limits: list[float] = []
         self.held: list[float] = []
+        self.sides: set[int] = set()
+        """Every side length of the boxes placed so far."""
+        self.kinds: set[tuple[int, ...]] = set()
+        """The distinct boxes placed so far, by their sorted sides."""
+
+    @property
+    def repetition(self) -> float:
+        """1 - distinct boxes / boxes placed (0 with nothing placed)."""
+        return 1.0 - len(self.kinds) / len(self.rests) if self.rests else 0.0
 
     def _spread(self) -> tuple[np.ndarray, np.ndarray]:
         """((I - A)^-1, spare capacity per placed box)."""
@@ -324,6 +333,8 @@ class Oracle:
         self.held[c] += weight
         self.owner_cols[c][foot] = len(self.weights) - 1
         self.cols[c][x : x + dx, y : y + dy] = z + dz
+        self.sides.update((dx, dy, dz))
+        self.kinds.add(tuple(sorted((dx, dy, dz))))
         self.points = {
             (pc, px, py)
             for pc, px, py in self.points
@@ -335,6 +346,16 @@ class Oracle:
 
 
 # -- the policies' reference choices ------------------------------------------------------------------
+
+
+def longest_row(sides: set[int], gap: int) -> int:
+    """The longest total <= gap of the sides, each used any number of times (the totals reachable from 0
+    by adding a side, collected as a set)."""
+    reachable = {0}
+    for v in range(1, gap + 1):
+        if any(v - s in reachable for s in sides):
+            reachable.add(v)
+    return max(reachable)
 
 SortKey = Callable[[Candidate], tuple[float, ...]]
 """Orders candidates best first: the policy picks the minimum."""

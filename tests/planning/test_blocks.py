@@ -39,7 +39,9 @@ def test_repeated_boxes_go_in_as_blocks_where_the_greedy_wastes_containers() -> 
     bs = [SLAB] * 6
     state = ShipmentState(TRUCK, 8, "corners")
     greedy = _greedy(FeatureScore(), state, bs, list(range(6)))
-    assert greedy.containers_used == 6  # the policy alone: one slab per container
+    # the policy alone wastes containers: one slab per container for the kernel's terms alone, and
+    # still more than two a container with the dead-gap terms (they see the 20 cm side repeat)
+    assert greedy.containers_used >= 4
     plan = plan_free(FeatureScore(), state, bs, seconds=5.0)
     assert plan.containers_used == 3 and not plan.unplaced
     assert plan.blocks_tried >= 1

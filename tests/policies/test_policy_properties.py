@@ -10,7 +10,8 @@ oracle (tests/engine/brute_force.py, no engine code) checks each decision:
 - None only when nothing fits in any open container and max_containers is reached;
 - the choice is the one the policy's documented rule picks among all feasible placements
   (first fit / floor / column scan orders, dbl's and hm's keys, WallE's best S in both unit systems and
-  feature_score's weighted features, with their tie-breaks and search spaces);
+  feature_score's weighted features, with their tie-breaks and search spaces, then feature_score's
+  re-ranking of its best by the dead gaps, worked out from the oracle's own record of the sides placed);
 - WallE.rank: best first, sorted by the documented key, no duplicates, scores equal to S,
   exactly min(k, number of candidates) entries;
 - the engine's heightmaps and search points equal the oracle's, and the checker's voxel columns;
@@ -26,7 +27,7 @@ points to every cell, for one).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -122,8 +123,10 @@ def expected_choice(
                     event("search points empty, a cell of an open container fits")
             if not found:
                 found = oracle.point_candidates(extents, [(c, 0, 0) for c in new], alphas)
-            return found, key
-        found = oracle.candidates(extents, open_, alphas) or oracle.candidates(extents, new, alphas)
+        else:
+            found = oracle.candidates(extents, open_, alphas) or oracle.candidates(extents, new, alphas)
+        if isinstance(policy, FeatureScore):
+            return reranked(policy, oracle, extents, found, key)
         return found, key
     found = oracle.candidates(extents, open_) or oracle.candidates(extents, new)
     if isinstance(policy, DeepestBottomLeft):
@@ -135,6 +138,37 @@ def expected_choice(
     if isinstance(policy, FloorBuilding):
         return found, bf.floor_key
     return found, bf.column_key
+
+
+def reranked(
+    policy: FeatureScore, oracle: bf.Oracle, extents: list[bf.Extent], found: list[bf.Candidate], key: bf.SortKey
+) -> tuple[list[bf.Candidate], bf.SortKey]:
+    """feature_score's documented re-ranking: its best `rerank` by the kernel key, each score less the
+    dead gaps (above the box, to the far walls) that no row of the sides placed and the box's own fills,
+    times the repetition; then containers in order, the adjusted score, the kernel's order on ties."""
+    w_top, w_side = policy.weights.get("dead_top", 0.0), policy.weights.get("dead_side", 0.0)
+    repetition = oracle.repetition
+    if repetition == 0.0 or (w_top == 0.0 and w_side == 0.0):
+        return found, key
+    sides = oracle.sides | set(extents[0])
+    dead_top, dead_side = w_top * repetition, w_side * repetition
+    length, width, height = oracle.length, oracle.width, oracle.height
+    best = sorted(found, key=key)[: policy.rerank]
+    adjusted = []
+    for k in best:
+        dx, dy, dz = k.extent
+        top, gx, gy = height - k.z - dz, length - k.x - dx, width - k.y - dy
+        score = k.score - dead_top * (top - bf.longest_row(sides, top)) / height - dead_side * (
+            (gx - bf.longest_row(sides, gx)) / length + (gy - bf.longest_row(sides, gy)) / width
+        )
+        adjusted.append(replace(k, score=score))
+    order = sorted(range(len(adjusted)),
+                   key=lambda i: (adjusted[i].c if policy.in_order else 0, -adjusted[i].score, i))
+    result = [adjusted[i] for i in order]
+    if result[0].where != best[0].where:
+        event("the dead gaps changed feature_score's choice")
+    position = {id(k): n for n, k in enumerate(result)}
+    return result, lambda k: (position[id(k)],)
 
 
 def oracle_spec(oracle: bf.Oracle) -> ContainerSpec:

@@ -10,9 +10,19 @@ import pytest
 
 from service.engine import kernels
 from service.policies import FeatureScore, WallE
+from service.policies.scored import RERANK_TERMS
 from service.policies.walle import FREE_TERMS, free_weights
 from training.seeds import TRAIN_SEED_MIN, TUNING_SEED, SeedOverlap
-from training.tune_policy import TUNING_SUITES, TuningSuite, _policy, main, objective, tuning_episodes
+from training.tune_policy import (
+    TERMS,
+    TUNING_SUITES,
+    TuningSuite,
+    _policy,
+    main,
+    objective,
+    parse_grid,
+    tuning_episodes,
+)
 
 
 def test_tuning_refuses_evaluation_seeds_and_reported_data() -> None:
@@ -36,10 +46,12 @@ def test_objective_is_the_weighted_mean_less_the_shortfalls() -> None:
 
 
 def test_tuned_weights_become_policies() -> None:
-    w = tuple(float(i) / 10 for i in range(kernels.N_FEATURES))
+    assert (*kernels.FEATURES, *RERANK_TERMS) == TERMS
+    w = tuple(float(i) / 10 for i in range(len(TERMS)))
     fs = _policy(("feature_score", w))
-    assert isinstance(fs, FeatureScore) and fs.score_weights == w
-    walle_w = tuple(free_weights((0.5, 0.25, 2.0, 0.125, 4.0)))
+    assert isinstance(fs, FeatureScore) and fs.score_weights == w[: kernels.N_FEATURES]
+    assert [fs.weights[t] for t in RERANK_TERMS] == list(w[kernels.N_FEATURES :])
+    walle_w = (*free_weights((0.5, 0.25, 2.0, 0.125, 4.0)), *(0.0 for _ in RERANK_TERMS))
     walle = _policy(("walle", walle_w))
     assert isinstance(walle, WallE) and walle.alphas == (0.5, 0.25, 2.0, 0.125, 4.0)
     assert {kernels.FEATURES[i] for i, v in enumerate(walle.score_weights) if v} == set(FREE_TERMS)
@@ -50,17 +62,45 @@ def test_a_smoke_run_writes_its_record(tmp_path: Path) -> None:
     rc = main(["--quick", "--iterations", "1", "--population", "2", "--elite", "1", "--jobs", "1", "--out", str(out)])
     assert rc == 0
     record = json.loads(out.read_text())
-    assert set(record["weights"]) == set(kernels.FEATURES) - {"ij"}
+    assert set(record["weights"]) == set(TERMS) - {"ij"}
     assert set(record["references"]) == {"dbl", "hm", "first_fit", "column_building", "walle_seed"}
     assert record["history"][0]["iteration"] == 0
     best = record["best_reference"]
     assert all(best[s.name] == max(r[s.name] for r in record["references"].values()) for s in TUNING_SUITES)
 
 
-def test_the_shipped_weights_are_the_tuned_record() -> None:
-    record = json.loads((Path(__file__).parents[2] / "training/tuned/feature_score.json").read_text())
-    assert {k: v for k, v in record["weights"].items() if v} == FeatureScore().weights
+def test_parse_grid_is_every_combination_in_listed_order() -> None:
+    assert parse_grid(["dead_top=0,1", "dead_side=0.5,2"]) == [
+        {"dead_top": 0.0, "dead_side": 0.5}, {"dead_top": 0.0, "dead_side": 2.0},
+        {"dead_top": 1.0, "dead_side": 0.5}, {"dead_top": 1.0, "dead_side": 2.0},
+    ]
+    for bad in (["dead_top"], ["nope=1"], ["dead_top=a"]):
+        with pytest.raises(ValueError):
+            parse_grid(bad)
+
+
+def test_a_grid_smoke_run_writes_every_point(tmp_path: Path) -> None:
+    out = tmp_path / "grid.json"
+    assert main(["--quick", "--jobs", "1", "--grid", "dead_top=0,1", "--out", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert sorted(p["set"]["dead_top"] for p in record["grid"]) == [0.0, 1.0]
+    assert record["grid"][0]["objective"] >= record["grid"][1]["objective"]
+    assert main(["--grid", "bogus=1", "--out", str(out)]) == 2
+
+
+def test_the_shipped_weights_are_the_tuned_records() -> None:
+    tuned = Path(__file__).parents[2] / "training/tuned"
+    record = json.loads((tuned / "feature_score.json").read_text())
+    shipped = FeatureScore().weights
+    assert {k: v for k, v in record["weights"].items() if v} == {k: v for k, v in shipped.items()
+                                                                  if k not in RERANK_TERMS}
     assert record["args"]["seed"] == str(TUNING_SEED)
+    # the re-ranking terms: a grid point of both grid records (two tuning seeds), the others fixed
+    for name, seed in (("feature_score_dead.json", TUNING_SEED), ("feature_score_dead_1000.json", 1000)):
+        grid = json.loads((tuned / name).read_text())
+        assert grid["args"]["seed"] == str(seed) and seed >= TRAIN_SEED_MIN
+        assert {t: shipped[t] for t in RERANK_TERMS} in [p["set"] for p in grid["grid"]]
+        assert all(grid["base_weights"][k] == v for k, v in shipped.items() if k not in RERANK_TERMS)
 
 
 def test_walles_free_alphas_are_the_tuned_record() -> None:
