@@ -377,6 +377,7 @@ def rank_points(
     weights: np.ndarray,
     in_order: bool,
     k: int,
+    enough: int,
     out_s: np.ndarray,
     out_i: np.ndarray,
     limits: tuple,
@@ -385,8 +386,9 @@ def rank_points(
     (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many.
 
     `points` rows are grouped by ascending container (update_points keeps them so). In "in_order"
-    mode a full top-k from earlier containers cannot be displaced by a later one, so the scan stops
-    at the first container boundary after the top-k is full.
+    mode candidates from earlier containers cannot be displaced by a later one's, so the scan stops at
+    the first container boundary once `enough` are held: k for an exact top-k; fewer where the caller
+    uses only the first `enough` of a re-ordering that keeps containers in order.
     """
     n = 0
     prev_c = -1
@@ -395,7 +397,7 @@ def rank_points(
     for p in range(n_points):
         c = points[p, 0]
         if c != prev_c:
-            if in_order and n >= k:
+            if in_order and n >= enough:
                 break
             prev_c = c
         if not has_room(limits, c):
@@ -516,17 +518,19 @@ def rank_cells(
     weights: np.ndarray,
     in_order: bool,
     k: int,
+    enough: int,
     out_s: np.ndarray,
     out_i: np.ndarray,
     limits: tuple,
 ) -> int:
-    """Ranking over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k."""
+    """Ranking over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k;
+    in_order: stops at the first container once `enough` are held (rank_points)."""
     n = 0
     scratch = np.empty(N_FEATURES, dtype=np.float64)
     weighed = bears(limits)
     for c in range(c_lo, c_hi):
-        if in_order and n >= k:
-            break  # later containers cannot displace a full top-k (kernels docstring)
+        if in_order and n >= enough:
+            break  # later containers cannot displace these (kernels docstring)
         if not has_room(limits, c):
             continue
         hm = heights[c]
@@ -729,8 +733,8 @@ def warm_up() -> None:
         rest_level(heights[0], 0, 0, 2, 2, 2, 9, support)
         for in_order in (False, True):
             for scorer, w in ((SCORE_STABILITY, alphas), (SCORE_FEATURES, weights)):
-                rank_points(heights, 9, points, n, ext, support, scorer, w, in_order, 4, out_s, out_i, lim)
-                rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, out_s, out_i, lim)
+                rank_points(heights, 9, points, n, ext, support, scorer, w, in_order, 4, 4, out_s, out_i, lim)
+                rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, 4, out_s, out_i, lim)
         for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST, MODE_DBL, MODE_HM):
             scan(heights, 0, 2, 9, ext, support, mode, out, lim)
 

@@ -38,6 +38,7 @@ def rank_candidates(
     weights: np.ndarray,
     in_order: bool = True,
     search: str = "points",
+    enough: int | None = None,
 ) -> list[Placement]:
     """The k best feasible placements by a kernel score (kernels.SCORE_*), best first.
 
@@ -45,10 +46,13 @@ def rank_candidates(
     built on this ranking or on scan_choose keeps them. search "points": the seed's search space, then
     every cell of the open containers when it holds no feasible anchor, so "a new container only when
     no open one has a feasible position" holds exactly; "cells": every anchor. A new container is
-    ranked only when no open one takes the box.
+    ranked only when no open one takes the box. enough (in_order only): the scan may stop at a container
+    boundary once that many are held (kernels.rank_points), for a caller that re-orders the list but
+    keeps containers in order and uses only its first `enough`; k by default (an exact top-k).
     """
     if k < 1:
         raise ValueError("k must be >= 1")
+    enough = k if enough is None else min(max(enough, 1), k)
     if not state.uniform:
         return _rank_mixed(state, box, k, scorer, weights, in_order, search)
     ext, orient_idx = state.fitting_extents(box)
@@ -61,12 +65,12 @@ def rank_candidates(
         if search == "points":
             n = kernels.rank_points(
                 state.heights, height, state.points, state.n_points, ext, support, scorer, weights, in_order, k,
-                out_s, out_i, limits,
+                enough, out_s, out_i, limits,
             )
         if n == 0:
             n = kernels.rank_cells(
-                state.heights, 0, state.n_open, height, ext, support, scorer, weights, in_order, k, out_s, out_i,
-                limits,
+                state.heights, 0, state.n_open, height, ext, support, scorer, weights, in_order, k, enough, out_s,
+                out_i, limits,
             )
         if n == 0:
             state.note_unfit(ext, box.weight)
@@ -75,11 +79,13 @@ def rank_candidates(
         if search == "points":
             start = np.array([[c, 0, 0]], dtype=np.int32)
             n = kernels.rank_points(
-                state.heights, height, start, 1, ext, support, scorer, weights, in_order, k, out_s, out_i, limits
+                state.heights, height, start, 1, ext, support, scorer, weights, in_order, k, enough, out_s, out_i,
+                limits,
             )
         else:
             n = kernels.rank_cells(
-                state.heights, c, c + 1, height, ext, support, scorer, weights, in_order, k, out_s, out_i, limits
+                state.heights, c, c + 1, height, ext, support, scorer, weights, in_order, k, enough, out_s, out_i,
+                limits,
             )
     return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(n)]
 
@@ -143,11 +149,12 @@ def _rank_one(
     support = int(state.support)
     if points is not None:
         n = kernels.rank_points(
-            stack, spec.height, points, len(points), ext, support, scorer, weights, in_order, k, out_s, out_i, limits
+            stack, spec.height, points, len(points), ext, support, scorer, weights, in_order, k, k, out_s, out_i,
+            limits,
         )
     else:
         n = kernels.rank_cells(
-            stack, 0, 1, spec.height, ext, support, scorer, weights, in_order, k, out_s, out_i, limits
+            stack, 0, 1, spec.height, ext, support, scorer, weights, in_order, k, k, out_s, out_i, limits
         )
     rows: list[Row] = []
     for t in range(n):

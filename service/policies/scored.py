@@ -117,27 +117,27 @@ class FeatureScore:
         # repeated so far the terms weigh nothing and the kernel's ranking stands
         repetition = state.repetition
         dead = repetition > 0.0 and (self._dead_top != 0.0 or self._dead_side != 0.0)
+        # the first k of the re-ordering come from the earliest containers holding k candidates, so the
+        # kernel may stop there (enough=k) however many it ranks for the re-ordering
         ranked = rank_candidates(
             state, box, max(k, self.rerank) if dead else k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
-            in_order=self.in_order, search=self.search_for(state.container, len(ext)),
+            in_order=self.in_order, search=self.search_for(state.container, len(ext)), enough=k,
         )
         if not dead or not ranked:
             return ranked
         best = state.reach(box)
         dead_top, dead_side = self._dead_top * repetition, self._dead_side * repetition
-        rescored = []
+        scores = []
         for p in ranked:
             spec = self._spec(state, box, p.container)
             top, gx, gy = spec.height - p.z - p.dz, spec.length - p.x - p.dx, spec.width - p.y - p.dy
-            score = (p.score or 0.0) - dead_top * (top - best[top]) / spec.height - dead_side * (
+            scores.append(float((p.score or 0.0) - dead_top * (top - best[top]) / spec.height - dead_side * (
                 (gx - best[gx]) / spec.length + (gy - best[gy]) / spec.width
-            )
-            rescored.append(replace(p, score=float(score)))
+            )))
         order = sorted(
-            range(len(rescored)),
-            key=lambda i: (rescored[i].container if self.in_order else 0, -(rescored[i].score or 0.0), i),
+            range(len(ranked)), key=lambda i: (ranked[i].container if self.in_order else 0, -scores[i], i)
         )
-        return [rescored[i] for i in order[:k]]
+        return [replace(ranked[i], score=scores[i]) for i in order[:k]]
 
     @staticmethod
     def _spec(state: ShipmentState, box: Box, c: int) -> ContainerSpec:

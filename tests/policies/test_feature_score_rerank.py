@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import itertools
 
+import numpy as np
 import pytest
 
-from service.engine import Box, ContainerSpec, Placement, ShipmentState
+from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
 from service.policies import FeatureScore
+from service.policies.base import rank_candidates
 from service.policies.scored import DEFAULT_WEIGHTS, RERANK_TERMS
+from training.datasets import cut_episodes
 
 
 def _longest_row(sides: set[int], gap: int) -> int:
@@ -83,3 +86,24 @@ def test_weights_are_checked() -> None:
         FeatureScore(weights={"dead_bottom": 1.0})
     with pytest.raises(ValueError, match="rerank"):
         FeatureScore(rerank=0)
+
+
+def test_the_kernel_stops_early_only_where_the_first_candidates_cannot_change() -> None:
+    # rank_candidates(enough=e) may stop at a container boundary once e are held: its first e (and
+    # feature_score's choice) equal those of the full top-10, decision by decision, on a shipment
+    # that fills several containers
+    episode = next(iter(cut_episodes(1, seed=1001)))
+    state = ShipmentState(episode.container, episode.max_containers, "corners")
+    policy = FeatureScore()
+    weights = np.asarray(policy.score_weights, dtype=np.float64)
+    stopped_short = 0
+    for box in episode.boxes[:150]:
+        full = rank_candidates(state, box, 10, scorer=kernels.SCORE_FEATURES, weights=weights)
+        for enough in (1, 3):
+            early = rank_candidates(state, box, 10, scorer=kernels.SCORE_FEATURES, weights=weights, enough=enough)
+            assert early[:enough] == full[:enough]
+            stopped_short += len(early) < len(full)
+        p = policy.choose(state, box)
+        assert p is not None
+        state.place(p, box)
+    assert state.n_open >= 3 and stopped_short > 0
