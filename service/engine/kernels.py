@@ -737,6 +737,7 @@ def warm_up() -> None:
                 rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, 4, out_s, out_i, lim)
         for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST, MODE_DBL, MODE_HM):
             scan(heights, 0, 2, 9, ext, support, mode, out, lim)
+    rescore_dead_gaps(out_s, out_i, 0, ext, reach_floor(np.array([2, 3], dtype=np.int64), 9), 9, 6, 5, 0.5, 0.5, True)
 
 
 @njit(cache=True, nogil=True)
@@ -760,3 +761,49 @@ def reach_floor(sides: np.ndarray, n: int) -> np.ndarray:
             last = v
         best[v] = last
     return best
+
+
+@njit(cache=True, nogil=True)
+def rescore_dead_gaps(
+    out_s: np.ndarray,
+    out_i: np.ndarray,
+    n: int,
+    ext: np.ndarray,
+    best: np.ndarray,
+    height: int,
+    length: int,
+    width: int,
+    w_top: float,
+    w_side: float,
+    in_order: bool,
+) -> None:
+    """feature_score's re-ranking (service/policies/scored.py, RERANK_TERMS) of a ranked top-n in place.
+
+    Each score loses w_top * (g - best[g]) / height for the gap g above the box and w_side * ((gx -
+    best[gx]) / length + (gy - best[gy]) / width) for the gaps to the far walls; best is reach_floor's
+    table. The rows are then re-sorted, stably, by (c when in_order, -score): ties keep their order.
+    """
+    for t in range(n):
+        o = out_i[t, 4]
+        top = height - out_i[t, 3] - ext[o, 2]
+        gx = length - out_i[t, 1] - ext[o, 0]
+        gy = width - out_i[t, 2] - ext[o, 1]
+        out_s[t] = out_s[t] - w_top * (top - best[top]) / height - w_side * (
+            (gx - best[gx]) / length + (gy - best[gy]) / width
+        )
+    row = np.empty(5, dtype=out_i.dtype)
+    for t in range(1, n):
+        s = out_s[t]
+        for v in range(5):
+            row[v] = out_i[t, v]
+        j = t - 1
+        while j >= 0 and (
+            (in_order and out_i[j, 0] > row[0]) or ((not in_order or out_i[j, 0] == row[0]) and out_s[j] < s)
+        ):
+            out_s[j + 1] = out_s[j]
+            for v in range(5):
+                out_i[j + 1, v] = out_i[j, v]
+            j -= 1
+        out_s[j + 1] = s
+        for v in range(5):
+            out_i[j + 1, v] = row[v]

@@ -39,6 +39,7 @@ def rank_candidates(
     in_order: bool = True,
     search: str = "points",
     enough: int | None = None,
+    dead_gaps: tuple[np.ndarray, float, float] | None = None,
 ) -> list[Placement]:
     """The k best feasible placements by a kernel score (kernels.SCORE_*), best first.
 
@@ -46,15 +47,19 @@ def rank_candidates(
     built on this ranking or on scan_choose keeps them. search "points": the seed's search space, then
     every cell of the open containers when it holds no feasible anchor, so "a new container only when
     no open one has a feasible position" holds exactly; "cells": every anchor. A new container is
-    ranked only when no open one takes the box. enough (in_order only): the scan may stop at a container
-    boundary once that many are held (kernels.rank_points), for a caller that re-orders the list but
-    keeps containers in order and uses only its first `enough`; k by default (an exact top-k).
+    ranked only when no open one takes the box. enough: only the first `enough` are returned (k by
+    default), and with in_order the scan may stop at a container boundary once that many are held
+    (kernels.rank_points): enough for a caller that re-orders the top-k but keeps containers in order.
+    dead_gaps (reach table, w_top, w_side; one container type only): the top-k is re-scored and
+    re-sorted by kernels.rescore_dead_gaps before the first `enough` are taken (feature_score).
     """
     if k < 1:
         raise ValueError("k must be >= 1")
     enough = k if enough is None else min(max(enough, 1), k)
     if not state.uniform:
-        return _rank_mixed(state, box, k, scorer, weights, in_order, search)
+        if dead_gaps is not None:
+            raise ValueError("dead_gaps takes one container type (several: re-score the placements)")
+        return _rank_mixed(state, box, k, scorer, weights, in_order, search)[:enough]
     ext, orient_idx = state.fitting_extents(box)
     out_s = np.empty(k, dtype=np.float64)
     out_i = np.empty((k, 5), dtype=np.int64)
@@ -87,7 +92,13 @@ def rank_candidates(
                 state.heights, c, c + 1, height, ext, support, scorer, weights, in_order, k, enough, out_s, out_i,
                 limits,
             )
-    return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(n)]
+    if dead_gaps is not None and n:
+        best, w_top, w_side = dead_gaps
+        spec = state.container
+        kernels.rescore_dead_gaps(
+            out_s, out_i, n, ext, best, spec.height, spec.length, spec.width, w_top, w_side, in_order
+        )
+    return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(min(n, enough))]
 
 
 def scan_choose(state: ShipmentState, box: Box, mode: int) -> Placement | None:

@@ -117,16 +117,25 @@ class FeatureScore:
         # repeated so far the terms weigh nothing and the kernel's ranking stands
         repetition = state.repetition
         dead = repetition > 0.0 and (self._dead_top != 0.0 or self._dead_side != 0.0)
-        # the first k of the re-ordering come from the earliest containers holding k candidates, so the
-        # kernel may stop there (enough=k) however many it ranks for the re-ordering
-        ranked = rank_candidates(
-            state, box, max(k, self.rerank) if dead else k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
-            in_order=self.in_order, search=self.search_for(state.container, len(ext)), enough=k,
-        )
-        if not dead or not ranked:
-            return ranked
+        search = self.search_for(state.container, len(ext))
+        if not dead:
+            return rank_candidates(state, box, k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
+                                   in_order=self.in_order, search=search)
         best = state.reach(box)
         dead_top, dead_side = self._dead_top * repetition, self._dead_side * repetition
+        if state.uniform:
+            # re-scored in the kernel on the raw top-k (kernels.rescore_dead_gaps); the first k of the
+            # re-ordering come from the earliest containers holding k candidates, so the scan may stop
+            # there (enough=k) however many it ranks for the re-ordering
+            return rank_candidates(
+                state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=self._weights,
+                in_order=self.in_order, search=search, enough=k, dead_gaps=(best, dead_top, dead_side),
+            )
+        # several container types: each candidate's gaps at its own container's size
+        ranked = rank_candidates(
+            state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=self._weights,
+            in_order=self.in_order, search=search,
+        )
         scores = []
         for p in ranked:
             spec = self._spec(state, box, p.container)
