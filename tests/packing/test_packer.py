@@ -212,6 +212,26 @@ def test_evicted_states_are_rebuilt_from_the_log(packer_for: Callable[..., Packe
         assert packer.place(A, sid, "b0", Box(250, 250, 20)).row == answers[sid][0]
 
 
+def test_a_state_rebuilt_from_the_log_decides_as_the_cached_one(
+    packer_for: Callable[..., Packer], store_url: str
+) -> None:
+    # feature_score's dead-gap terms read the sides and box kinds placed so far: a packer that rebuilds a
+    # shipment from its log (nothing cached) must decide the next boxes exactly as the one that holds it
+    one = packer_for(store_url)
+    kinds = [Box(25, 15, 10), Box(40, 20, 15), Box(25, 15, 10), Box(20, 20, 20)]
+    sids = [create(one, policy="feature_score", max_containers=8) for _ in range(2)]
+    for n in range(30):
+        rows = [one.place(A, sid, f"b{n}", kinds[n % len(kinds)]).row for sid in sids]
+        assert rows[0].placement == rows[1].placement
+    placed = [r.placement for r in one.get(A, sids[0]).placements]
+    assert len({tuple(sorted((p.dx, p.dy, p.dz))) for p in placed}) == 3 < len(placed)  # repetition 0.9
+    two = packer_for(store_url)  # a second process: it replays the log before its first decision
+    for n in range(30, 45):
+        box = kinds[(n * 7) % len(kinds)]
+        cached, rebuilt = one.place(A, sids[0], f"b{n}", box).row, two.place(A, sids[1], f"b{n}", box).row
+        assert cached.placement == rebuilt.placement, f"box {n}"
+
+
 def test_an_unreachable_store_is_store_unavailable(packer_for: Callable[..., Packer], tmp_path: Path) -> None:
     packer = packer_for(f"sqlite:///{tmp_path / 'no-such-dir' / 'x.db'}")
     with pytest.raises(StoreUnavailable, match="retry"):
