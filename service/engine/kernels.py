@@ -737,7 +737,8 @@ def warm_up() -> None:
                 rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, 4, out_s, out_i, lim)
         for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST, MODE_DBL, MODE_HM):
             scan(heights, 0, 2, 9, ext, support, mode, out, lim)
-    rescore_dead_gaps(out_s, out_i, 0, ext, reach_floor(np.array([2, 3], dtype=np.int64), 9), 9, 6, 5, 0.5, 0.5, True)
+    dims = np.zeros((0, 3), dtype=np.int64)
+    rescore_dead_gaps(out_s, out_i, 0, ext, dims, reach_floor(np.array([2, 3], dtype=np.int64), 9), 0.5, 0.5, True)
 
 
 @njit(cache=True, nogil=True)
@@ -769,22 +770,22 @@ def rescore_dead_gaps(
     out_i: np.ndarray,
     n: int,
     ext: np.ndarray,
+    dims: np.ndarray,
     best: np.ndarray,
-    height: int,
-    length: int,
-    width: int,
     w_top: float,
     w_side: float,
     in_order: bool,
 ) -> None:
     """feature_score's re-ranking (service/policies/scored.py, RERANK_TERMS) of a ranked top-n in place.
 
-    Each score loses w_top * (g - best[g]) / height for the gap g above the box and w_side * ((gx -
-    best[gx]) / length + (gy - best[gy]) / width) for the gaps to the far walls; best is reach_floor's
-    table. The rows are then re-sorted, stably, by (c when in_order, -score): ties keep their order.
+    dims: int64 (n, 3), the length, width and height of each row's container. Each score loses w_top *
+    (g - best[g]) / height for the gap g above the box and w_side * ((gx - best[gx]) / length + (gy -
+    best[gy]) / width) for the gaps to the far walls; best is reach_floor's table. The rows are then
+    re-sorted, stably, by (c when in_order, -score): ties keep their order.
     """
     for t in range(n):
         o = out_i[t, 4]
+        length, width, height = dims[t, 0], dims[t, 1], dims[t, 2]
         top = height - out_i[t, 3] - ext[o, 2]
         gx = length - out_i[t, 1] - ext[o, 0]
         gy = width - out_i[t, 2] - ext[o, 1]

@@ -377,7 +377,8 @@ class ShipmentState:
         key = self._sides_key
         if not self._sides.issuperset(box.sides):
             key = tuple(sorted(self._sides.union(box.sides)))
-        return _reach_table(key, max(max(t.length, t.width, t.height) for t in self.types))
+        frame = self.container  # with several types, the box around them all
+        return _reach_table(key, max(frame.length, frame.width, frame.height))
 
     @property
     def repetition(self) -> float:

@@ -50,16 +50,15 @@ def rank_candidates(
     ranked only when no open one takes the box. enough: only the first `enough` are returned (k by
     default), and with in_order the scan may stop at a container boundary once that many are held
     (kernels.rank_points): enough for a caller that re-orders the top-k but keeps containers in order.
-    dead_gaps (reach table, w_top, w_side; one container type only): the top-k is re-scored and
-    re-sorted by kernels.rescore_dead_gaps before the first `enough` are taken (feature_score).
+    dead_gaps (reach table, w_top, w_side): the top-k is re-scored and re-sorted by
+    kernels.rescore_dead_gaps, each row at its own container's size, before the first `enough` are
+    taken (feature_score).
     """
     if k < 1:
         raise ValueError("k must be >= 1")
     enough = k if enough is None else min(max(enough, 1), k)
     if not state.uniform:
-        if dead_gaps is not None:
-            raise ValueError("dead_gaps takes one container type (several: re-score the placements)")
-        return _rank_mixed(state, box, k, scorer, weights, in_order, search)[:enough]
+        return _rank_mixed(state, box, k, scorer, weights, in_order, search, enough, dead_gaps)
     ext, orient_idx = state.fitting_extents(box)
     out_s = np.empty(k, dtype=np.float64)
     out_i = np.empty((k, 5), dtype=np.int64)
@@ -93,11 +92,9 @@ def rank_candidates(
                 limits,
             )
     if dead_gaps is not None and n:
-        best, w_top, w_side = dead_gaps
         spec = state.container
-        kernels.rescore_dead_gaps(
-            out_s, out_i, n, ext, best, spec.height, spec.length, spec.width, w_top, w_side, in_order
-        )
+        dims = np.tile(np.array([spec.length, spec.width, spec.height], dtype=np.int64), (n, 1))
+        kernels.rescore_dead_gaps(out_s, out_i, n, ext, dims, *dead_gaps, in_order)
     return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(min(n, enough))]
 
 
@@ -175,10 +172,12 @@ def _rank_one(
 
 
 def _rank_mixed(
-    state: ShipmentState, box: Box, k: int, scorer: int, weights: np.ndarray, in_order: bool, search: str
+    state: ShipmentState, box: Box, k: int, scorer: int, weights: np.ndarray, in_order: bool, search: str,
+    enough: int, dead_gaps: tuple[np.ndarray, float, float] | None,
 ) -> list[Placement]:
     ext, orient_idx = state.fitting_extents(box)
     rows: list[Row] = []
+    specs: dict[int, ContainerSpec] = {}
     if state.n_open and not state.known_unfit(ext, box.weight):
         if search == "points":
             for c, spec in _open_kinds(state, box):
@@ -186,6 +185,7 @@ def _rank_mixed(
         if not rows:
             for c, spec in _open_kinds(state, box):
                 rows += _rank_one(state, box, c, spec, ext, k, scorer, weights, in_order, None)
+        specs = dict(_open_kinds(state, box))
         if not rows:
             state.note_unfit(ext, box.weight)
     if not rows:
@@ -194,11 +194,19 @@ def _rank_mixed(
             c, spec = new
             start = np.zeros((1, 3), dtype=np.int32) if search == "points" else None
             rows = _rank_one(state, box, c, spec, ext, k, scorer, weights, in_order, start)
+            specs = {c: spec}
     if in_order:
         rows.sort(key=lambda r: (r[1], -r[0], r[2], r[3], r[5]))
     else:
         rows.sort(key=lambda r: (-r[0], r[1], r[2], r[3], r[5]))
-    return [placement_from(box, orient_idx, np.array(r[1:]), r[0]) for r in rows[:k]]
+    rows = rows[:k]
+    if dead_gaps is not None and rows:
+        out_s = np.array([r[0] for r in rows], dtype=np.float64)
+        out_i = np.array([r[1:] for r in rows], dtype=np.int64)
+        dims = np.array([(s.length, s.width, s.height) for s in (specs[r[1]] for r in rows)], dtype=np.int64)
+        kernels.rescore_dead_gaps(out_s, out_i, len(rows), ext, dims, *dead_gaps, in_order)
+        return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(min(len(rows), enough))]
+    return [placement_from(box, orient_idx, np.array(r[1:]), r[0]) for r in rows[:enough]]
 
 
 def _scan_mixed(state: ShipmentState, box: Box, mode: int) -> Placement | None:

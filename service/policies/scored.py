@@ -19,7 +19,7 @@ boxes under a 220 cm roof wastes 25 cm a column and a stack of 24 cm ones 4 cm).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -121,37 +121,11 @@ class FeatureScore:
         if not dead:
             return rank_candidates(state, box, k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
                                    in_order=self.in_order, search=search)
-        best = state.reach(box)
-        dead_top, dead_side = self._dead_top * repetition, self._dead_side * repetition
-        if state.uniform:
-            # re-scored in the kernel on the raw top-k (kernels.rescore_dead_gaps); the first k of the
-            # re-ordering come from the earliest containers holding k candidates, so the scan may stop
-            # there (enough=k) however many it ranks for the re-ordering
-            return rank_candidates(
-                state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=self._weights,
-                in_order=self.in_order, search=search, enough=k, dead_gaps=(best, dead_top, dead_side),
-            )
-        # several container types: each candidate's gaps at its own container's size
-        ranked = rank_candidates(
+        # re-scored in the kernel on the raw top-k (kernels.rescore_dead_gaps); the first k of the
+        # re-ordering come from the earliest containers holding k candidates, so the scan may stop there
+        # (enough=k) however many it ranks for the re-ordering
+        gaps = (state.reach(box), self._dead_top * repetition, self._dead_side * repetition)
+        return rank_candidates(
             state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=self._weights,
-            in_order=self.in_order, search=search,
+            in_order=self.in_order, search=search, enough=k, dead_gaps=gaps,
         )
-        scores = []
-        for p in ranked:
-            spec = self._spec(state, box, p.container)
-            top, gx, gy = spec.height - p.z - p.dz, spec.length - p.x - p.dx, spec.width - p.y - p.dy
-            scores.append(float((p.score or 0.0) - dead_top * (top - best[top]) / spec.height - dead_side * (
-                (gx - best[gx]) / spec.length + (gy - best[gy]) / spec.width
-            )))
-        order = sorted(
-            range(len(ranked)), key=lambda i: (ranked[i].container if self.in_order else 0, -scores[i], i)
-        )
-        return [replace(ranked[i], score=scores[i]) for i in order[:k]]
-
-    @staticmethod
-    def _spec(state: ShipmentState, box: Box, c: int) -> ContainerSpec:
-        """Container c's type, the one a new container would take for `box` when c is the next one."""
-        if state.uniform or c < state.n_open:
-            return state.spec_of(c)
-        t = state.new_type(box)
-        return state.container if t is None else state.types[t]
