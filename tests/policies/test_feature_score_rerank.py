@@ -1,10 +1,8 @@
 """feature_score's re-ranking terms (scored.RERANK_TERMS): the scores it returns are the kernel's less
-the dead gaps, worked out here by enumeration, the order is the kernel's key on those scores, and a
-flow that never repeats a box is ranked exactly as without the terms."""
+the dead gaps (worked out with the brute-force oracle's longest_row), the order is the kernel's key on
+those scores, and a flow that never repeats a box is ranked exactly as without the terms."""
 
 from __future__ import annotations
-
-import itertools
 
 import numpy as np
 import pytest
@@ -13,14 +11,8 @@ from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
 from service.policies import FeatureScore
 from service.policies.base import rank_candidates
 from service.policies.scored import DEFAULT_WEIGHTS, RERANK_TERMS
+from tests.engine import brute_force as bf
 from training.datasets import cut_episodes
-
-
-def _longest_row(sides: set[int], gap: int) -> int:
-    """The longest total <= gap of the sides, each any number of times (enumerated)."""
-    ranges = [range(gap // s + 1) for s in sorted(sides)]
-    return max(t for combo in itertools.product(*ranges) if (t := sum(c * s for c, s in
-                                                                  zip(combo, sorted(sides), strict=True))) <= gap)
 
 
 def _kernel_only() -> FeatureScore:
@@ -50,8 +42,8 @@ def test_scores_are_the_kernels_less_the_dead_gaps() -> None:
     by_spot = {(p.x, p.y, p.z, p.dx, p.dy, p.dz): p.score for p in kernel}
     for p in ranked:
         top, gx, gy = 30 - p.z - p.dz, 60 - p.x - p.dx, 40 - p.y - p.dy
-        dead_top = (top - _longest_row(sides, top)) / 30
-        dead_side = (gx - _longest_row(sides, gx)) / 60 + (gy - _longest_row(sides, gy)) / 40
+        dead_top = (top - bf.longest_row(sides, top)) / 30
+        dead_side = (gx - bf.longest_row(sides, gx)) / 60 + (gy - bf.longest_row(sides, gy)) / 40
         expected = by_spot[(p.x, p.y, p.z, p.dx, p.dy, p.dz)] - r * (
             DEFAULT_WEIGHTS["dead_top"] * dead_top + DEFAULT_WEIGHTS["dead_side"] * dead_side)
         assert p.score == pytest.approx(expected, abs=1e-9)
