@@ -61,19 +61,26 @@ class _TooLarge(Exception):
 
 
 def layout(
-    length: int, width: int, height: int, orientations: Sequence[_Orientation], deadline: float | None = None
+    length: int,
+    width: int,
+    height: int,
+    orientations: Sequence[_Orientation],
+    deadline: float | None = None,
+    values: Sequence[float] | None = None,
 ) -> list[tuple[int, int, int, int, int, int, int, str]] | None:
     """The best guillotine layout (module docstring) as (kind, x, y, z, dx, dy, dz, name), bottom layers
-    first; None when it would value more than MAX_STATES sub-cuboids or pass `deadline`."""
+    first; None when it would value more than MAX_STATES sub-cuboids or pass `deadline`. Best: the most
+    volume, or with `values` (one per kind index) the most value, a box of kind k worth values[k]
+    (columns.py prices kinds so)."""
     fx = _floor(length, {o[1] for o in orientations})
     fy = _floor(width, {o[2] for o in orientations})
     fz = _floor(height, {o[3] for o in orientations})
     rx, ry = _raster(fx), _raster(fy)
 
-    memo: dict[tuple[int, int, int], tuple[int, _Choice]] = {}
+    memo: dict[tuple[int, int, int], tuple[float, _Choice]] = {}
 
-    def value(sx: int, sy: int, sz: int) -> int:
-        """The most volume a guillotine layout packs into a sub-cuboid of sizes sx x sy x sz (memo)."""
+    def value(sx: int, sy: int, sz: int) -> float:
+        """The most volume (value) a guillotine layout packs into a sub-cuboid of sx x sy x sz (memo)."""
         if sx == 0 or sy == 0 or sz == 0:
             return 0
         found = memo.get((sx, sy, sz))
@@ -81,12 +88,13 @@ def layout(
             return found[0]
         if len(memo) >= MAX_STATES or (deadline is not None and time.perf_counter() > deadline):
             raise _TooLarge
-        best: tuple[int, _Choice] = (0, None)
+        best: tuple[float, _Choice] = (0, None)
         for o in orientations:
-            _, dx, dy, dz, _ = o
+            k, dx, dy, dz, _ = o
             if dx <= sx and dy <= sy and dz <= sz:
                 nx, ny = sx // dx, sy // dy
-                v = nx * ny * dx * dy * dz + value(fx[nx * dx], fy[ny * dy], fz[sz - dz])
+                unit = dx * dy * dz if values is None else values[k]
+                v = nx * ny * unit + value(fx[nx * dx], fy[ny * dy], fz[sz - dz])
                 if v > best[0]:
                     best = (v, (o, nx, ny))
         for p in rx:

@@ -30,9 +30,11 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
     first block score first, then the PILOT_WAYS best of them built again with a pilot over the
     BLOCK_PILOT best blocks at each step, while they are expected to end within PILOT_SHARE of the
     budget, then the other ways;
-  - where it needs several containers, repeated patterns instead (patterns.py: each container's mix of
-    kinds, by a pilot over one-container fills made by the block builds and the sorted greedy passes,
-    the pilot stopping at PATTERN_SHARE of the budget);
+  - where it needs several containers, first column generation (columns.py: how many containers of
+    each mix of kinds, by a linear and an integer programme over guillotine layouts, within
+    COLUMN_SHARE of the budget), then, after the block builds, repeated patterns (patterns.py: each
+    container's mix of kinds, by a pilot over one-container fills made by the block builds and the
+    sorted greedy passes, the pilot stopping at PATTERN_SHARE of the budget);
   - after the first ordering where a block or pattern plan beats it, else after the last one,
     BLOCK_RESTARTS randomised builds of the way that built best (seeded like the climb below), while
     the budget lasts.
@@ -64,7 +66,7 @@ from dataclasses import dataclass
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support
 from service.policies import Policy
 
-from . import blocks, guillotine, patterns
+from . import blocks, columns, guillotine, patterns
 from .blocks import ANCHOR_ORDERS, BLOCK_SCORES, BlockScore
 
 LOOKAHEAD_K = 3
@@ -107,6 +109,8 @@ PILOT_SHARE = 0.8
 """The share of the budget by which a piloted build must be expected to end to start."""
 PATTERN_SHARE = 0.5
 """The share of a free order's budget by which the pilot of repeated patterns (patterns.py) stops."""
+COLUMN_SHARE = 0.25
+"""The share of a free order's budget column generation (columns.py) may take before the block builds."""
 DISTINCT_WAYS: tuple[tuple[str, BlockScore], ...] = (
     ("wall", BLOCK_SCORES[0][1]),
     ("level", BLOCK_SCORES[0][1]),
@@ -160,6 +164,8 @@ class Plan:
     """Free orders: the repeated-pattern constructions tried (patterns.py: 0 or 1)."""
     piloted_tried: int = 0
     """Free orders: the block builds tried with a pilot at each block (blocks.build's pilot)."""
+    columns_tried: int = 0
+    """Free orders: the column-generation constructions tried (columns.py: 0 or 1)."""
 
     @property
     def containers_used(self) -> int:
@@ -393,7 +399,7 @@ def plan_free(
 
     # the mean pass of each kind so far: a block build may cost a fifth of a greedy pass, so a mean over
     # both would let a greedy pass overrun the budget
-    spent = {"blocks": [0.0, 0], "greedy": [0.0, 0], "patterns": [0.0, 0], "pilot": [0.0, 0]}
+    spent = {"blocks": [0.0, 0], "greedy": [0.0, 0], "patterns": [0.0, 0], "pilot": [0.0, 0], "columns": [0.0, 0]}
 
     def fits_budget(kind: str = "greedy", share: float = 1.0) -> bool:
         elapsed = time.perf_counter() - started
@@ -445,7 +451,19 @@ def plan_free(
     # the deterministic block builds first: they cost a fraction of a greedy pass of a slow policy; at most
     # half the budget, so that the first greedy pass (of a cost not known yet) still fits on a large order
     several = state.max_containers - state.n_open > 1 and sum(b.volume for b in boxes) > state.container.volume
-    n_patterns = n_piloted = 0
+    n_patterns = n_piloted = n_columns = 0
+    if repeats and several:
+        # the mix of kinds per container as a cutting-stock problem, first: a few layouts and two small
+        # linear programmes, where its plan often needs as few containers as the volume allows; the
+        # optimiser's first import is not the order's time
+        started += columns.load()
+        t0 = time.perf_counter()
+        solved = columns.build(state, boxes, t0 + budget * COLUMN_SHARE)
+        if solved is not None:
+            # what the patterns leave, by the policy, largest first
+            rest = _place_in_order(solved.state, boxes, solved.left, lambda trial, i: policy.choose(trial, boxes[i]))
+            keep(Plan((*solved.steps, *rest.steps), rest.unplaced, rest.state), "columns", t0)
+            n_columns = 1
     if repeats and not several:
         # one container's worth: first the container-after-container ways of the first block score (the
         # best plain builds on BR-like orders: 84.5 and 85.8 % against 82.7 and 83.1 with the other), then
@@ -521,7 +539,7 @@ def plan_free(
         keep(plan, "greedy", t0)
         if _value(plan) > _value(best_greedy):
             best_greedy, best_trial = plan, (order, best_trial[1])
-    return Plan(best.steps, best.unplaced, best.state, by_keys, climbed, n_blocks, n_patterns, n_piloted)
+    return Plan(best.steps, best.unplaced, best.state, by_keys, climbed, n_blocks, n_patterns, n_piloted, n_columns)
 
 
 def _perturbed(order: Sequence[int], rng: random.Random) -> list[int]:

@@ -79,9 +79,9 @@ def buffer_rows(policy_name: str, eps: list[Episode], sizes: list[int]) -> list[
 
 def order_rows(policy_name: str, counts: list[int], seed: int) -> list[str]:
     rows = [
-        "| boxes | budget s | orderings | perturbations | block builds | piloted builds | pattern plans | seconds "
-        "| containers | volume bound | fill % |",
-        "|---" * 11 + "|",
+        "| boxes | budget s | orderings | perturbations | block builds | piloted builds | pattern plans "
+        "| column plans | seconds | containers | volume bound | fill % |",
+        "|---" * 12 + "|",
     ]
     for count in counts:
         boxes: list[Box] = []
@@ -100,9 +100,9 @@ def repeated_rows(policy_name: str, counts: list[int], seed: int) -> list[str]:
     kinds = list(dict.fromkeys(ep.boxes))
     rows = [
         f"{len(kinds)} kinds in {ep.container.length}x{ep.container.width}x{ep.container.height} containers\n",
-        "| boxes | budget s | orderings | perturbations | block builds | piloted builds | pattern plans | seconds "
-        "| containers | volume bound | fill % |",
-        "|---" * 11 + "|",
+        "| boxes | budget s | orderings | perturbations | block builds | piloted builds | pattern plans "
+        "| column plans | seconds | containers | volume bound | fill % |",
+        "|---" * 12 + "|",
     ]
     for count in counts:
         rows += _order_rows(policy_name, ep.container, [kinds[i % len(kinds)] for i in range(count)])
@@ -120,7 +120,8 @@ def _order_rows(policy_name: str, container: ContainerSpec, boxes: list[Box]) ->
         shown = planning.planners.free_budget(len(boxes)) if budget is None else budget
         rows.append(
             f"| {len(boxes)} | {shown:.2f} | {plan.orderings_tried} | {plan.perturbations_tried} "
-            f"| {plan.blocks_tried} | {plan.piloted_tried} | {plan.patterns_tried} | {seconds:.2f} "
+            f"| {plan.blocks_tried} | {plan.piloted_tried} | {plan.patterns_tried} | {plan.columns_tried} "
+            f"| {seconds:.2f} "
             f"| {plan.containers_used} | {bound} | {100 * plan.fill:.1f} |"
         )
     return rows

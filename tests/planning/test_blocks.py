@@ -42,9 +42,12 @@ def test_repeated_boxes_go_in_as_blocks_where_the_greedy_wastes_containers() -> 
     # the policy alone wastes containers: one slab per container for the kernel's terms alone, and
     # still more than two a container with the dead-gap terms (they see the 20 cm side repeat)
     assert greedy.containers_used >= 4
+    # a block build alone packs them two a container (the free planner's column generation also does)
+    steps, unplaced, after = blocks.build(FeatureScore(), state, bs, *DISTINCT_WAYS[0])
+    assert after.n_open == 3 and not unplaced
+    legal(TRUCK, "corners", bs, steps, 8)
     plan = plan_free(FeatureScore(), state, bs, seconds=5.0)
     assert plan.containers_used == 3 and not plan.unplaced
-    assert plan.blocks_tried >= 1
     legal(TRUCK, "corners", bs, list(plan.steps), 8)
 
 
@@ -225,4 +228,4 @@ def test_the_planning_benchmark_prints_the_repeated_boxes_rows() -> None:
     assert len(table) == 2  # budget 0 (one ordering) and the default budget
     quick, full = ([c.strip() for c in r.strip("|").split("|")] for r in table)
     assert quick[2:5] == ["0", "0", "1"]  # with no time, only the first block build
-    assert int(full[2]) >= 1 and int(full[8]) <= int(quick[8])  # orderings tried too, never more containers
+    assert int(full[2]) >= 1 and int(full[9]) <= int(quick[9])  # orderings tried too, never more containers

@@ -38,6 +38,18 @@ def test_a_layout_fills_what_hand_counting_says_and_stands_fully_supported() -> 
     legal(spec, "full", [kinds[b[0]] for b in both], steps, 1)
 
 
+def test_a_layout_by_value_packs_the_kinds_worth_most() -> None:
+    # the same shapes priced: a thin box worth a big one packs ten thin ones (2 x 6 x 8 in 10 x 6 x 16:
+    # five along x, two up), where by volume the two big ones go in first
+    spec = ContainerSpec(10, 6, 16)
+    big, thin = Box(8, 4, 10), Box(2, 6, 8)
+    orientations = guillotine.orientations([big, thin], spec)
+    priced = guillotine.layout(10, 6, 16, orientations, values=[1.0, 1.0])
+    assert priced is not None and len(priced) == 10 and {b[0] for b in priced} == {1}
+    only_big = guillotine.layout(10, 6, 16, orientations, values=[1.0, 0.0])
+    assert only_big is not None and [b[0] for b in only_big] == [0, 0]
+
+
 def test_fills_with_too_few_copies_leave_out_what_is_missing_and_what_would_hang() -> None:
     # a 4 x 4 x 4 container of 2 x 2 x 2 cubes wants 8; with 5 the layout's first layer (4) and one on top
     spec = ContainerSpec(4, 4, 4)
