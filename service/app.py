@@ -77,6 +77,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics.bind_cache(packer.cache_info)
         app.state.packer = packer
         app.state.placement_pool = ThreadPoolExecutor(settings.placement_threads, thread_name_prefix="placement")
+        app.state.placement_lane = ThreadPoolExecutor(settings.lane_threads, thread_name_prefix="lane")
         _start_warm_up(app, with_packman=any(m.ok for m in registry.statuses()))
         stop_purge = _start_purge(packer, settings)
         log.info("packing service ready to accept requests (store %s)", _redacted(settings.database_url))
@@ -84,7 +85,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             stop_purge.set()
-            app.state.placement_pool.shutdown(wait=True)  # placements in flight finish before the store closes
+            # placements in flight finish before the store closes
+            app.state.placement_lane.shutdown(wait=True)
+            app.state.placement_pool.shutdown(wait=True)
             store.close()
 
     app = FastAPI(

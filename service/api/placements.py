@@ -173,9 +173,13 @@ class PlacementFastPath:
             await self.app(scope, _replay(body, receive), send)
             return
         scope["route"] = self.route
-        # the app's own pool (service.app's lifespan) rather than anyio's shared limiter: run_in_executor is
-        # one hand-off, where anyio.to_thread costs several context lookups per call (each a getpid call)
-        pool = scope["app"].state.placement_pool
+        # the app's own threads (service.app's lifespan) rather than anyio's shared limiter: run_in_executor
+        # is one hand-off, where anyio.to_thread costs several context lookups per call (each a getpid
+        # call). A plain placement (one decision) goes through the lane, one at a time by default
+        # (Settings.placement_lane_threads: fewer GIL hand-overs); one that looks ahead (roll-outs of up to
+        # 32 boxes) through the pool, so that it never holds up the plain ones queued behind it.
+        state = scope["app"].state
+        pool = state.placement_pool if parsed.upcoming else state.placement_lane
         loop = asyncio.get_running_loop()
         status, headers, content = await loop.run_in_executor(
             pool, self._answer, scope_context(scope), scope["path"], match[1], parsed

@@ -166,11 +166,13 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_server(url: str, workers: int, log_path: Path) -> tuple[subprocess.Popen[bytes], int]:
+def start_server(
+    url: str, workers: int, log_path: Path, settings: dict[str, str] | None = None
+) -> tuple[subprocess.Popen[bytes], int]:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("PACKING_")}
     env.update({"PACKING_DATABASE_URL": url, "PACKING_PORT": str(port), "PACKING_API_KEYS": f"{KEY}:bench",
-                "PACKING_WORKERS": str(workers), "PACKING_LOG_LEVEL": "warning"})
+                "PACKING_WORKERS": str(workers), "PACKING_LOG_LEVEL": "warning", **(settings or {})})
     log = log_path.open("ab")
     proc = subprocess.Popen([sys.executable, "-m", "service"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 90
@@ -221,10 +223,15 @@ def main() -> None:
     ap.add_argument("--warmup", type=float, default=1.5, help="unmeasured seconds before each level")
     ap.add_argument("--workers", type=int, default=1, help="PACKING_WORKERS of the server")
     ap.add_argument("--policy", default="walle")
+    ap.add_argument("--setting", action="append", default=[], metavar="PACKING_X=VALUE",
+                    help="a server setting to pass (repeatable), e.g. PACKING_PLACEMENT_THREADS=4")
     ap.add_argument("--rate", type=float, default=None,
                     help="open loop: total placements/s offered, spread over the clients (default: closed loop, "
                          "each client sends its next request as soon as it has the answer)")
     args = ap.parse_args()
+    settings = dict(item.split("=", 1) for item in args.setting)
+    if any(not key.startswith("PACKING_") for key in settings):
+        ap.error("--setting takes PACKING_* settings only")
     sizes = box_sizes(5000)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -237,7 +244,7 @@ def main() -> None:
                 url = f"{PG_BASE}?schema={schema}"
             else:
                 raise SystemExit(f"unknown backend {backend}")
-            proc, port = start_server(url, args.workers, Path(tmp) / f"{backend}.log")
+            proc, port = start_server(url, args.workers, Path(tmp) / f"{backend}.log", settings)
             try:
                 for clients in (int(c) for c in args.clients.split(",")):
                     asyncio.run(run_level("127.0.0.1", port, clients, args.warmup, sizes, args.policy, args.rate))
