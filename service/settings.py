@@ -104,7 +104,7 @@ class Settings(BaseSettings):
     SQLite and 4 on PostgreSQL (lane_threads). The decisions hold the GIL, so more threads decide no
     faster, and each thread more that is runnable at once hands the GIL over at every blocking call: 8
     concurrent clients on SQLite cost 25 context switches and 0.60 ms of server CPU a placement with 16
-    threads, 4 and 0.48 ms with one. A PostgreSQL commit is a round trip with the GIL free, which a few
+    threads, 3 and 0.48 ms with one. A PostgreSQL commit is a round trip with the GIL free, which a few
     threads overlap (8 clients: 1,350 placements/s with one thread, 1,606 with two, 1,721 with four).
     So a worker process decides its plain placements about in arrival order (one that takes long, such
     as a cold shipment's log replay, delays those behind it); more processes (PACKING_WORKERS) use more
