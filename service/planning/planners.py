@@ -97,12 +97,17 @@ budget still stops them on a slow machine."""
 BLOCK_RESTARTS = 48
 """Randomised block-building restarts a free order of one container type tries at most (blocks.py): a
 count, seeded by the boxes' sizes, for the same reason as FREE_WORK."""
-BLOCK_PILOT = 3
+BLOCK_PILOT = 8
 """Blocks a piloted build tries at each step (blocks.build's pilot), where the order is one container's
 worth. On BR-like instances of the tuning seeds (20 at seed 1000), one deterministic build packs 82.7 to
 85.8 %, the same build piloted over the 3 best blocks 86.9 to 89.5 % (best of the four ways: 86.6 -> 90.6)
 at about ten times the cost. The whole planner, with two piloted ways within 0.8 of the budget: 88.1 ->
-89.9 % (seed 2000: 88.6 -> 89.7); 4 blocks, 4 ways, or 4 of each within 0.9 of the budget: 89.7 to 89.9."""
+89.9 % (seed 2000: 88.6 -> 89.7); 4 blocks, 4 ways, or 4 of each within 0.9 of the budget: 89.7 to 89.9.
+Measured again at stop 24 on a machine about 2.5 times as fast (30 BR-like instances, seeds 1000 / 2000),
+by the pilot's width: 3 -> 90.6 / 90.7 %, 4 -> 90.8 / 90.9, 5 -> 90.9 / 91.1, 6 -> 91.1 / -, 8 -> 91.3 /
+91.3, 10 -> 91.1 / 91.3; with the budget cut by 2.5 (as slow a machine as stop 23's), 3 -> 90.6 / 90.6 and
+8 -> 90.8 / 90.7. Past the budget a piloted build goes on unpiloted, so a wider pilot costs a slow machine
+little."""
 PILOT_WAYS = 2
 """The best container-after-container ways (by their deterministic build) that are built again piloted."""
 PILOT_SHARE = 0.8
