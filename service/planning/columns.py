@@ -43,8 +43,9 @@ from . import guillotine
 from .blocks import copies_by_kind
 
 ROUNDS = 30
-"""Pricing rounds at most (thpack9's problems stop after 1 to 10: no layout is worth more than one
-container at the relaxation's prices)."""
+"""Pricing rounds at most. Without a deadline, thpack9's 47 problems stop after 0 to 10 rounds (1.2 on
+average) and 30 imm-like ones after 0 to 8: no new layout is worth more than one container at the
+relaxation's prices."""
 
 VOLUME_TRACE = 1e-6
 """Each box's value in the pricing layout gains this times its share of the container's volume: a tie

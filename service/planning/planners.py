@@ -35,7 +35,7 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
     COLUMN_SHARE of the budget), then, after the block builds, repeated patterns (patterns.py: each
     container's mix of kinds, by a pilot over one-container fills made by the block builds and the
     sorted greedy passes, the pilot stopping at PATTERN_SHARE of the budget);
-  - after the first ordering where a block or pattern plan beats it, else after the last one,
+  - after the first ordering where a block, pattern or column plan beats it, else after the last one,
     BLOCK_RESTARTS randomised builds of the way that built best (seeded like the climb below), while
     the budget lasts.
   Where the boxes do not repeat (fewer copies a kind), carry no weights and are at most DISTINCT_MAX,
