@@ -10,7 +10,9 @@ The script covers what a placement can answer: 201, a retry's 200, every refusal
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -116,3 +118,33 @@ def test_the_fast_path_answers_every_case_as_the_route_does(
         assert f == r, f"request {n}: fast path {f} != route {r}"
     statuses = [a[0] for a in fast]
     assert statuses[:3] == [201, 201, 200] and 400 in statuses and 413 in statuses and 415 in statuses
+
+
+def test_a_look_ahead_placement_never_waits_for_the_lane_of_plain_ones(
+    tmp_path: Path, client_for: Callable[..., TestClient]
+) -> None:
+    """Plain placements go through the lane (one thread on SQLite), look-ahead ones through the pool:
+    with the lane held up, a plain placement waits and a look-ahead one is answered."""
+    client = client_for(f"sqlite:///{tmp_path / 'lanes.db'}")
+    ids = []
+    for _ in range(2):
+        created = client.post("/v1/shipments", json={"container": CONTAINER, "max_containers": 2}, headers=AUTH_A)
+        assert created.status_code == 201
+        ids.append(created.json()["id"])
+    box = {"length": 30, "width": 20, "height": 10}
+    release = threading.Event()
+    held = client.app.state.placement_lane.submit(release.wait, 30)  # the lane's one thread, busy
+    plain: list[int] = []
+    waiting = threading.Thread(target=lambda: plain.append(client.post(
+        f"/v1/shipments/{ids[0]}/placements", json={"box_id": "p", "size": box}, headers=AUTH_A).status_code))
+    waiting.start()
+    try:
+        ahead = client.post(f"/v1/shipments/{ids[1]}/placements", headers=AUTH_A,
+                            json={"box_id": "q", "size": box, "upcoming": [{"size": box}]})
+        assert ahead.status_code == 201
+        waiting.join(0.5)
+        assert waiting.is_alive() and not plain  # still queued behind the held lane
+    finally:
+        release.set()
+    waiting.join(10)
+    assert plain == [201] and held.result() is True
