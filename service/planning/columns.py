@@ -130,11 +130,17 @@ class _Columns:
         self.patterns[pattern] = found
         return pattern
 
+    def _matrix(self) -> tuple[np.ndarray, np.ndarray]:
+        """(kinds x columns copies, the copies of each kind the order has), as floats."""
+        return np.array(list(self.patterns), dtype=np.float64).T, np.array(self.demand, dtype=np.float64)
+
+    def _linear(self, a: np.ndarray, demand: np.ndarray) -> Any:
+        """scipy's result of the linear relaxation min sum x, a x >= demand, x >= 0."""
+        return _scipy().linprog(np.ones(a.shape[1]), A_ub=-a, b_ub=-demand, bounds=(0, None), method="highs")
+
     def relaxation(self) -> tuple[float, np.ndarray]:
         """The linear relaxation over the columns: (its optimum, the dual price of each kind)."""
-        a = np.array(list(self.patterns), dtype=np.float64).T
-        res = _scipy().linprog(np.ones(a.shape[1]), A_ub=-a, b_ub=-np.array(self.demand, dtype=np.float64),
-                               bounds=(0, None), method="highs")
+        res = self._linear(*self._matrix())
         if res.status != 0:
             raise _Infeasible
         return float(res.fun), np.maximum(-np.asarray(res.ineqlin.marginals), 0.0)
@@ -142,16 +148,14 @@ class _Columns:
     def integer(self) -> list[int]:
         """How many containers of each pattern (in the columns' order): the integer optimum over the
         columns, or the relaxation rounded up where milp finds none in the time left."""
-        a = np.array(list(self.patterns), dtype=np.float64).T
-        demand = np.array(self.demand, dtype=np.float64)
+        a, demand = self._matrix()
         left = max(0.05, self.deadline - time.perf_counter())
         opt = _scipy()
         res = opt.milp(np.ones(a.shape[1]), constraints=opt.LinearConstraint(a, lb=demand, ub=np.inf),
                        integrality=np.ones(a.shape[1]), bounds=opt.Bounds(0, np.inf), options={"time_limit": left})
         if res.x is not None:
             return [round(float(v)) for v in res.x]
-        fallback = opt.linprog(np.ones(a.shape[1]), A_ub=-a, b_ub=-demand, bounds=(0, None), method="highs")
-        return [math.ceil(v - 1e-9) for v in fallback.x]
+        return [math.ceil(v - 1e-9) for v in self._linear(a, demand).x]
 
 
 class _Infeasible(Exception):

@@ -466,7 +466,7 @@ def plan_free(
         solved = columns.build(state, boxes, t0 + budget * COLUMN_SHARE)
         if solved is not None:
             # what the patterns leave, by the policy, largest first
-            rest = _place_in_order(solved.state, boxes, solved.left, lambda trial, i: policy.choose(trial, boxes[i]))
+            rest = _greedy(policy, solved.state, boxes, solved.left)
             keep(Plan((*solved.steps, *rest.steps), rest.unplaced, rest.state), "columns", t0)
             n_columns = 1
     if repeats and not several:
