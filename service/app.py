@@ -40,7 +40,7 @@ from service.packing import Packer, Quotas, StoreUnavailable
 from service.policies import features
 from service.policies.models import ModelRegistry
 from service.settings import Settings, configure_logging
-from service.store import open_store
+from service.store import PostgresStore, open_store
 
 log = logging.getLogger("service")
 
@@ -77,7 +77,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics.bind_cache(packer.cache_info)
         app.state.packer = packer
         app.state.placement_pool = ThreadPoolExecutor(settings.placement_threads, thread_name_prefix="placement")
-        app.state.placement_lane = ThreadPoolExecutor(settings.lane_threads, thread_name_prefix="lane")
+        # plain placements' lane (Settings.placement_lane_threads): one thread for SQLite, whose commit is a
+        # local fsync; a few for PostgreSQL, whose commit is a round trip with the GIL free
+        lane = settings.placement_lane_threads or (4 if isinstance(store, PostgresStore) else 1)
+        app.state.placement_lane = ThreadPoolExecutor(lane, thread_name_prefix="lane")
         _start_warm_up(app, with_packman=any(m.ok for m in registry.statuses()))
         stop_purge = _start_purge(packer, settings)
         log.info("packing service ready to accept requests (store %s)", _redacted(settings.database_url))

@@ -101,7 +101,7 @@ class Settings(BaseSettings):
     to tens of ms each), decided and committed at once (concurrent appends share one SQLite commit)."""
     placement_lane_threads: int | None = Field(default=None, ge=1, le=256)
     """Threads that decide and commit the fast path's plain placements (no `upcoming`); by default 1 on
-    SQLite and 4 on PostgreSQL (lane_threads). The decisions hold the GIL, so more threads decide no
+    SQLite and 4 on PostgreSQL (service.app, by the store opened). The decisions hold the GIL, so more threads decide no
     faster, and each thread more that is runnable at once hands the GIL over at every blocking call: 8
     concurrent clients on SQLite cost 25 context switches and 0.60 ms of server CPU a placement with 16
     threads, 3 and 0.48 ms with one. A PostgreSQL commit is a round trip with the GIL free, which a few
@@ -109,13 +109,6 @@ class Settings(BaseSettings):
     So a worker process decides its plain placements about in arrival order (one that takes long, such
     as a cold shipment's log replay, delays those behind it); more processes (PACKING_WORKERS) use more
     cores."""
-
-    @property
-    def lane_threads(self) -> int:
-        """placement_lane_threads, or its default for the store's backend."""
-        if self.placement_lane_threads is not None:
-            return self.placement_lane_threads
-        return 4 if self.database_url.startswith(("postgresql:", "postgres:")) else 1
 
     access_log: bool = False
     """uvicorn access log (off by default: one line per placement is a lot of I/O)."""

@@ -148,3 +148,11 @@ def test_a_look_ahead_placement_never_waits_for_the_lane_of_plain_ones(
         release.set()
     waiting.join(10)
     assert plain == [201] and held.result() is True
+
+
+def test_plain_placements_take_one_thread_on_sqlite_and_four_on_postgres(
+    db_url: str, client_for: Callable[..., TestClient]
+) -> None:
+    lane = client_for(db_url).app.state.placement_lane
+    assert lane._max_workers == (1 if db_url.startswith("sqlite:") else 4)
+    assert client_for(db_url, placement_lane_threads=3).app.state.placement_lane._max_workers == 3

@@ -36,14 +36,12 @@ def test_environment_prefix(monkeypatch: pytest.MonkeyPatch) -> None:
     assert not s.open_mode
 
 
-def test_plain_placements_take_one_thread_on_sqlite_and_four_on_postgres(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_plain_placements_lane_has_at_least_one_thread(monkeypatch: pytest.MonkeyPatch) -> None:
     for name in [n for n in os.environ if n.startswith("PACKING_")]:
         monkeypatch.delenv(name)
-    assert Settings().lane_threads == 1
-    assert Settings(database_url="postgresql://u@h/db").lane_threads == 4
-    assert Settings(database_url="postgres://u@h/db").lane_threads == 4
+    assert Settings().placement_lane_threads is None  # the app's default for the store it opens
     monkeypatch.setenv("PACKING_PLACEMENT_LANE_THREADS", "3")
-    assert Settings().lane_threads == Settings(database_url="postgresql://u@h/db").lane_threads == 3
+    assert Settings().placement_lane_threads == 3
     monkeypatch.setenv("PACKING_PLACEMENT_LANE_THREADS", "0")
     with pytest.raises(ValidationError):
         Settings()
