@@ -10,7 +10,14 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Pick: each buffered box's best placement by the policy; preferred: an earlier container, then the
   lowest resting level z, then the larger box, then the policy's score. The best PICK_ROLLOUTS of
   those are each followed by a roll-out of the other buffered boxes and the upcoming ones (at most
-  LOOKAHEAD_DEPTH boxes); the best roll-out wins, ties to the preferred one. Under support "none",
+  LOOKAHEAD_DEPTH boxes); the best roll-out wins, ties to the preferred one. A wide buffer (at least
+  REGRET_BUFFER boxes; not in a flow over several containers whose boxes repeat, REPEATED_FLOW) is
+  picked from by regret instead: each box's two best placements; preferred: an earlier container,
+  then the best placement's score plus PICK_REGRET times its lead over the second best (what the box
+  loses if it waits), then the lowest z and the larger box. Its roll-outs run only where no further
+  container may open, and compare placed volume and open containers alone (ties to the preferred
+  box): while another container may open, every rolled-out box is placed, so a roll-out tells the
+  options apart by nothing real (see REGRET_BUFFER). Under support "none",
   with at least FLAT_FIRST_BUFFER boxes buffered, flat first: the pick is made as if the corners rule
   held (every corner of the footprint at the resting level, so no box bridges a gap and leaves a
   hollow under it) while some buffered box fits that way, and under "none" only when none does.
@@ -76,6 +83,30 @@ LOOKAHEAD_DEPTH = 5
 """Upcoming boxes a roll-out places at most (the rest of a longer list is ignored)."""
 PICK_ROLLOUTS = 3
 """Buffered boxes whose placement is rolled out before a pick."""
+REGRET_BUFFER = 10
+"""Buffered boxes from which a pick is made by regret (module docstring), but for a flow over several
+containers whose boxes repeat (REPEATED_FLOW). Tuning seeds, feature_score, a buffer of 10, the
+lowest-level pick -> by regret: cut 10 episodes at seeds 1000 / 2000, 13.0 / 13.0 -> 12.3 / 12.4
+containers; RS 40 at seed 1000, none / corners / upright 97.6 / 96.5 / 89.4 -> 97.8 / 97.5 / 89.6 %;
+br-like 6 at seed 1000 67.9 -> 71.9 % (20 at seed 3000: 71.5 -> 73.3); parcels 20 at seeds 1000 / 2000
+48.6 / 49.7 -> 49.8 / 51.1 %; imm-like 30 at seeds 2000 / 3000, 23.7 / 25.5 -> 23.7 / 25.4 containers
+a problem (by regret there too: 24.0 / 25.9, with roll-outs 23.8 / 25.8, hence REPEATED_FLOW). With
+this threshold lowered to the buffer, smaller buffers: parcels with 3 boxes 48.9 -> 47.2 (seed 2000:
+48.9 -> 49.8), with 5 50.0 -> 48.3, with 8 49.1 -> 50.0; cut with 5 12.9 -> 13.0; RS with 3, corners /
+upright 88.1 / 72.8 -> 90.8 / 75.1: mixed, so they keep the lowest-level pick. The best score alone (no
+regret, no roll-out) packed cut about as well (12.5 / 12.3) and the parcels 2.2 points worse: a box kept
+upright has fewer orientations to score, so its best score is lower, and it waited until nothing took
+it. With it, roll-outs of the best 3 in a multi-container flow packed cut worse (12.8 / 12.6 by volume and
+open containers, 12.8 / 12.7 with the sum of scores too)."""
+REPEATED_FLOW = 0.5
+"""From this ShipmentState.repetition (the share of boxes of a kind seen before) a flow over several
+containers is picked from as from a small buffer whatever its size: there the lowest level and the
+larger box build like boxes into layers, and roll-outs of the buffered boxes foretell the next ones
+(imm-like above). Cut pieces and mixed parcels do not repeat (0); imm-like problems repeat (near 1)."""
+PICK_REGRET = 2.0
+"""Weight of a buffered box's regret (its best placement's score less its second best's) in a wide pick.
+Cut 10 / parcels 20 episodes at seed 1000, a buffer of 10: 1 -> 12.4 containers / 49.1 %, 2 -> 12.3 /
+49.8, 4 -> 12.7 / 48.9."""
 FLAT_FIRST_BUFFER = 7
 """Buffered boxes from which a pick under support "none" places flat first (module docstring). RS
 tuning episodes (support none, 100 each at seeds 1000 / 2000, feature_score), fill % without -> with:
@@ -238,6 +269,14 @@ def _preference(p: Placement) -> tuple[int, int, int, float]:
     return (-p.container, -p.z, p.volume, _score(p))
 
 
+def _by_regret(ranked: Sequence[Placement]) -> tuple[float, ...]:
+    """A wide pick's preference of a box from its best placements, best first (module docstring); a
+    box with one placement has no regret, and a policy without scores ranks by level and size alone."""
+    best = ranked[0]
+    regret = _score(best) - _score(ranked[1]) if len(ranked) > 1 else 0.0
+    return (-best.container, _score(best) + PICK_REGRET * regret, -best.z, best.volume)
+
+
 def pick(
     policy: Policy,
     state: ShipmentState,
@@ -257,15 +296,19 @@ def pick(
         chosen = pick(policy, flat, boxes, upcoming, rollouts, depth)
         if chosen is not None:
             return chosen
-    options: list[tuple[tuple[int, int, int, float], int, Placement]] = []
+    several = state.max_containers > max(state.n_open, 1)  # another container may still open
+    wide = len(boxes) >= REGRET_BUFFER and not (several and state.repetition >= REPEATED_FLOW)
+    options: list[tuple[tuple[float, ...], int, Placement]] = []
     for i, box in enumerate(boxes):
-        ranked = candidates(policy, state, box, 1)
+        ranked = candidates(policy, state, box, 2 if wide else 1)
         if ranked:
-            options.append((_preference(ranked[0]), i, ranked[0]))
+            options.append((_by_regret(ranked) if wide else _preference(ranked[0]), i, ranked[0]))
     if not options:
         return None
     # best preference first; equal preferences keep the buffer's order
     options.sort(key=lambda o: (tuple(-v for v in o[0]), o[1]))
+    if wide and several:
+        rollouts = 1  # every rolled-out box would be placed: the roll-out tells nothing (REGRET_BUFFER)
     if rollouts <= 1 or len(boxes) + len(upcoming) <= 1:
         return Pick(options[0][1], options[0][2])
     best, best_value = options[0], None
@@ -275,6 +318,8 @@ def pick(
         trial = state.copy()
         trial.place(p, boxes[i])
         value = _rollout(policy, trial, rest[:depth], _score(p))
+        if wide:
+            value = (*value[:2], 0.0)  # volume and containers alone: ties keep the preferred box
         if best_value is None or value > best_value:
             best, best_value = option, value
     return Pick(best[1], best[2])

@@ -14,6 +14,9 @@ from service.planning.planners import (
     FREE_ORDERINGS,
     FREE_RESTARTS,
     FREE_WORK,
+    PICK_REGRET,
+    REGRET_BUFFER,
+    REPEATED_FLOW,
     _greedy,
     _Overrun,
     _rollout,
@@ -127,6 +130,60 @@ def test_pick_prefers_the_lower_level() -> None:
     low = Box(2, 4, 1, upright)
     chosen = pick(DeepestBottomLeft(), state, [high_only, low], rollouts=1)
     assert chosen is not None and chosen.index == 1 and chosen.placement.z == 0
+
+
+def test_a_wide_pick_takes_the_box_that_loses_most_by_waiting() -> None:
+    # a cut flow over several containers, a buffer of REGRET_BUFFER boxes: each pick is the box of the
+    # documented key (an earlier container, then the best score plus PICK_REGRET times its lead over the
+    # second best, then the lower z, the larger box; no roll-out, as another container may open), worked
+    # out here from the public candidates; at least once that is neither the best score's box alone nor
+    # the lowest box (the preference of smaller buffers)
+    policy = FeatureScore()
+    flow = boxes(5)
+    state = ShipmentState(SPEC, 4, "corners")
+    buffer, rest = flow[:REGRET_BUFFER], iter(flow[REGRET_BUFFER:])
+    by_score_differs = by_level_differs = False
+    for _ in range(30):
+        assert state.repetition < REPEATED_FLOW  # cut pieces: a flow that does not repeat itself
+        ranked = {i: r for i, b in enumerate(buffer) if (r := candidates(policy, state, b, 2))}
+        score = {i: float(r[0].score or 0.0) for i, r in ranked.items()}
+        regret = {i: score[i] - float(r[1].score or 0.0) if len(r) > 1 else 0.0 for i, r in ranked.items()}
+        key = {
+            i: (-r[0].container, score[i] + PICK_REGRET * regret[i], -r[0].z, r[0].volume) for i, r in ranked.items()
+        }
+        best = max(key, key=lambda i: (key[i], -i))
+        before = snapshot(state)
+        chosen = pick(policy, state, buffer, rollouts=3)
+        assert_unchanged(state, before)
+        assert chosen is not None and (chosen.index, chosen.placement) == (best, ranked[best][0])
+        by_score_differs |= best != max(key, key=lambda i: (key[i][0], score[i], -i))
+        by_level_differs |= best != max(key, key=lambda i: (key[i][0], key[i][2], key[i][3], -i))
+        check_legal(state, [(buffer[best], chosen.placement)])
+        state.place(chosen.placement, buffer.pop(best))
+        buffer.extend(b for b in [next(rest, None)] if b is not None)
+    assert by_score_differs and by_level_differs
+
+
+def test_a_wide_pick_in_a_repeating_multi_container_flow_is_the_small_buffers_pick(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # four kinds over several containers (repetition past REPEATED_FLOW): a buffer of REGRET_BUFFER boxes
+    # is picked from as a small buffer is (the same pick as with the regret threshold out of reach)
+    from service.planning import planners
+
+    kinds = [Box(6, 4, 3), Box(5, 5, 2), Box(7, 3, 3), Box(4, 4, 4)]
+    flow = [kinds[i % 4] for i in range(120)]
+    policy = FeatureScore()
+    state = ShipmentState(SPEC, 4, "corners")
+    for b in flow[:20]:
+        p = policy.choose(state, b)
+        assert p is not None
+        state.place(p, b)
+    assert state.repetition >= REPEATED_FLOW and state.max_containers > state.n_open
+    buffer = flow[20 : 20 + REGRET_BUFFER]
+    wide = pick(policy, state, buffer, flow[40:45])
+    monkeypatch.setattr(planners, "REGRET_BUFFER", len(buffer) + 1)
+    assert wide == pick(policy, state, buffer, flow[40:45])
 
 
 def test_a_pick_under_support_none_places_flat_while_some_box_fits_flat() -> None:
