@@ -11,8 +11,9 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
   lowest resting level z, then the larger box, then the policy's score. The best PICK_ROLLOUTS of
   those are each followed by a roll-out of the other buffered boxes and the upcoming ones (at most
   LOOKAHEAD_DEPTH boxes); the best roll-out wins, ties to the preferred one. A wide buffer (at least
-  REGRET_BUFFER boxes; not in a flow over several containers whose boxes repeat, REPEATED_FLOW) is
-  picked from by regret instead: each box's two best placements; preferred: an earlier container,
+  REGRET_BUFFER boxes; not in a flow over several containers whose boxes repeat, REPEATED_FLOW), with a
+  policy whose scores compare across boxes (`comparable_scores`: feature_score, and packman ranking its
+  candidates), is picked from by regret instead: each box's two best placements; preferred: an earlier container,
   then the best placement's score plus PICK_REGRET times its lead over the second best (what the box
   loses if it waits), then the lowest z and the larger box. Its roll-outs run only where no further
   container may open, and compare placed volume and open containers alone (ties to the preferred
@@ -88,7 +89,7 @@ REGRET_BUFFER = 10
 containers whose boxes repeat (REPEATED_FLOW). Tuning seeds, feature_score, a buffer of 10, the
 lowest-level pick -> by regret: cut 10 episodes at seeds 1000 / 2000, 13.0 / 13.0 -> 12.3 / 12.4
 containers; RS 40 at seed 1000, none / corners / upright 97.6 / 96.5 / 89.4 -> 97.8 / 97.5 / 89.6 %;
-br-like 6 at seed 1000 67.9 -> 71.9 % (20 at seed 3000: 71.5 -> 73.3); parcels 20 at seeds 1000 / 2000
+br-like 6 at seed 1000 67.9 -> 71.9 % (20 at seed 3000: 71.0 -> 73.3); parcels 20 at seeds 1000 / 2000
 48.6 / 49.7 -> 49.8 / 51.1 %; imm-like 30 at seeds 2000 / 3000, 23.7 / 25.5 -> 23.7 / 25.4 containers
 a problem (by regret there too: 24.0 / 25.9, with roll-outs 23.8 / 25.8, hence REPEATED_FLOW). With
 this threshold lowered to the buffer, smaller buffers: parcels with 3 boxes 48.9 -> 47.2 (seed 2000:
@@ -97,7 +98,9 @@ upright 88.1 / 72.8 -> 90.8 / 75.1: mixed, so they keep the lowest-level pick. T
 regret, no roll-out) packed cut about as well (12.5 / 12.3) and the parcels 2.2 points worse: a box kept
 upright has fewer orientations to score, so its best score is lower, and it waited until nothing took
 it. With it, roll-outs of the best 3 in a multi-container flow packed cut worse (12.8 / 12.6 by volume and
-open containers, 12.8 / 12.7 with the sum of scores too)."""
+open containers, 12.8 / 12.7 with the sum of scores too). Only for scores that compare across boxes: with
+WallE's (terms in cells and cm) RS corners 96.0 -> 84.0 % and cut 13.5 -> 13.8 containers (6 episodes),
+walle_seed's 96.1 -> 87.1 and 13.7 -> 13.8."""
 REPEATED_FLOW = 0.5
 """From this ShipmentState.repetition (the share of boxes of a kind seen before) a flow over several
 containers is picked from as from a small buffer whatever its size: there the lowest level and the
@@ -297,7 +300,8 @@ def pick(
         if chosen is not None:
             return chosen
     several = state.max_containers > max(state.n_open, 1)  # another container may still open
-    wide = len(boxes) >= REGRET_BUFFER and not (several and state.repetition >= REPEATED_FLOW)
+    comparable = bool(getattr(policy, "comparable_scores", False))
+    wide = comparable and len(boxes) >= REGRET_BUFFER and not (several and state.repetition >= REPEATED_FLOW)
     options: list[tuple[tuple[float, ...], int, Placement]] = []
     for i, box in enumerate(boxes):
         ranked = candidates(policy, state, box, 2 if wide else 1)

@@ -75,6 +75,12 @@ class PackMan:
         check_session_inputs(self._session, self.feature_set)
         self._ranker = candidate_policy(self.candidates)
 
+    @property
+    def comparable_scores(self) -> bool:
+        """Its placements carry the candidate policy's scores: comparable across boxes where that
+        policy's are (feature_score's; not walle's, whose terms have units)."""
+        return bool(getattr(self._ranker, "comparable_scores", False))
+
     def q_values(self, features: np.ndarray) -> np.ndarray:
         """Q per candidate row, float32 (n,)."""
         q: np.ndarray = self._session.run([OUTPUT_NAME], {INPUT_NAME: features})[0]

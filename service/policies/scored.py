@@ -20,6 +20,7 @@ boxes under a 220 cm roof wastes 25 cm a column and a stack of 24 cm ones 4 cm).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -76,6 +77,9 @@ class FeatureScore:
     in_order: bool = True
     """Containers fill in order (any candidate in an earlier one first); False: the score alone decides."""
     name: str = field(default="feature_score", init=False)
+    comparable_scores: ClassVar[bool] = True
+    """Its scores are weighted sums of scale-free ratios, so the scores of two boxes compare (a buffer pick
+    by regret, planners.REGRET_BUFFER, weighs one box's against another's)."""
 
     def __post_init__(self) -> None:
         unknown = set(self.weights) - set(kernels.FEATURES) - set(RERANK_TERMS)

@@ -186,6 +186,29 @@ def test_a_wide_pick_in_a_repeating_multi_container_flow_is_the_small_buffers_pi
     assert wide == pick(policy, state, buffer, flow[40:45])
 
 
+@pytest.mark.parametrize("name", ["walle", "first_fit"])
+def test_a_wide_pick_with_scores_that_do_not_compare_is_the_small_buffers_pick(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # WallE's scores have units and first_fit has none: a buffer of REGRET_BUFFER boxes from a cut flow is
+    # picked from as a small buffer is, pick after pick
+    from service.planning import planners
+
+    policy = POLICIES[name]()
+    assert not getattr(policy, "comparable_scores", False) and FeatureScore().comparable_scores
+    flow = boxes(5)
+    state = ShipmentState(SPEC, 4, "corners")
+    buffer, rest = flow[:REGRET_BUFFER], iter(flow[REGRET_BUFFER:])
+    for _ in range(15):
+        wide = pick(policy, state, buffer, rollouts=3)
+        with monkeypatch.context() as m:
+            m.setattr(planners, "REGRET_BUFFER", len(buffer) + 1)
+            assert wide == pick(policy, state, buffer, rollouts=3)
+        assert wide is not None
+        state.place(wide.placement, buffer.pop(wide.index))
+        buffer.extend(b for b in [next(rest, None)] if b is not None)
+
+
 def test_a_pick_under_support_none_places_flat_while_some_box_fits_flat() -> None:
     # an RS-like flow under "none", a buffer of 10 (>= FLAT_FIRST_BUFFER): every pick made while some
     # buffered box fits flat is legal under the corners rule too (the checker replays the whole
