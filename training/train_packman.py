@@ -365,7 +365,9 @@ class Trainer:
 def greedy_episode(
     trainer: Trainer, env: PackingEnv, episode: Episode, support: Support | None = None, min_advantage: float = 0.0
 ) -> ShipmentState:
-    obs, _ = env.reset(options={"episode": episode, "support": support or env.support})
+    # `is None`, not `or`: Support is an IntEnum and Support.NONE is 0, so `support or env.support` played
+    # every support-"none" validation episode under the env's rule (corners)
+    obs, _ = env.reset(options={"episode": episode, "support": env.support if support is None else support})
     done = False
     while not done:
         n = int(obs["mask"].sum())

@@ -5,6 +5,7 @@ curve and checkpoints, clones the expert (BC) and then learns from the replay an
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from service.policies import features
 from training.mix import KIND_NAMES
 from training.qnet import QNet
 from training.seeds import TRAIN_SEED_MIN
-from training.train_packman import Args, Replay, parse_args, teacher_action, train, validate
+from training.train_packman import Args, Replay, Trainer, parse_args, teacher_action, train, validate
 
 
 def tiny_args(out: Path, **changes: object) -> Args:
@@ -96,6 +97,31 @@ def test_bc_only_and_the_v1_recipe(tmp_path: Path) -> None:
     v1 = train(tiny_args(tmp_path / "v1", candidates="walle_seed", features="v1", teacher="tallest", episodes=1))
     ckpt = torch.load(v1 / "checkpoints" / "best.pt", weights_only=False)
     assert ckpt["n_features"] == features.N_FEATURES
+
+
+def test_a_deferring_network_plays_each_validation_episode_as_the_heuristic_under_its_own_support(
+    tmp_path: Path,
+) -> None:
+    # an episode of support "none" (Support.NONE == 0, which an `or` once replaced by the env's corners)
+    from service.engine import Support
+    from training.env import PackingEnv
+    from training.mix import mix_episode, validation_mix
+    from training.train_packman import greedy_episode, heuristic_episode
+
+    item = next(i for i in validation_mix(18) if i.kind == "rs_none" and i.seed == 900010)
+    episode, support = mix_episode(item)
+    assert support is Support.NONE
+    args = tiny_args(tmp_path / "t", dataset="mix")
+    trainer = Trainer(args, torch.device("cpu"))
+    env = PackingEnv("mix", args.base_seed, args.k, "max", args.weights(), candidates=args.candidates,
+                     feature_set=args.features)
+    played = greedy_episode(trainer, env, episode, support, min_advantage=1e9)  # always the first candidate
+    assert env.episode_support is Support.NONE
+    expected = heuristic_episode(args.candidates, episode, support)
+    # the env re-scores each placement with the seed's S (eq. 2's term): compare where the boxes went
+    where = [dataclasses.replace(p, score=None) for p in played.placements]
+    assert where == [dataclasses.replace(p, score=None) for p in expected.placements]
+    assert played.fill == expected.fill
 
 
 def test_same_seed_same_run(tmp_path: Path) -> None:
