@@ -84,7 +84,7 @@ from .datasets import Episode
 from .env import PackingEnv
 from .expert import DEFAULT_EXPERT_K, DEFAULT_HORIZON, Expert
 from .mix import demonstration_mix, mix_episode, validation_mix
-from .qnet import QNet
+from .qnet import NETS, QNet, ViewQNet, make_qnet
 from .revision import code_revision, dirty_model_paths
 from .rewards import RewardWeights, RunningMean, propagate_terminal
 from .seeds import TRAIN_SEED_MIN, check_training_seeds, demonstration_episodes, validation_episodes
@@ -113,8 +113,11 @@ class Args:
     """Training episode i uses dataset seed base_seed + i (>= 1000: never an evaluation seed)."""
     seed: int = 0
     """Seed of python, numpy, torch and the env (network init, exploration, minibatches)."""
+    net: str = "mlp"
+    """Q-network (training.qnet.NETS): "mlp" over the whole row, or "cnn" over the two views with the
+    extras batch-normed and joined late."""
     hidden: tuple[int, ...] = (256, 64)
-    """Hidden layer widths of the Q-network MLP."""
+    """Hidden layer widths: the MLP's; for the cnn, the views' embedding and then the head's."""
     gamma: float = 0.99
     """TD discount."""
     lr: float = 3e-4
@@ -221,6 +224,8 @@ def validate(args: Args) -> None:
         raise ValueError(f"teacher must be one of {TEACHERS}, got {args.teacher!r}")
     if args.candidates not in CANDIDATE_POLICIES:
         raise ValueError(f"candidates must be one of {tuple(CANDIDATE_POLICIES)}, got {args.candidates!r}")
+    if args.net not in NETS:
+        raise ValueError(f"net must be one of {NETS}, got {args.net!r}")
     if args.bc_loss not in BC_LOSSES:
         raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {args.bc_loss!r}")
     if args.episodes == 0 and args.teacher == "none":
@@ -270,15 +275,16 @@ class Replay:
 class Trainer:
     args: Args
     device: torch.device
-    net: QNet = field(init=False)
-    target: QNet = field(init=False)
+    net: QNet | ViewQNet = field(init=False)
+    target: QNet | ViewQNet = field(init=False)
 
     def __post_init__(self) -> None:
         a = self.args
         self.n_features = features.n_features(a.features)
-        self.net = QNet(self.n_features, a.hidden).to(self.device)
-        self.target = QNet(self.n_features, a.hidden).to(self.device)
+        self.net = make_qnet(a.net, self.n_features, a.hidden).to(self.device)
+        self.target = make_qnet(a.net, self.n_features, a.hidden).to(self.device)
         self.target.load_state_dict(self.net.state_dict())
+        self.target.eval()  # it only ever computes targets (the cnn's batch norm: running statistics)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=a.lr)
         self.replay = Replay(a.buffer_steps if a.episodes else a.batch, a.k, self.n_features)
         self.rng = np.random.default_rng(a.seed)
@@ -289,7 +295,11 @@ class Trainer:
 
     @torch.no_grad()
     def q(self, rows: np.ndarray) -> np.ndarray:
-        out: np.ndarray = self.net(torch.from_numpy(rows).to(self.device)).cpu().numpy()
+        self.net.eval()  # acting sees one decision's rows: the cnn's batch norm must not use their statistics
+        try:
+            out: np.ndarray = self.net(torch.from_numpy(rows).to(self.device)).cpu().numpy()
+        finally:
+            self.net.train()
         return out
 
     def act(self, rows: np.ndarray, eps: float) -> int:
@@ -481,8 +491,8 @@ def agreement(trainer: Trainer, demo: Replay) -> float:
     """Share of the demonstration steps whose argmax Q is the teacher's candidate (training accuracy)."""
     hits = 0
     for start in range(0, demo.size, 1024):
-        rows = torch.from_numpy(demo.feats[start : start + 1024].astype(np.float32)).to(trainer.device)
-        q = trainer.net(rows)
+        rows = demo.feats[start : start + 1024].astype(np.float32)
+        q = torch.from_numpy(trainer.q(rows.reshape(-1, rows.shape[-1])).reshape(rows.shape[:2]))
         valid = torch.arange(demo.feats.shape[1], device=q.device)[None, :] < torch.from_numpy(
             demo.n_valid[start : start + 1024].astype(np.int64)
         ).to(q.device)[:, None]

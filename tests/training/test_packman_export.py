@@ -16,13 +16,30 @@ from service.policies import features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry, ModelUnavailable, open_session, sha256_of
 from service.policies.packman import PackMan
 from training.export import OPSET, PARITY_TOL, export, export_onnx, parity, real_rows
-from training.qnet import QNet
+from training.qnet import QNet, make_qnet
 
 
 @pytest.fixture(scope="module")
 def net() -> QNet:
     torch.manual_seed(1)
     return QNet().eval()
+
+
+def assert_serves_at_parity(net: torch.nn.Module, policy: PackMan, decisions: int) -> None:
+    """Serving's Q (ONNX Runtime) against torch's on the same v2 rows of a live cut state, the model choosing."""
+    from service.engine import ShipmentState
+    from service.policies import FeatureScore
+    from training.datasets import cut_episodes
+
+    ep = next(cut_episodes(1, seed=9))
+    state = ShipmentState(ep.container, ep.max_containers)
+    for box in ep.boxes[:decisions]:
+        cands = FeatureScore().rank(state, box, 10)
+        rows = features.candidate_features(state, box, cands, "max", 10, "v2")
+        with torch.no_grad():
+            expected = net(torch.from_numpy(rows)).numpy()
+        np.testing.assert_allclose(policy.q_values(rows), expected, atol=PARITY_TOL)
+        state.place(policy.choose(state, box))  # type: ignore[arg-type]
 
 
 def test_onnx_is_valid_with_dynamic_k_and_named_io(tmp_path: Path, net: QNet) -> None:
@@ -157,21 +174,33 @@ def test_v2_export_records_its_contract_and_serves_at_parity(tmp_path: Path) -> 
     registry = ModelRegistry.load(tmp_path / "models")
     policy = PackMan(registry, "packman-v2test-v1")
     assert (policy.feature_set, policy.candidates) == ("v2", "feature_score")
-    # serving's Q (ONNX Runtime) against torch's on the same rows of a live state
-    from service.engine import ShipmentState
-    from service.policies import FeatureScore
-    from training.datasets import cut_episodes
-
-    ep = next(cut_episodes(1, seed=9))
-    state = ShipmentState(ep.container, ep.max_containers)
-    for box in ep.boxes[:30]:
-        cands = FeatureScore().rank(state, box, 10)
-        rows = features.candidate_features(state, box, cands, "max", 10, "v2")
-        with torch.no_grad():
-            expected = net(torch.from_numpy(rows)).numpy()
-        np.testing.assert_allclose(policy.q_values(rows), expected, atol=PARITY_TOL)
-        state.place(policy.choose(state, box))  # type: ignore[arg-type]
+    assert_serves_at_parity(net, policy, 30)
     with pytest.raises(RuntimeError, match="feature set"):
         bad = dict(args, features="v1")
         torch.save({"net": net.state_dict(), "args": bad, "n_features": net.n_features}, run / "checkpoints" / "x.pt")
         export(run / "checkpoints" / "x.pt", "packman-bad", "v1", tmp_path / "models")
+
+
+def test_cnn_export_records_its_net_and_serves_at_parity(tmp_path: Path) -> None:
+    torch.manual_seed(3)
+    net = make_qnet("cnn", features.n_features("v2"), (32, 16))
+    with torch.no_grad():  # running statistics away from (0, 1), so that eval-mode normalisation is exercised
+        net.norm.running_mean.uniform_(-0.5, 0.5)
+        net.norm.running_var.uniform_(0.5, 2.0)
+    net.eval()
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    args = {"hidden": [32, 16], "reduction": "max", "k": 10, "dataset": "mix", "base_seed": 1000, "episodes": 3,
+            "features": "v2", "candidates": "feature_score", "net": "cnn"}
+    torch.save({"net": net.state_dict(), "args": args, "n_features": net.n_features, "episode": 2},
+               run / "checkpoints" / "best.pt")
+    folder = export(run / "checkpoints" / "best.pt", "packman-cnntest", "v1", tmp_path / "models")
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert (manifest["net"], manifest["hidden"], manifest["n_features"]) == ("cnn", [32, 16], 1628)
+    assert max(manifest["parity_max_abs"].values()) <= PARITY_TOL
+    session = open_session(folder / "model.onnx")
+    features.check_session_inputs(session, "v2")
+    for k in (1, 4, 10):
+        rows = np.random.default_rng(k).random((k, 1628), dtype=np.float32)
+        assert session.run([features.OUTPUT_NAME], {features.INPUT_NAME: rows})[0].shape == (k,)
+    assert_serves_at_parity(net, PackMan(ModelRegistry.load(tmp_path / "models"), "packman-cnntest-v1"), 20)

@@ -15,7 +15,7 @@ import torch
 
 from service.policies import features
 from training.mix import KIND_NAMES
-from training.qnet import QNet
+from training.qnet import QNet, ViewQNet, make_qnet
 from training.seeds import TRAIN_SEED_MIN
 from training.train_packman import Args, Replay, Trainer, parse_args, teacher_action, train, validate
 
@@ -97,6 +97,31 @@ def test_bc_only_and_the_v1_recipe(tmp_path: Path) -> None:
     v1 = train(tiny_args(tmp_path / "v1", candidates="walle_seed", features="v1", teacher="tallest", episodes=1))
     ckpt = torch.load(v1 / "checkpoints" / "best.pt", weights_only=False)
     assert ckpt["n_features"] == features.N_FEATURES
+
+
+def test_the_cnn_trains_clones_and_acts_on_running_statistics(tmp_path: Path) -> None:
+    out = train(tiny_args(tmp_path / "cnn", net="cnn", hidden=(16, 8), dataset="mix", val_episodes=2, demo_episodes=2))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["updates"] > 5 and 0 <= summary["bc_agreement"] <= 1
+    ckpt = torch.load(out / "checkpoints" / "bc.pt", weights_only=False)
+    assert ckpt["args"]["net"] == "cnn"
+    net = make_qnet("cnn", ckpt["n_features"], (16, 8))
+    net.load_state_dict(ckpt["net"])
+    assert isinstance(net, ViewQNet)
+    # the demonstrations moved the extras' running statistics away from batch norm's initial (0, 1)
+    assert not torch.allclose(net.norm.running_mean, torch.zeros_like(net.norm.running_mean))
+    net.eval()
+    rows = torch.rand(10, ckpt["n_features"])
+    with torch.no_grad():  # in eval mode a candidate's Q does not depend on the other candidates
+        assert torch.allclose(net(rows)[:3], net(rows[:3]), atol=1e-6)
+        assert net(rows.reshape(2, 5, -1)).shape == (2, 5)
+    trainer = Trainer(tiny_args(tmp_path / "t", net="cnn", hidden=(16, 8)), torch.device("cpu"))
+    trainer.net.load_state_dict(ckpt["net"])
+    q = trainer.q(rows.numpy())  # acting: running statistics, whatever the other candidates
+    np.testing.assert_allclose(trainer.q(rows[:3].numpy()), q[:3], atol=1e-6)
+    assert trainer.net.training  # and back to training mode for the next update
+    with pytest.raises(ValueError, match="net"):
+        validate(Args(net="transformer"))
 
 
 def test_a_deferring_network_plays_each_validation_episode_as_the_heuristic_under_its_own_support(
