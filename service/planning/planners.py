@@ -18,7 +18,12 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
   loses if it waits), then the lowest z and the larger box. Its roll-outs run only where no further
   container may open, and compare placed volume and open containers alone (ties to the preferred
   box): while another container may open, every rolled-out box is placed, so a roll-out tells the
-  options apart by nothing real (see REGRET_BUFFER). Under support "none",
+  options apart by nothing real (see REGRET_BUFFER). There instead, the best PICK_NEXT options are
+  each judged by the place they leave: the option is placed on a copy, every other buffered box is
+  ranked again there, and the best of their preferences (the same regret key), where it lies in the
+  same container, adds NEXT_WEIGHT times its score-plus-regret to the option's own; the highest sum
+  wins, ties to the preferred option (a placement that makes a good place for another buffered box
+  beats one that fits as well and makes none). Under support "none",
   with at least FLAT_FIRST_BUFFER boxes buffered, flat first: the pick is made as if the corners rule
   held (every corner of the footprint at the resting level, so no box bridges a gap and leaves a
   hollow under it) while some buffered box fits that way, and under "none" only when none does.
@@ -106,6 +111,20 @@ REPEATED_FLOW = 0.5
 containers is picked from as from a small buffer whatever its size: there the lowest level and the
 larger box build like boxes into layers, and roll-outs of the buffered boxes foretell the next ones
 (imm-like above). Cut pieces and mixed parcels do not repeat (0); imm-like problems repeat (near 1)."""
+PICK_NEXT = 3
+"""Options of a wide pick, where another container may still open, that are judged by the best next
+pick they leave (module docstring). Cut 10 / parcels 20 episodes at seeds 1000 / 2000, feature_score, a
+buffer of 10, the regret pick -> judged by the next pick (NEXT_WEIGHT 0.5): cut 12.3 / 12.4 -> 12.0 /
+12.1 containers (11.77 / 11.81 -> 11.60 / 11.66 with the last container's fill), parcels 49.7 / 51.1
+-> 51.3 / 52.4 %; 2 options: cut 12.2 at seed 1000; the next pick over the 5 best-preferred boxes only
+(not all): 12.4, so the gain is in boxes the first ranking put low, which the option makes a place for.
+Where no other container may open the roll-outs stay: one bin or truck by the next pick, RS corners /
+upright 40 at seed 1000 97.5 / 89.6 -> 97.8 / 89.4, br-like 6 at seed 1000 71.9 -> 75.2 but 20 at
+seed 3000 73.3 -> 72.0. It costs PICK_NEXT x (buffer - 1) more rankings: a pick's p50 on cut 2.7 ->
+11 ms with two other jobs on the two cores (tests/benchmarks/bench_planning.py for the budget)."""
+NEXT_WEIGHT = 0.5
+"""Weight of the best next pick's score-plus-regret (PICK_NEXT). Cut 10 episodes at seed 1000: 0.25 ->
+12.3 containers, 0.5 -> 12.0, 0.75 -> 12.1, 1 -> 12.2."""
 PICK_REGRET = 2.0
 """Weight of a buffered box's regret (its best placement's score less its second best's) in a wide pick.
 Cut 10 / parcels 20 episodes at seed 1000, a buffer of 10: 1 -> 12.4 containers / 49.1 %, 2 -> 12.3 /
@@ -312,7 +331,9 @@ def pick(
     # best preference first; equal preferences keep the buffer's order
     options.sort(key=lambda o: (tuple(-v for v in o[0]), o[1]))
     if wide and several:
-        rollouts = 1  # every rolled-out box would be placed: the roll-out tells nothing (REGRET_BUFFER)
+        # every rolled-out box would be placed, so a roll-out tells nothing (REGRET_BUFFER): the place an
+        # option leaves for the next pick does (PICK_NEXT)
+        return _by_next_pick(policy, state, boxes, options)
     if rollouts <= 1 or len(boxes) + len(upcoming) <= 1:
         return Pick(options[0][1], options[0][2])
     best, best_value = options[0], None
@@ -326,6 +347,35 @@ def pick(
             value = (*value[:2], 0.0)  # volume and containers alone: ties keep the preferred box
         if best_value is None or value > best_value:
             best, best_value = option, value
+    return Pick(best[1], best[2])
+
+
+def _by_next_pick(
+    policy: Policy,
+    state: ShipmentState,
+    boxes: Sequence[Box],
+    options: Sequence[tuple[tuple[float, ...], int, Placement]],
+) -> Pick:
+    """The best of the first PICK_NEXT `options` (sorted, best preference first) by the next pick it
+    leaves in its container (module docstring)."""
+    best: tuple[tuple[float, float], int, Placement] | None = None
+    for preference, i, p in options[:PICK_NEXT]:
+        trial = state.copy()
+        trial.place(p, boxes[i])
+        follow: tuple[float, ...] | None = None
+        for j, box in enumerate(boxes):
+            if j == i:
+                continue
+            ranked = candidates(policy, trial, box, 2)
+            if ranked:
+                key = _by_regret(ranked)
+                if follow is None or key > follow:
+                    follow = key
+        gain = NEXT_WEIGHT * follow[1] if follow is not None and follow[0] == preference[0] else 0.0
+        value = (preference[0], preference[1] + gain)
+        if best is None or value > best[0]:
+            best = (value, i, p)
+    assert best is not None  # options is not empty
     return Pick(best[1], best[2])
 
 

@@ -14,6 +14,8 @@ from service.planning.planners import (
     FREE_ORDERINGS,
     FREE_RESTARTS,
     FREE_WORK,
+    NEXT_WEIGHT,
+    PICK_NEXT,
     PICK_REGRET,
     REGRET_BUFFER,
     REPEATED_FLOW,
@@ -132,36 +134,51 @@ def test_pick_prefers_the_lower_level() -> None:
     assert chosen is not None and chosen.index == 1 and chosen.placement.z == 0
 
 
-def test_a_wide_pick_takes_the_box_that_loses_most_by_waiting() -> None:
-    # a cut flow over several containers, a buffer of REGRET_BUFFER boxes: each pick is the box of the
-    # documented key (an earlier container, then the best score plus PICK_REGRET times its lead over the
-    # second best, then the lower z, the larger box; no roll-out, as another container may open), worked
-    # out here from the public candidates; at least once that is neither the best score's box alone nor
-    # the lowest box (the preference of smaller buffers)
+def test_a_wide_pick_takes_the_box_that_loses_most_by_waiting_and_leaves_the_best_next_pick() -> None:
+    # a cut flow over several containers, a buffer of REGRET_BUFFER boxes: each pick is worked out here
+    # from the public candidates. The key: an earlier container, then the best score plus PICK_REGRET
+    # times its lead over the second best, then the lower z, the larger box. The PICK_NEXT best by that
+    # key are each placed on a copy, and gain NEXT_WEIGHT times the best key's score part among the
+    # other boxes ranked there (where that lies in the same container); no roll-out, as another container
+    # may open. At least once the pick is not the key's best (the next pick decides), and at least once
+    # the key's best is neither the best score's box alone nor the lowest box (the smaller buffers' pick).
     policy = FeatureScore()
     flow = boxes(5)
     state = ShipmentState(SPEC, 4, "corners")
     buffer, rest = flow[:REGRET_BUFFER], iter(flow[REGRET_BUFFER:])
-    by_score_differs = by_level_differs = False
+    by_score_differs = by_level_differs = next_decides = False
+
+    def key_of(ranked: list[Placement]) -> tuple[float, ...]:
+        score = [float(p.score or 0.0) for p in ranked]
+        regret = score[0] - score[1] if len(ranked) > 1 else 0.0
+        return (-ranked[0].container, score[0] + PICK_REGRET * regret, -ranked[0].z, ranked[0].volume)
+
     for _ in range(30):
         assert state.repetition < REPEATED_FLOW  # cut pieces: a flow that does not repeat itself
         ranked = {i: r for i, b in enumerate(buffer) if (r := candidates(policy, state, b, 2))}
+        key = {i: key_of(r) for i, r in ranked.items()}
         score = {i: float(r[0].score or 0.0) for i, r in ranked.items()}
-        regret = {i: score[i] - float(r[1].score or 0.0) if len(r) > 1 else 0.0 for i, r in ranked.items()}
-        key = {
-            i: (-r[0].container, score[i] + PICK_REGRET * regret[i], -r[0].z, r[0].volume) for i, r in ranked.items()
-        }
-        best = max(key, key=lambda i: (key[i], -i))
+        order = sorted(key, key=lambda i: (key[i], -i), reverse=True)
+        value = {}
+        for i in order[:PICK_NEXT]:
+            trial = state.copy()
+            trial.place(ranked[i][0], buffer[i])
+            after = [key_of(r) for j, b in enumerate(buffer) if j != i and (r := candidates(policy, trial, b, 2))]
+            follow = max(after) if after else None
+            gain = NEXT_WEIGHT * follow[1] if follow is not None and follow[0] == key[i][0] else 0.0
+            value[i] = (key[i][0], key[i][1] + gain)
+        best = max(value, key=lambda i: (value[i], -order.index(i)))
         before = snapshot(state)
         chosen = pick(policy, state, buffer, rollouts=3)
         assert_unchanged(state, before)
         assert chosen is not None and (chosen.index, chosen.placement) == (best, ranked[best][0])
-        by_score_differs |= best != max(key, key=lambda i: (key[i][0], score[i], -i))
-        by_level_differs |= best != max(key, key=lambda i: (key[i][0], key[i][2], key[i][3], -i))
+        next_decides |= best != order[0]
+        by_score_differs |= order[0] != max(key, key=lambda i: (key[i][0], score[i], -i))
+        by_level_differs |= order[0] != max(key, key=lambda i: (key[i][0], key[i][2], key[i][3], -i))
         check_legal(state, [(buffer[best], chosen.placement)])
         state.place(chosen.placement, buffer.pop(best))
         buffer.extend(b for b in [next(rest, None)] if b is not None)
-    assert by_score_differs and by_level_differs
+    assert next_decides and by_score_differs and by_level_differs
 
 
 def test_a_wide_pick_in_a_repeating_multi_container_flow_is_the_small_buffers_pick(
