@@ -116,13 +116,14 @@ PICK_NEXT = 3
 pick they leave (module docstring). Cut 10 / parcels 20 episodes at seeds 1000 / 2000, feature_score, a
 buffer of 10, the regret pick -> judged by the next pick (NEXT_WEIGHT 0.5): cut 12.3 / 12.4 -> 12.0 /
 12.1 containers (11.77 / 11.81 -> 11.60 / 11.66 with the last container's fill), parcels 49.7 / 51.1
--> 51.3 / 52.4 %, weighted parcels (150 kg pallets, 10 at each seed) 39.1 / 40.6 -> 38.7 / 40.5 %, where
-weight more than space closes a pallet; 2 options: cut 12.2 at seed 1000; the next pick over the 5 best-preferred boxes only
-(not all): 12.4, so the gain is in boxes the first ranking put low, which the option makes a place for.
-Where no other container may open the roll-outs stay: one bin or truck by the next pick, RS corners /
-upright 40 at seed 1000 97.5 / 89.6 -> 97.8 / 89.4, br-like 6 at seed 1000 71.9 -> 75.2 but 20 at
-seed 3000 73.3 -> 72.0. It costs PICK_NEXT x (buffer - 1) more rankings: a pick's p50 on cut 2.7 ->
-11 ms with two other jobs on the two cores (tests/benchmarks/bench_planning.py for the budget)."""
+-> 51.3 / 52.4 %, weighted parcels (150 kg pallets, 10 at each seed) 39.1 / 40.6 -> 38.7 / 40.5 %,
+where weight more than space closes a pallet; 2 options: cut 12.2 at seed 1000; the next pick over the 5
+best-preferred boxes only (not all): 12.4, so the gain is in boxes the first ranking put low, which the
+option makes a place for. Where no other container may open the roll-outs stay: one bin or truck by the
+next pick, RS corners / upright 40 at seed 1000 97.5 / 89.6 -> 97.8 / 89.4, br-like 6 at seed 1000
+71.9 -> 75.2 but 20 at seed 3000 73.3 -> 72.0. It costs PICK_NEXT x (buffer - 1) more rankings: a
+pick from 10 on cut 2.0 -> 7.8 ms p50 on a quiet machine (tests/benchmarks/bench_planning.py --episodes
+3 --buffers 10; the budget is 10 ms, and 2 options are a third less work)."""
 NEXT_WEIGHT = 0.5
 """Weight of the best next pick's score-plus-regret (PICK_NEXT). Cut 10 episodes at seed 1000: 0.25 ->
 12.3 containers, 0.5 -> 12.0, 0.75 -> 12.1, 1 -> 12.2."""
