@@ -52,7 +52,7 @@ from service.policies.packman import PackMan, candidate_policy
 
 from .datasets import episodes
 from .evaluate import evaluate
-from .qnet import QNet, ViewQNet, make_qnet
+from .qnet import QNetwork, make_qnet
 from .revision import code_revision, dirty_model_paths
 from .seeds import EVAL_SEED, seed_ranges, validation_episodes
 
@@ -60,7 +60,7 @@ OPSET = 17
 PARITY_TOL = 1e-5
 
 
-def load_checkpoint(path: Path) -> tuple[QNet | ViewQNet, dict[str, Any]]:
+def load_checkpoint(path: Path) -> tuple[QNetwork, dict[str, Any]]:
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     args = ckpt["args"]
     net = make_qnet(args.get("net", "mlp"), int(ckpt["n_features"]), tuple(args["hidden"]))
@@ -69,7 +69,7 @@ def load_checkpoint(path: Path) -> tuple[QNet | ViewQNet, dict[str, Any]]:
     return net, ckpt
 
 
-def export_onnx(net: QNet | ViewQNet, path: Path) -> None:
+def export_onnx(net: QNetwork, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     net = net.eval()
     with warnings.catch_warnings():
@@ -87,7 +87,7 @@ def export_onnx(net: QNet | ViewQNet, path: Path) -> None:
     onnx.checker.check_model(onnx.load(str(path)), full_check=True)
 
 
-def parity(net: QNet | ViewQNet, path: Path, rows: np.ndarray) -> float:
+def parity(net: QNetwork, path: Path, rows: np.ndarray) -> float:
     """max |Q_torch - Q_ort| over the float32 (n, F) rows."""
     with torch.no_grad():
         expected = net(torch.from_numpy(rows)).numpy()

@@ -56,8 +56,8 @@ class ViewQNet(nn.Module):
 
     The strides are along the length first (160 blocks, 10 a container) and then along both, so the
     last feature map (3 x 40) still has one column per quarter container; two layers of 8 and 16
-    channels keep an update on 32 x 10 rows near 50 ms on one CPU thread (16 and 32 channels in three
-    layers took 310 ms, too slow for the 2-hour recipe). BatchNorm1d over the extras
+    channels keep an update on 32 x 10 rows near 70 ms on one CPU thread beside two other jobs (16 and 32
+    channels in three layers took 310 ms, too slow for the 2-hour recipe). BatchNorm1d over the extras
     puts ratios of very different spreads (dz/H, a score gap, n_open/C) on one scale, as the seed
     batch-normed the box dimensions; the network must be in eval mode to act (running statistics).
     """
@@ -76,9 +76,9 @@ class ViewQNet(nn.Module):
             nn.Conv2d(c, 2 * c, 3, stride=2, padding=1),
             nn.ReLU(),
         )
-        rows, cols = GRID
-        rows_out, cols_out = (rows + 1) // 2, (cols // 2 + 1) // 2
-        self.embed = nn.Sequential(nn.Linear(2 * c * rows_out * cols_out, hidden[0]), nn.ReLU())
+        with torch.no_grad():  # the flattened feature map's width, from the convolutions themselves
+            width = self.conv(torch.zeros(1, 2, *GRID)).numel()
+        self.embed = nn.Sequential(nn.Linear(width, hidden[0]), nn.ReLU())
         self.norm = nn.BatchNorm1d(self.n_extras)
         self.head = _mlp(hidden[0] + self.n_extras, hidden[1:])
         self.n_features = n_features
@@ -96,7 +96,11 @@ class ViewQNet(nn.Module):
         return out.reshape(lead)
 
 
-def make_qnet(kind: str, n_features: int = N_FEATURES, hidden: Sequence[int] = (256, 64)) -> QNet | ViewQNet:
+QNetwork = QNet | ViewQNet
+"""Either Q-network (same rows in, one Q per row out)."""
+
+
+def make_qnet(kind: str, n_features: int = N_FEATURES, hidden: Sequence[int] = (256, 64)) -> QNetwork:
     """The Q-network of a kind in NETS."""
     if kind == "mlp":
         return QNet(n_features, hidden)

@@ -84,7 +84,7 @@ from .datasets import Episode
 from .env import PackingEnv
 from .expert import DEFAULT_EXPERT_K, DEFAULT_HORIZON, Expert
 from .mix import demonstration_mix, mix_episode, validation_mix
-from .qnet import NETS, QNet, ViewQNet, make_qnet
+from .qnet import NETS, QNetwork, make_qnet
 from .revision import code_revision, dirty_model_paths
 from .rewards import RewardWeights, RunningMean, propagate_terminal
 from .seeds import TRAIN_SEED_MIN, check_training_seeds, demonstration_episodes, validation_episodes
@@ -275,8 +275,8 @@ class Replay:
 class Trainer:
     args: Args
     device: torch.device
-    net: QNet | ViewQNet = field(init=False)
-    target: QNet | ViewQNet = field(init=False)
+    net: QNetwork = field(init=False)
+    target: QNetwork = field(init=False)
 
     def __post_init__(self) -> None:
         a = self.args
