@@ -236,6 +236,12 @@ class PackingEnv(gym.Env[dict[str, np.ndarray], int]):
         return list(self._candidates)
 
     @property
+    def box(self) -> Box:
+        """The box in hand (the one the current candidates place)."""
+        assert self.episode is not None
+        return self.episode.boxes[self._box]
+
+    @property
     def upcoming(self) -> tuple[Box, ...]:
         """The boxes after the current one (what an offline expert may look at; never served)."""
         assert self.episode is not None

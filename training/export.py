@@ -215,6 +215,8 @@ def export(
         "features": feature_set,
         "candidates": candidates,
         "min_advantage": float(ckpt.get("min_advantage", 0.0)),
+        **({} if ckpt.get("min_advantage_fixed_up") is None
+           else {"min_advantage_fixed_up": float(ckpt["min_advantage_fixed_up"])}),
         "n_features": net.n_features,
         "grid": list(features.GRID),
         "extras": list(features.EXTRAS) + (list(features.SCORE_EXTRAS) if feature_set == "v2" else []),
@@ -231,6 +233,7 @@ def export(
             "checkpoint_episode": ckpt.get("episode"),
             "validation": ckpt.get("validation"),
             "min_advantage_sweep": ckpt.get("min_advantage_sweep"),
+            "min_advantage_fixed_up_sweep": ckpt.get("min_advantage_fixed_up_sweep"),
             "summary": json.loads(summary_path.read_text()) if summary_path.exists() else None,
         },
     }

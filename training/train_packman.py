@@ -373,15 +373,23 @@ class Trainer:
 
 
 def greedy_episode(
-    trainer: Trainer, env: PackingEnv, episode: Episode, support: Support | None = None, min_advantage: float = 0.0
+    trainer: Trainer,
+    env: PackingEnv,
+    episode: Episode,
+    support: Support | None = None,
+    min_advantage: float = 0.0,
+    min_advantage_fixed_up: float | None = None,
 ) -> ShipmentState:
+    """The network's greedy play of `episode`, as served: features.pick at the threshold of each box
+    (features.threshold_for)."""
     # `is None`, not `or`: Support is an IntEnum and Support.NONE is 0, so `support or env.support` played
     # every support-"none" validation episode under the env's rule (corners)
     obs, _ = env.reset(options={"episode": episode, "support": env.support if support is None else support})
     done = False
     while not done:
         n = int(obs["mask"].sum())
-        action = features.pick(trainer.q(env.features), min_advantage) if n > 1 else 0
+        threshold = features.threshold_for(env.box, min_advantage, min_advantage_fixed_up)
+        action = features.pick(trainer.q(env.features), threshold) if n > 1 else 0
         obs, _, done, _, _ = env.step(action)
     assert env.state is not None
     return env.state
@@ -650,18 +658,36 @@ def choose_min_advantage(
     trainer: Trainer, env: PackingEnv, validation: Validation, checkpoint: Path
 ) -> list[dict[str, Any]]:
     """Load `checkpoint`, play the validation episodes at each of `min_advantages` and store the best
-    threshold (validation.key; ties to the smaller) in the checkpoint as "min_advantage". The rows."""
+    threshold (validation.key; ties to the smaller) in the checkpoint as "min_advantage". Then, where
+    some validation episodes hold boxes that keep one side up, the same sweep for those boxes alone
+    (the others at the threshold just chosen) over those episodes, stored as "min_advantage_fixed_up"
+    (training/calibrate.py does the same for an exported model). The rows of both sweeps."""
     ckpt = torch.load(checkpoint, map_location=trainer.device, weights_only=False)
     trainer.net.load_state_dict(ckpt["net"])
-    rows = []
-    for threshold in trainer.args.min_advantages:
-        states = [greedy_episode(trainer, env, e, s, threshold) for e, s in validation.episodes]
-        used = float(np.mean([s.containers_used for s in states]))
-        fill = float(np.mean([s.fill for s in states]))
-        rows.append({"min_advantage": threshold, "containers_used": used, "fill": fill})
-    best = min(rows, key=lambda r: (validation.key(r["containers_used"], r["fill"]), r["min_advantage"]))
-    ckpt["min_advantage"] = best["min_advantage"]
+
+    def sweep(items: list[tuple[Episode, Support]], fixed_up: bool) -> list[dict[str, Any]]:
+        rows = []
+        for threshold in trainer.args.min_advantages:
+            general, own = (ckpt["min_advantage"], threshold) if fixed_up else (threshold, None)
+            states = [greedy_episode(trainer, env, e, s, general, own) for e, s in items]
+            used = float(np.mean([s.containers_used for s in states]))
+            fill = float(np.mean([s.fill for s in states]))
+            rows.append({"min_advantage": threshold, "containers_used": used, "fill": fill})
+        return rows
+
+    def best(rows: list[dict[str, Any]]) -> float:
+        key = min(rows, key=lambda r: (validation.key(r["containers_used"], r["fill"]), r["min_advantage"]))
+        return float(key["min_advantage"])
+
+    rows = sweep(validation.episodes, False)
+    ckpt["min_advantage"] = best(rows)
     ckpt["min_advantage_sweep"] = rows
+    upright = [(e, s) for e, s in validation.episodes if any(features.keeps_up(b) for b in e.boxes)]
+    if upright:
+        up_rows = sweep(upright, True)
+        ckpt["min_advantage_fixed_up"] = best(up_rows)
+        ckpt["min_advantage_fixed_up_sweep"] = up_rows
+        rows = rows + [{**r, "fixed_up": True} for r in up_rows]
     torch.save(ckpt, checkpoint)
     return rows
 

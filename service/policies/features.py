@@ -376,6 +376,18 @@ def pick(q: np.ndarray, min_advantage: float = 0.0) -> int:
     return best if float(q[best] - q[0]) > min_advantage else 0
 
 
+def keeps_up(box: Box) -> bool:
+    """The box may stand on one face only (`vertical` names one dimension: this side up), the class of
+    box a manifest's "min_advantage_fixed_up" applies to."""
+    return len(box.vertical) == 1
+
+
+def threshold_for(box: Box, min_advantage: float, min_advantage_fixed_up: float | None) -> float:
+    """The min_advantage that `pick` applies to `box`: the fixed-up one for a box that keeps one side up,
+    where the manifest has one, else the model's single threshold."""
+    return min_advantage_fixed_up if min_advantage_fixed_up is not None and keeps_up(box) else min_advantage
+
+
 class ModelMismatch(ValueError):
     """The ONNX model's inputs do not match the features this module computes."""
 
@@ -395,7 +407,24 @@ def manifest_contract(manifest: dict[str, Any]) -> tuple[FeatureSet, str]:
     candidates = str(manifest.get("candidates", CANDIDATES[0]))
     if candidates not in CANDIDATES:
         raise ModelMismatch(f"manifest candidates must be one of {CANDIDATES}, got {candidates!r}")
+    manifest_thresholds(manifest)
     return check_feature_set(feature_set), candidates
+
+
+def manifest_thresholds(manifest: dict[str, Any]) -> tuple[float, float | None]:
+    """("min_advantage", "min_advantage_fixed_up") of a manifest: 0 and None when absent (`pick`,
+    `threshold_for`). ModelMismatch for a value that is not a finite number >= 0."""
+    out: list[float | None] = []
+    for name, default in (("min_advantage", 0.0), ("min_advantage_fixed_up", None)):
+        value = manifest.get(name, default)
+        if value is None:
+            out.append(None)
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value) or value < 0:
+            raise ModelMismatch(f"manifest {name} must be a finite number >= 0, got {value!r}")
+        out.append(float(value))
+    assert out[0] is not None
+    return out[0], out[1]
 
 
 def check_session_inputs(session: Any, feature_set: str = "v1") -> None:

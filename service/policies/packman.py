@@ -9,9 +9,12 @@ units; the default, what the models trained before that field existed were train
 "feature_score" (the default heuristic's ranking, `FeatureScore().rank`). With one candidate it is
 returned without running the model; ties in Q go to the better rank (argmax takes the first), and
 the argmax must beat the first candidate's Q by more than the manifest's "min_advantage" (0 when
-absent, so older models choose exactly the argmax; features.pick). K, the reduction and the feature
-set come from the manifest ("k", "reduction", "features": "v1" when absent); the session's input is
-checked at construction (features.check_session_inputs), as the registry already did at load.
+absent, so older models choose exactly the argmax; features.pick), or for a box that keeps one side up
+by more than "min_advantage_fixed_up" where the manifest has one (features.threshold_for: a model
+trained mostly on boxes free to turn may be a worse judge of those; training/calibrate.py sets it).
+K, the reduction and the feature set come from the manifest ("k", "reduction", "features": "v1" when
+absent); the session's input is checked at construction (features.check_session_inputs), as the
+registry already did at load.
 """
 
 from __future__ import annotations
@@ -35,7 +38,9 @@ from .features import (
     check_reduction,
     check_session_inputs,
     manifest_contract,
+    manifest_thresholds,
     pick,
+    threshold_for,
 )
 from .models import ModelRegistry
 from .scored import FeatureScore
@@ -71,7 +76,7 @@ class PackMan:
         if self.k < 1:
             raise ModelMismatch(f"manifest k must be >= 1, got {self.k}")
         self.feature_set, self.candidates = manifest_contract(manifest)
-        self.min_advantage = float(manifest.get("min_advantage", 0.0))
+        self.min_advantage, self.min_advantage_fixed_up = manifest_thresholds(manifest)
         check_session_inputs(self._session, self.feature_set)
         self._ranker = candidate_policy(self.candidates)
 
@@ -99,6 +104,6 @@ class PackMan:
             return candidates[:k]
         scored = candidates[: self.k]
         q = self.q_values(candidate_features(state, box, scored, self.reduction, self.k, self.feature_set))
-        chosen = pick(q, self.min_advantage)
+        chosen = pick(q, threshold_for(box, self.min_advantage, self.min_advantage_fixed_up))
         rest = sorted((i for i in range(len(scored)) if i != chosen), key=lambda i: (-float(q[i]), i))
         return [scored[chosen], *(scored[i] for i in rest), *candidates[self.k :]][:k]

@@ -157,3 +157,41 @@ def test_min_advantage_from_the_manifest(tmp_path: Path) -> None:
         differs += p != fs.choose(state, box)
         state.place(p)  # type: ignore[arg-type]
     assert differs > 0  # the untrained network does disagree, so the threshold is what made them equal
+
+
+def test_the_fixed_up_threshold_applies_to_boxes_that_keep_one_side_up(tmp_path: Path) -> None:
+    models = _models_with(
+        tmp_path,
+        {"gated": {"features": "v2", "candidates": "feature_score", "min_advantage_fixed_up": 1e9},
+         "free": {"features": "v2", "candidates": "feature_score"}},
+        1628,
+    )
+    registry = ModelRegistry.load(models)
+    gated, free = PackMan(registry, "gated"), PackMan(registry, "free")
+    assert (gated.min_advantage, gated.min_advantage_fixed_up, free.min_advantage_fixed_up) == (0.0, 1e9, None)
+    fs = FeatureScore()
+    ep = next(parcel_episodes(1, seed=6))  # 30 % this side up
+    state = ShipmentState(ep.container, ep.max_containers)
+    overruled = {True: 0, False: 0}  # boxes where the untrained network overrules feature_score, by keeps_up
+    for box in ep.boxes[:120]:
+        heuristic, p = fs.choose(state, box), free.choose(state, box)
+        if features.keeps_up(box):
+            assert gated.choose(state, box) == heuristic  # never beaten by 1e9
+        else:
+            assert gated.choose(state, box) == p  # the model's own threshold (0): the argmax
+        overruled[features.keeps_up(box)] += p != heuristic
+        state.place(p)  # type: ignore[arg-type]
+    assert overruled[True] > 0 and overruled[False] > 0  # so the threshold is what made them equal
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), "high", True])
+def test_a_manifest_threshold_not_a_number_at_least_zero_is_refused_at_load(tmp_path: Path, bad: object) -> None:
+    models = _models_with(
+        tmp_path,
+        {"bad": {"features": "v2", "candidates": "feature_score", "min_advantage_fixed_up": bad},
+         "good": {"features": "v2", "candidates": "feature_score", "min_advantage": 0.3}},
+        1628,
+    )
+    status = {s.id: s for s in ModelRegistry.load(models).statuses()}
+    assert not status["bad"].ok and "min_advantage_fixed_up" in str(status["bad"].error)
+    assert status["good"].ok

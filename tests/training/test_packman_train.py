@@ -68,6 +68,7 @@ def test_smoke_run_writes_everything_and_learns(tmp_path: Path) -> None:
     # the BC-only network (episode -1, also kept as bc.pt), then one row per DQN validation
     assert [int(r["episode"]) for r in csv.DictReader((out / "validation.csv").open())] == [-1, 0, 1]
     assert torch.load(out / "checkpoints" / "bc.pt", weights_only=False)["episode"] == -1
+    assert "min_advantage_fixed_up" not in ckpt  # no box of the cut validation keeps one side up
 
 
 def test_bc_then_dqn_on_the_mix_with_cross_entropy(tmp_path: Path) -> None:
@@ -81,6 +82,10 @@ def test_bc_then_dqn_on_the_mix_with_cross_entropy(tmp_path: Path) -> None:
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert len(rows) == 2 and all(int(r["steps"]) > 0 for r in rows)
     assert json.loads((out / "summary.json").read_text())["best_validation"] is not None
+    # the mix's validation holds this-side-up boxes (rs_upright, parcels): their threshold is swept too
+    ckpt = torch.load(out / "checkpoints" / "best.pt", weights_only=False)
+    assert ckpt["min_advantage"] in (0.0, 0.01) and ckpt["min_advantage_fixed_up"] in (0.0, 0.01)
+    assert [r["min_advantage"] for r in ckpt["min_advantage_fixed_up_sweep"]] == [0.0, 0.01]
 
 
 def test_bc_only_and_the_v1_recipe(tmp_path: Path) -> None:
