@@ -329,11 +329,34 @@ def _push_topk(
 
     out_i rows are (c, x, y, z, o).
     """
+    pos = _slot(k, n, s, c, x, y, o, out_s, out_i, in_order)
+    if pos >= k:
+        return n
+    last = n if n < k else k - 1
+    for t in range(last, pos, -1):
+        out_s[t] = out_s[t - 1]
+        for q in range(5):
+            out_i[t, q] = out_i[t - 1, q]
+    out_s[pos] = s
+    out_i[pos, 0] = c
+    out_i[pos, 1] = x
+    out_i[pos, 2] = y
+    out_i[pos, 3] = z
+    out_i[pos, 4] = o
+    return n + 1 if n < k else k
+
+
+@njit(cache=True, nogil=True)
+def _slot(
+    k: int, n: int, s: float, c: int, x: int, y: int, o: int, out_s: np.ndarray, out_i: np.ndarray, in_order: bool
+) -> int:
+    """Where _push_topk would insert the candidate: its index in the top-k, or k when it would not enter
+    (ranked below the k held, or already present)."""
     # find insertion slot by key (-s, c, x, y, o)
     pos = n
     for t in range(n):
         if out_i[t, 0] == c and out_i[t, 1] == x and out_i[t, 2] == y and out_i[t, 4] == o:
-            return n  # already present (reached from another search point)
+            return k  # already present (reached from another search point)
     for t in range(n):
         ts = out_s[t]
         if in_order and c != out_i[t, 0]:
@@ -349,20 +372,7 @@ def _push_topk(
             if (c, x, y, o) < (tc, tx, ty, to):
                 pos = t
                 break
-    if pos >= k:
-        return n
-    last = n if n < k else k - 1
-    for t in range(last, pos, -1):
-        out_s[t] = out_s[t - 1]
-        for q in range(5):
-            out_i[t, q] = out_i[t - 1, q]
-    out_s[pos] = s
-    out_i[pos, 0] = c
-    out_i[pos, 1] = x
-    out_i[pos, 2] = y
-    out_i[pos, 3] = z
-    out_i[pos, 4] = o
-    return n + 1 if n < k else k
+    return min(pos, k)
 
 
 @njit(cache=True, nogil=True)
@@ -542,9 +552,16 @@ def rank_cells(
             for x in range(levels.shape[0]):
                 for y in range(levels.shape[1]):
                     z = levels[x, y]
-                    if z < 0 or (weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False)):
+                    if z < 0:
                         continue
                     s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
+                    # the load-bearing walk only for a candidate that would enter the top-k: what would
+                    # not enter changes nothing, feasible or not (every cell makes that most of them)
+                    if weighed and (
+                        _slot(k, n, s, c, x, y, o, out_s, out_i, in_order) >= k
+                        or not _spread(limits, c, x, y, dx, dy, z, hm, False)
+                    ):
+                        continue
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
     return n
 

@@ -248,6 +248,14 @@ def candidates(policy: Policy, state: ShipmentState, box: Box, k: int) -> list[P
     return [] if choice is None else [choice]
 
 
+def _planning(policy: Policy) -> Policy:
+    """The policy as the planners rank with it (`planning()`, e.g. FeatureScore's, which keeps the seed's
+    points where a decision made alone searches every cell), itself where it has no such view. A decision
+    that sees nothing more than the box in hand is the policy's own."""
+    view: Callable[[], Policy] | None = getattr(policy, "planning", None)
+    return policy if view is None else view()
+
+
 def _score(p: Placement) -> float:
     return 0.0 if p.score is None else float(p.score)
 
@@ -276,7 +284,10 @@ def lookahead(
 ) -> Placement | None:
     """Where `box` goes, knowing the boxes that come after it; None when it fits nowhere."""
     future = list(upcoming[:depth])
-    ranked = candidates(policy, state, box, k if future else 1)
+    if not future:
+        return next(iter(candidates(policy, state, box, 1)), None)
+    policy = _planning(policy)
+    ranked = candidates(policy, state, box, k)
     if len(ranked) <= 1:
         return ranked[0] if ranked else None
     best, best_value = ranked[0], None
@@ -313,6 +324,8 @@ def pick(
 
     Raises InvalidInput when a buffered box fits no container in any allowed orientation.
     """
+    if len(boxes) + len(upcoming) > 1:
+        policy = _planning(policy)
     if state.support is Support.NONE and len(boxes) >= FLAT_FIRST_BUFFER:
         # flat first (module docstring): the pick as if the corners rule held, while some box fits so
         flat = state.copy()
@@ -487,6 +500,7 @@ def plan_free(
     policy: Policy, state: ShipmentState, boxes: Sequence[Box], seconds: float | None = None
 ) -> Plan:
     """A whole order in the sequence the planner chooses (see the module docstring)."""
+    policy = _planning(policy)
     budget = free_budget(len(boxes)) if seconds is None else seconds
     started = time.perf_counter()
     best: Plan | None = None

@@ -19,6 +19,7 @@ registry already did at load.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -79,6 +80,16 @@ class PackMan:
         self.min_advantage, self.min_advantage_fixed_up = manifest_thresholds(manifest)
         check_session_inputs(self._session, self.feature_set)
         self._ranker = candidate_policy(self.candidates)
+
+    def planning(self) -> PackMan:
+        """The same model over its candidate policy's planning ranking (FeatureScore.planning), for the
+        planners; itself where that policy has none."""
+        view = getattr(self._ranker, "planning", None)
+        if view is None:
+            return self
+        other = copy.copy(self)
+        other._ranker = view()
+        return other
 
     @property
     def comparable_scores(self) -> bool:

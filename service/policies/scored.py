@@ -7,8 +7,11 @@ only; its record is training/tuned/feature_score.json.
 
 Where it is cheap (L x W x orientations <= cells_below, e.g. a 10 x 10 bin) every anchor is
 searched, elsewhere the seed's corner points (with the every-cell fallback before a new container
-opens, as for WallE). Containers fill in order: any candidate in an earlier container outranks every
-candidate in a later one. Ties: lower x, then y, then the earlier orientation.
+opens, as for WallE). A flow of new boxes (ShipmentState.repetition below NEW_FLOW: cut pieces, mixed
+parcels) is searched at every anchor up to cells_new (a 120 x 80 pallet), which packed those better on
+the tuning seeds. The planners rank with `planning()`, which keeps the points beyond cells_below: they
+rank hundreds of times a decision. Containers fill in order: any candidate in an earlier container
+outranks every candidate in a later one. Ties: lower x, then y, then the earlier orientation.
 
 What a placement leaves for later boxes (RERANK_TERMS): the kernel's best `rerank` candidates are
 re-scored with the gaps above the box and to the far walls that no row of the sides seen so far can
@@ -19,6 +22,7 @@ boxes under a 220 cm roof wastes 25 cm a column and a stack of 24 cm ones 4 cm).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -55,6 +59,10 @@ terms); a second search from these found nothing better in 14 generations. dead_
 feature_score_dead.json and feature_score_dead_1000.json, two tuning seeds): see the README."""
 
 
+NEW_FLOW = 0.5
+"""ShipmentState.repetition below which a flow counts as new boxes (cells_new): cut pieces and mixed parcels
+stay near 0, a flow of a few SKUs passes it within its first boxes."""
+
 RERANK_TERMS = (
     "dead_top",  # (g - best[g]) / H, g = H - (z + dz): the gap above the box that no stack of the sides seen can fill
     "dead_side",  # the same for the gaps to the far walls, (gx - best[gx]) / L + (gy - best[gy]) / W
@@ -74,6 +82,16 @@ class FeatureScore:
     cells_below: int = 2048
     """Search every cell when L x W x orientations is at most this (a 10 x 10 bin: 600 anchors), else
     the seed's points; 0: always the points."""
+    cells_new: int = 60000
+    """For a flow of new boxes (repetition below NEW_FLOW) every anchor is searched up to this many
+    (L x W x orientations: an 80 x 45 container 21600, a 120 x 80 pallet 57600, a 587 x 233 truck 820 k);
+    0: cells_below alone. Tuning seeds, online, points -> every cell: parcels 20 episodes at seeds 1000 /
+    2000 / 3000 47.7 / 48.4 / 47.4 -> 49.5 / 50.0 / 48.8 % (validation 48.3 -> 49.6), weighted parcels 10
+    at seed 1000 37.3 -> 38.7, cut 10 at seeds 1000 / 2000 13.0 / 13.0 containers either way (containers
+    - 1 + the last one's fill 12.28 / 12.27 -> 12.19 / 12.23). For repeated boxes the points build more
+    regular layers: imm-like 30 problems at seed 1000, every cell whatever the flow: 655 -> 661
+    containers. Not in planners (planning()): a pick from 10 on cut took 62 against 16 ms and packed worse
+    (12.2 against 12.0 containers, 6 episodes), on parcels 152 against 4.4 ms (50.8 against 51.4 %)."""
     in_order: bool = True
     """Containers fill in order (any candidate in an earlier one first); False: the score alone decides."""
     name: str = field(default="feature_score", init=False)
@@ -102,9 +120,17 @@ class FeatureScore:
         """One weight per kernels.FEATURES entry, in order."""
         return tuple(float(w) for w in self._weights)
 
-    def search_for(self, container: ContainerSpec, n_orientations: int) -> str:
-        """"cells" where every anchor is cheap to score, else "points"."""
-        return "cells" if container.cells * n_orientations <= self.cells_below else "points"
+    def search_for(self, container: ContainerSpec, n_orientations: int, repetition: float = 1.0) -> str:
+        """"cells" where every anchor is cheap to score (or, for a flow of new boxes, cheap enough), else
+        "points"."""
+        anchors = container.cells * n_orientations
+        if anchors <= self.cells_below or (repetition < NEW_FLOW and anchors <= self.cells_new):
+            return "cells"
+        return "points"
+
+    def planning(self) -> FeatureScore:
+        """The ranking the planners use: the same, but the points beyond cells_below (cells_new = 0)."""
+        return dataclasses.replace(self, cells_new=0) if self.cells_new else self
 
     def choose(self, state: ShipmentState, box: Box) -> Placement | None:
         ranked = self.rank(state, box, 1)
@@ -121,7 +147,7 @@ class FeatureScore:
         # repeated so far the terms weigh nothing and the kernel's ranking stands
         repetition = state.repetition
         dead = repetition > 0.0 and (self._dead_top != 0.0 or self._dead_side != 0.0)
-        search = self.search_for(state.container, len(ext))
+        search = self.search_for(state.container, len(ext), repetition)
         if not dead:
             return rank_candidates(state, box, k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
                                    in_order=self.in_order, search=search)

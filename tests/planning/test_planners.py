@@ -27,7 +27,7 @@ from service.planning.planners import (
 from service.policies import DeepestBottomLeft, FeatureScore, FirstFit, Policy, WallE, make_policy
 from tests.checker import GivenBox, replay
 from tests.engine.helpers import as_row, assert_unchanged, snapshot
-from training.datasets import cut_episodes
+from training.datasets import cut_episodes, parcel_episodes
 
 SPEC = ContainerSpec(20, 15, 15)
 POLICIES: dict[str, type[Policy]] = {"feature_score": FeatureScore, "walle": WallE, "first_fit": FirstFit}
@@ -351,3 +351,25 @@ def test_a_greedy_pass_past_its_stop_is_abandoned_and_one_within_it_is_the_plain
     assert _greedy(FeatureScore(), state, boxes, order, None, float("inf")).steps == _greedy(
         FeatureScore(), state, boxes, order
     ).steps
+
+
+def test_planners_rank_with_the_planning_view_and_a_lone_decision_is_the_policys() -> None:
+    """On a pallet of new parcels feature_score decides alone over every cell (cells_new); a planner ranks
+    with planning() (the points), so its choices are those of FeatureScore(cells_new=0), while a look-ahead
+    with nothing upcoming and a pick from one box are the policy's own choice."""
+    ep = next(parcel_episodes(1, seed=4))
+    fs, points = FeatureScore(), FeatureScore(cells_new=0)
+    state = ShipmentState(ep.container, ep.max_containers)
+    boxes = list(ep.boxes)
+    alone_differs = 0
+    for n in range(40):
+        box, rest = boxes[n], boxes[n + 1 : n + 6]
+        assert lookahead(fs, state, box, rest) == lookahead(points, state, box, rest)
+        assert pick(fs, state, boxes[n : n + 4]) == pick(points, state, boxes[n : n + 4])
+        own = fs.choose(state, box)
+        assert lookahead(fs, state, box, ()) == own
+        chosen = pick(fs, state, [box])
+        assert chosen is not None and chosen.placement == own
+        alone_differs += own != points.choose(state, box)
+        state.place(own, box)  # type: ignore[arg-type]
+    assert alone_differs > 0  # the two views do differ here

@@ -106,6 +106,14 @@ def weighted_instances(draw: st.DrawFn) -> Instance:
     return Instance((length, width, height), draw(st.integers(1, 3)), tuple(boxes), (), max_weight)
 
 
+def search_space(policy: WallE | FeatureScore, oracle: bf.Oracle, extents: list[bf.Extent]) -> str:
+    """The search space the policy's documented rule picks: WallE's is fixed; feature_score's depends on the
+    anchors and, for a flow of new boxes, on the repetition so far (FeatureScore.cells_new)."""
+    if isinstance(policy, FeatureScore):
+        return policy.search_for(oracle_spec(oracle), len(extents), oracle.repetition)
+    return policy.search_for(oracle_spec(oracle), len(extents))
+
+
 def expected_choice(
     policy: Policy, oracle: bf.Oracle, extents: list[bf.Extent]
 ) -> tuple[list[bf.Candidate], bf.SortKey]:
@@ -115,7 +123,7 @@ def expected_choice(
     if isinstance(policy, WallE | FeatureScore):
         alphas = policy.score_weights
         key = bf.walle_key(not isinstance(policy, WallE) or policy.containers == "in_order")
-        if policy.search_for(oracle_spec(oracle), len(extents)) == "points":
+        if search_space(policy, oracle, extents) == "points":
             found = oracle.point_candidates(extents, oracle.points, alphas)
             if not found:  # documented fallback: every cell of the open containers
                 found = oracle.candidates(extents, open_, alphas)
