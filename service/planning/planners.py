@@ -1,6 +1,10 @@
 """The planners. Pure functions: each reads (state, policy, boxes), rolls out on copies, returns a choice.
 
 Criteria, where the issue leaves them open (measured with `python -m training.evaluate --mode ...`):
+- The planners rank with the policy's planning view where it has one (`planning()`: feature_score's keeps
+  the seed's points where a decision made alone searches every cell, FeatureScore.cells_new; PackMan's
+  ranks its candidates so): a planner ranks hundreds of times a decision. A look-ahead with nothing
+  upcoming and a pick from one box are the policy's own decision.
 - A roll-out places boxes one by one with `policy.choose` on a copy of the state, skipping a box that
   fits nowhere. Its value is (placed volume, fewer open containers, the sum of the policy's scores of
   the placements made, 0 where a policy gives none), compared in that order; ties keep the candidate
