@@ -36,7 +36,7 @@ from .mix import KIND_NAMES, mix_episode, validation_mix
 from .revision import code_revision
 
 THRESHOLDS = (0.0, 0.1, 0.3, 0.6, 1.0, 2.0, 5.0)
-"""Fixed-up thresholds tried (training.train_packman.Args.min_advantages' default)."""
+"""Fixed-up thresholds tried; also the thresholds training sweeps (train_packman.Args.min_advantages)."""
 DEFAULT_EPISODES = 60
 """Validation items per kind."""
 
@@ -59,14 +59,10 @@ def sweep(
     rows = []
     for threshold in thresholds:
         fills: dict[str, float] = {}
+        policy = PackMan(registry, model_id)  # holds no episode state: one serves every episode
+        policy.min_advantage_fixed_up = threshold
         for kind, pairs in items.items():
-            values = []
-            for episode, support in pairs:
-                policy = PackMan(registry, model_id)
-                policy.min_advantage_fixed_up = threshold
-                result, _ = run_episode(policy, episode, support)
-                values.append(result.fill)
-            fills[kind] = float(np.mean(values))
+            fills[kind] = float(np.mean([run_episode(policy, episode, support)[0].fill for episode, support in pairs]))
         rows.append({"min_advantage_fixed_up": threshold, "fill": float(np.mean(list(fills.values()))), "fills": fills})
     return rows
 

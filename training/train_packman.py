@@ -80,6 +80,7 @@ from service.policies import features
 from service.policies.packman import CANDIDATE_POLICIES, candidate_policy
 
 from . import plots
+from .calibrate import THRESHOLDS
 from .datasets import Episode
 from .env import PackingEnv
 from .expert import DEFAULT_EXPERT_K, DEFAULT_HORIZON, Expert
@@ -171,7 +172,7 @@ class Args:
     """Episodes between validation runs (and checkpoints)."""
     val_episodes: int = 18
     """Validation episodes per run."""
-    min_advantages: tuple[float, ...] = (0.0, 0.1, 0.3, 0.6, 1.0, 2.0, 5.0)
+    min_advantages: tuple[float, ...] = THRESHOLDS
     """Thresholds tried on the validation episodes after training (features.pick): best.pt and bc.pt
     keep the best one as "min_advantage", which export writes into the manifest."""
     device: str = "auto"
