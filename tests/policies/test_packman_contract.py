@@ -95,6 +95,15 @@ def _models_with(tmp_path: Path, manifests: dict[str, dict[str, object]], n_feat
     return models
 
 
+V2 = {"features": "v2", "candidates": "feature_score"}
+"""The contract of a feature_score model with v2 rows (1628 wide)."""
+
+
+def _v2_models(tmp_path: Path, manifests: dict[str, dict[str, object]]) -> ModelRegistry:
+    """The registry of untrained v2 models over feature_score, each with its own extra manifest fields."""
+    return ModelRegistry.load(_models_with(tmp_path, {m: {**V2, **extra} for m, extra in manifests.items()}, 1628))
+
+
 def test_v2_model_serves_feature_score_candidates(tmp_path: Path) -> None:
     models = _models_with(tmp_path, {"m-v2": {"features": "v2", "candidates": "feature_score"}}, 1628)
     registry = ModelRegistry.load(models)
@@ -138,13 +147,7 @@ def test_pick_keeps_the_first_candidate_unless_beaten_by_more_than_the_threshold
 
 
 def test_min_advantage_from_the_manifest(tmp_path: Path) -> None:
-    models = _models_with(
-        tmp_path,
-        {"sure": {"features": "v2", "candidates": "feature_score", "min_advantage": 1e9},
-         "free": {"features": "v2", "candidates": "feature_score"}},
-        1628,
-    )
-    registry = ModelRegistry.load(models)
+    registry = _v2_models(tmp_path, {"sure": {"min_advantage": 1e9}, "free": {}})
     sure, free = PackMan(registry, "sure"), PackMan(registry, "free")
     assert (sure.min_advantage, free.min_advantage) == (1e9, 0.0)
     fs = FeatureScore()
@@ -160,13 +163,7 @@ def test_min_advantage_from_the_manifest(tmp_path: Path) -> None:
 
 
 def test_the_fixed_up_threshold_applies_to_boxes_that_keep_one_side_up(tmp_path: Path) -> None:
-    models = _models_with(
-        tmp_path,
-        {"gated": {"features": "v2", "candidates": "feature_score", "min_advantage_fixed_up": 1e9},
-         "free": {"features": "v2", "candidates": "feature_score"}},
-        1628,
-    )
-    registry = ModelRegistry.load(models)
+    registry = _v2_models(tmp_path, {"gated": {"min_advantage_fixed_up": 1e9}, "free": {}})
     gated, free = PackMan(registry, "gated"), PackMan(registry, "free")
     assert (gated.min_advantage, gated.min_advantage_fixed_up, free.min_advantage_fixed_up) == (0.0, 1e9, None)
     fs = FeatureScore()
@@ -186,12 +183,7 @@ def test_the_fixed_up_threshold_applies_to_boxes_that_keep_one_side_up(tmp_path:
 
 @pytest.mark.parametrize("bad", [-0.1, float("nan"), "high", True])
 def test_a_manifest_threshold_not_a_number_at_least_zero_is_refused_at_load(tmp_path: Path, bad: object) -> None:
-    models = _models_with(
-        tmp_path,
-        {"bad": {"features": "v2", "candidates": "feature_score", "min_advantage_fixed_up": bad},
-         "good": {"features": "v2", "candidates": "feature_score", "min_advantage": 0.3}},
-        1628,
-    )
-    status = {s.id: s for s in ModelRegistry.load(models).statuses()}
+    registry = _v2_models(tmp_path, {"bad": {"min_advantage_fixed_up": bad}, "good": {"min_advantage": 0.3}})
+    status = {s.id: s for s in registry.statuses()}
     assert not status["bad"].ok and "min_advantage_fixed_up" in str(status["bad"].error)
     assert status["good"].ok
