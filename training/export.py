@@ -219,7 +219,7 @@ def export(
            else {"min_advantage_fixed_up": float(ckpt["min_advantage_fixed_up"])}),
         "n_features": net.n_features,
         "grid": list(features.GRID),
-        "extras": list(features.EXTRAS) + (list(features.SCORE_EXTRAS) if feature_set == "v2" else []),
+        "extras": list(features.extra_names(feature_set)),
         "inputs": {features.INPUT_NAME: ["K", net.n_features]},
         "outputs": {features.OUTPUT_NAME: ["K"]},
         "opset": OPSET,

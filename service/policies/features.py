@@ -83,8 +83,13 @@ N_FEATURES = 2 * VIEW_SIZE + N_EXTRAS
 """F of feature set "v1"."""
 SCORE_EXTRAS = (*(f"fs_{name}" for name in kernels.FEATURES), "score", "score_gap")
 """What feature set "v2" appends to a v1 row, in this order."""
-FeatureSet = Literal["v1", "v2"]
-FEATURE_SETS: tuple[FeatureSet, ...] = ("v1", "v2")
+HISTORY = 4
+"""Past placements in a "v3" row (the seed's past four frames)."""
+HISTORY_TERMS = ("present", "lined_x", "y_over_W", "z_over_H", "dx_over_L", "dy_over_W", "dz_over_H", "touches")
+HISTORY_EXTRAS = tuple(f"past{j + 1}_{name}" for j in range(HISTORY) for name in HISTORY_TERMS)
+"""What feature set "v3" appends to a v2 row, in this order (past1 the most recent placement)."""
+FeatureSet = Literal["v1", "v2", "v3"]
+FEATURE_SETS: tuple[FeatureSet, ...] = ("v1", "v2", "v3")
 _SEED_ALPHAS = np.asarray(DEFAULT_ALPHAS, dtype=np.float64)
 DEFAULT_K = 10
 INPUT_NAME = "candidates"
@@ -101,7 +106,20 @@ def check_feature_set(feature_set: str) -> FeatureSet:
 
 def n_features(feature_set: str = "v1") -> int:
     """F, the row width, of a feature set."""
-    return N_FEATURES + (len(SCORE_EXTRAS) if check_feature_set(feature_set) == "v2" else 0)
+    return N_FEATURES + len(extra_names(feature_set)) - N_EXTRAS
+
+
+def extra_names(feature_set: str) -> tuple[str, ...]:
+    """The names of a feature set's extras, in row order (what follows the two views)."""
+    check_feature_set(feature_set)
+    return EXTRAS + (SCORE_EXTRAS if feature_set != "v1" else ()) + (HISTORY_EXTRAS if feature_set == "v3" else ())
+
+
+def extends(wider: str, feature_set: str) -> bool:
+    """Whether every row of feature set `wider` begins with the row of `feature_set` for the same
+    candidate (a set extends itself; "v3" extends "v2"; "v2" does not extend "v1", whose stability term
+    it recomputes)."""
+    return wider == feature_set or (wider, feature_set) == ("v3", "v2")
 
 
 def check_reduction(reduction: str) -> Reduction:
@@ -299,16 +317,21 @@ def walle_stability(state: ShipmentState, candidates: Sequence[Placement]) -> np
 def extras(
     state: ShipmentState, box: Box, candidates: Sequence[Placement], k: int, feature_set: FeatureSet = "v1"
 ) -> np.ndarray:
-    """The extra features (EXTRAS, then SCORE_EXTRAS in "v2"), float32 (n, F - 2 * VIEW_SIZE)."""
+    """The extra features (extra_names(feature_set): EXTRAS, then SCORE_EXTRAS from "v2", then
+    HISTORY_EXTRAS in "v3"), float32 (n, F - 2 * VIEW_SIZE)."""
     spec = state.container
+    scored = feature_set != "v1"
     terms = np.empty((len(candidates), kernels.N_FEATURES + 1), dtype=np.float64)
-    if feature_set == "v2" and candidates:
+    if scored and candidates:
         _score_rows(state.heights, spec.height, _SEED_ALPHAS, _placement_rows(candidates), terms)
     n_lined = state.max_containers * spec.length
     rows = []
     best = candidates[0].score if candidates and candidates[0].score is not None else 0.0
+    past = state.placements[-HISTORY:][::-1] if feature_set == "v3" else []
+    history = [_past_terms(q, spec, n_lined) for q in past]
+    history += [[0.0] * len(HISTORY_TERMS)] * (HISTORY - len(history)) if feature_set == "v3" else []
     for rank, p in enumerate(candidates):
-        if feature_set == "v2":
+        if scored:
             s_norm = float(terms[rank, -1]) / (spec.height * 2 * (p.dx + p.dy))
         else:
             s_norm = stability_norm(p, spec.height)
@@ -326,12 +349,43 @@ def extras(
             box.volume / spec.volume,
             state.n_open / state.max_containers,
         ]
-        if feature_set == "v2":
+        if scored:
             score = p.score if p.score is not None else 0.0
             row += [*terms[rank, :-1].tolist(), score, score - best]
+        for j, terms_j in enumerate(history):
+            row += [*terms_j[:-1], float(j < len(past) and touches(p, past[j]))]
         rows.append(row)
     width = n_features(feature_set) - 2 * VIEW_SIZE
     return np.array(rows, dtype=np.float32).reshape(-1, width)
+
+
+def _past_terms(q: Placement, spec: ContainerSpec, n_lined: int) -> list[float]:
+    """HISTORY_TERMS of one past placement; the last ("touches") depends on the candidate and is
+    filled per candidate."""
+    return [
+        1.0,
+        (q.container * spec.length + q.x) / n_lined,
+        q.y / spec.width,
+        q.z / spec.height,
+        q.dx / spec.length,
+        q.dy / spec.width,
+        q.dz / spec.height,
+        0.0,
+    ]
+
+
+def touches(a: Placement, b: Placement) -> bool:
+    """Whether two placements in one container share a face of positive area (side by side, or one
+    resting on the other): on one axis their intervals meet end to start, on the other two they overlap."""
+    if a.container != b.container:
+        return False
+    met = overlapping = 0
+    for a0, da, b0, db in ((a.x, a.dx, b.x, b.dx), (a.y, a.dy, b.y, b.dy), (a.z, a.dz, b.z, b.dz)):
+        if a0 + da == b0 or b0 + db == a0:
+            met += 1
+        elif a0 < b0 + db and b0 < a0 + da:
+            overlapping += 1
+    return met == 1 and overlapping == 2
 
 
 def candidate_features(

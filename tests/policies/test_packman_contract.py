@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import torch
 
-from service.engine import Box, ContainerSpec, ShipmentState
+from service.engine import Box, ContainerSpec, Placement, ShipmentState
 from service.policies import FeatureScore, WallESeed, features
 from service.policies.models import DEFAULT_MODELS_DIR, ModelRegistry
 from service.policies.packman import PackMan
-from training.datasets import cut_episodes, parcel_episodes
+from training.datasets import cut_episodes, parcel_episodes, rs_episodes
 from training.export import export_onnx
 from training.qnet import QNet
 
@@ -79,6 +79,51 @@ def test_v2_rows_extend_v1_rows_with_the_feature_score_terms() -> None:
     assert features.walle_stability(state, walle_cands) == pytest.approx([p.score for p in walle_cands])
 
 
+def _face_neighbours(a: Placement, b: Placement) -> bool:
+    """Independent of features.touches: some unit cell of a and some unit cell of b are 6-neighbours."""
+    cells_a = {
+        (x, y, z) for x in range(a.x, a.x + a.dx) for y in range(a.y, a.y + a.dy) for z in range(a.z, a.z + a.dz)
+    }
+    for x in range(b.x, b.x + b.dx):
+        for y in range(b.y, b.y + b.dy):
+            for z in range(b.z, b.z + b.dz):
+                for d in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)):
+                    if (x + d[0], y + d[1], z + d[2]) in cells_a:
+                        return True
+    return False
+
+
+def test_v3_rows_extend_v2_rows_with_the_last_four_placements() -> None:
+    spec = ContainerSpec(10, 10, 10)
+    state = ShipmentState(spec, 2)
+    fs = FeatureScore()
+    ep = next(rs_episodes(1, seed=7))
+    width = len(features.HISTORY_TERMS)
+    start = features.n_features("v2")
+    touched = 0
+    for n, box in enumerate(ep.boxes[:40]):
+        cands = fs.rank(state, box, 10)
+        if not cands:
+            break
+        v2 = features.candidate_features(state, box, cands, "max", 10, "v2")
+        v3 = features.candidate_features(state, box, cands, "max", 10, "v3")
+        assert v3.shape == (len(cands), features.n_features("v3")) == (len(cands), 1660)
+        assert np.array_equal(v3[:, :start], v2)
+        for j in range(features.HISTORY):
+            block = v3[:, start + j * width : start + (j + 1) * width]
+            if j >= n:  # fewer placements so far: the frame is absent, all zero
+                assert not block.any()
+                continue
+            q = state.placements[-1 - j]
+            expected = [1, (q.container * spec.length + q.x) / (2 * spec.length), q.y / 10, q.z / 10, q.dx / 10,
+                        q.dy / 10, q.dz / 10]
+            assert block[:, :-1] == pytest.approx(np.tile(expected, (len(cands), 1)), abs=1e-6)
+            assert list(block[:, -1]) == [float(_face_neighbours(p, q) and p.container == q.container) for p in cands]
+            touched += int(block[:, -1].sum())
+        state.place(cands[0])
+    assert touched > 0
+
+
 def _models_with(tmp_path: Path, manifests: dict[str, dict[str, object]], n_features: int) -> Path:
     models = tmp_path / "models"
     torch.manual_seed(0)
@@ -118,10 +163,29 @@ def test_v2_model_serves_feature_score_candidates(tmp_path: Path) -> None:
         state.place(p)  # type: ignore[arg-type]
 
 
+def test_v3_model_serves_feature_score_candidates(tmp_path: Path) -> None:
+    v3 = {"features": "v3", "candidates": "feature_score"}
+    registry = ModelRegistry.load(_models_with(tmp_path, {"m-v3": v3}, 1660))
+    assert registry.ready
+    policy = PackMan(registry, "m-v3")
+    assert policy.feature_set == "v3"
+    fs, session = FeatureScore(), registry.session("m-v3")
+    ep = next(cut_episodes(1, seed=4))
+    state = ShipmentState(ep.container, ep.max_containers)
+    for box in ep.boxes[:60]:
+        cands = fs.rank(state, box, 10)
+        q = session.run([features.OUTPUT_NAME], {features.INPUT_NAME: features.candidate_features(
+            state, box, cands, policy.reduction, 10, "v3")})[0]
+        p = policy.choose(state, box)
+        assert p == cands[features.pick(q)]
+        state.place(p)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize(
     "extra, n_features, message",
     [
-        ({"features": "v3"}, 1628, "features"),
+        ({"features": "v4"}, 1628, "features"),
+        ({"features": "v3", "candidates": "feature_score"}, 1628, "shape"),  # v3 rows, a v2-wide network
         ({"features": "v2", "candidates": "oracle"}, 1628, "candidates"),
         ({"features": "v2", "candidates": "feature_score"}, 1612, "shape"),  # v2 rows, a v1-wide network
         ({}, 1628, "shape"),  # no field: v1 rows, a v2-wide network

@@ -25,8 +25,8 @@ def net() -> QNet:
     return QNet().eval()
 
 
-def assert_serves_at_parity(net: torch.nn.Module, policy: PackMan, decisions: int) -> None:
-    """Serving's Q (ONNX Runtime) against torch's on the same v2 rows of a live cut state, the model choosing."""
+def assert_serves_at_parity(net: torch.nn.Module, policy: PackMan, decisions: int, feature_set: str = "v2") -> None:
+    """Serving's Q (ONNX Runtime) against torch's on the same rows of a live cut state, the model choosing."""
     from service.engine import ShipmentState
     from service.policies import FeatureScore
     from training.datasets import cut_episodes
@@ -35,7 +35,7 @@ def assert_serves_at_parity(net: torch.nn.Module, policy: PackMan, decisions: in
     state = ShipmentState(ep.container, ep.max_containers)
     for box in ep.boxes[:decisions]:
         cands = FeatureScore().rank(state, box, 10)
-        rows = features.candidate_features(state, box, cands, "max", 10, "v2")
+        rows = features.candidate_features(state, box, cands, "max", 10, feature_set)  # type: ignore[arg-type]
         with torch.no_grad():
             expected = net(torch.from_numpy(rows)).numpy()
         np.testing.assert_allclose(policy.q_values(rows), expected, atol=PARITY_TOL)
@@ -155,26 +155,30 @@ def test_manifest_names_the_training_revision_from_the_run_summary() -> None:
     assert revisions({})["code_revision"] == code_revision()
 
 
-def test_v2_export_records_its_contract_and_serves_at_parity(tmp_path: Path) -> None:
+@pytest.mark.parametrize("feature_set", ["v2", "v3"])
+def test_export_records_its_contract_and_serves_at_parity(tmp_path: Path, feature_set: str) -> None:
     torch.manual_seed(2)
-    net = QNet(features.n_features("v2"), (32,)).eval()
+    width = features.n_features(feature_set)
+    net = QNet(width, (32,)).eval()
     run = tmp_path / "run"
     (run / "checkpoints").mkdir(parents=True)
     args = {"hidden": [32], "reduction": "max", "k": 10, "dataset": "mix", "base_seed": 1000, "episodes": 3,
-            "features": "v2", "candidates": "feature_score"}
+            "features": feature_set, "candidates": "feature_score"}
     torch.save({"net": net.state_dict(), "args": args, "n_features": net.n_features, "episode": 2},
                run / "checkpoints" / "best.pt")
-    folder = export(run / "checkpoints" / "best.pt", "packman-v2test", "v1", tmp_path / "models")
+    folder = export(run / "checkpoints" / "best.pt", "packman-test", "v1", tmp_path / "models")
     manifest = json.loads((folder / "manifest.json").read_text())
-    assert (manifest["features"], manifest["candidates"], manifest["n_features"]) == ("v2", "feature_score", 1628)
-    assert manifest["extras"] == [*features.EXTRAS, *features.SCORE_EXTRAS]
+    assert (manifest["features"], manifest["candidates"], manifest["n_features"]) == (
+        feature_set, "feature_score", {"v2": 1628, "v3": 1660}[feature_set])
+    history = [*features.HISTORY_EXTRAS] if feature_set == "v3" else []
+    assert manifest["extras"] == [*features.EXTRAS, *features.SCORE_EXTRAS, *history]
     assert max(manifest["parity_max_abs"].values()) <= PARITY_TOL
-    rows = real_rows("max", 10, 40, "v2", "feature_score")
-    assert rows.shape[1] == 1628 and parity(net, folder / "model.onnx", rows) <= PARITY_TOL
+    rows = real_rows("max", 10, 40, feature_set, "feature_score")
+    assert rows.shape[1] == width and parity(net, folder / "model.onnx", rows) <= PARITY_TOL
     registry = ModelRegistry.load(tmp_path / "models")
-    policy = PackMan(registry, "packman-v2test-v1")
-    assert (policy.feature_set, policy.candidates) == ("v2", "feature_score")
-    assert_serves_at_parity(net, policy, 30)
+    policy = PackMan(registry, "packman-test-v1")
+    assert (policy.feature_set, policy.candidates) == (feature_set, "feature_score")
+    assert_serves_at_parity(net, policy, 30, feature_set)
     with pytest.raises(RuntimeError, match="feature set"):
         bad = dict(args, features="v1")
         torch.save({"net": net.state_dict(), "args": bad, "n_features": net.n_features}, run / "checkpoints" / "x.pt")
