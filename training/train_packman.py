@@ -13,7 +13,8 @@ Algorithm 0, with the choices the seed leaves open:
 
 - Per step: the candidate policy's top-K (`candidates`: "feature_score", the default heuristic, or
   "walle_seed", the seed's WallE of the v1 models), their feature rows (service.policies.features,
-  feature set `features`: "v2" adds feature_score's own terms and score to "v1"), eps-greedy over
+  feature set `features`: "v2" adds feature_score's own terms and score to "v1", "v3" the seed's
+  past four frames, as the last four placements, to "v2"), eps-greedy over
   the valid candidates (a uniformly random one with probability eps, else argmax Q).
 - Episodes: `dataset` "mix" (training.mix: cut at four container sizes, RS in its three settings,
   parcels, BR-like, each with its support rule), or one dataset ("cut", "rs") as the v1 models.
@@ -160,8 +161,9 @@ class Args:
     pretrain_updates: int = 6_000
     """Updates on the demonstrations alone before the first agent episode."""
     demo_cache: str = ""
-    """An .npz of the demonstrations: loaded when it exists (made with the same DEMO_KEYS args), else
-    written once collected; "" keeps them in memory only."""
+    """An .npz of the demonstrations: loaded when it exists (made with the same DEMO_KEYS args, or with a
+    feature set that extends this one, features.extends), else written once collected; "" keeps them in
+    memory only."""
     demo_batch: int = 32
     """Demonstration transitions per update (pretraining and, while training, beside each agent minibatch)."""
     margin: float = 0.02
@@ -429,10 +431,15 @@ def demonstrations(args: Args, env: PackingEnv) -> tuple[Replay | None, dict[str
     if cache is not None and cache.exists():
         with np.load(cache) as data:
             saved = json.loads(str(data["made_by"]))
-            if saved != made_by:
+            # a cache of wider rows whose first columns are this feature set's rows (v3 extends v2) serves
+            # it too: the same decisions, learnt with fewer features (the ablation of a feature set)
+            prefix = features.extends(saved.get("features", ""), args.features)
+            if {**saved, "features": args.features} != made_by or not prefix:
                 raise ValueError(f"demo cache {cache} was made with {saved}, this run asks for {made_by}")
-            demo = Replay(int(data["action"].shape[0]), args.k, features.n_features(args.features))
-            for name in ("feats", "n_valid", "action", "reward", "done"):
+            width = features.n_features(args.features)
+            demo = Replay(int(data["action"].shape[0]), args.k, width)
+            demo.feats[:] = data["feats"][:, :, :width]
+            for name in ("n_valid", "action", "reward", "done"):
                 getattr(demo, name)[:] = data[name]
             demo.size = demo.capacity
             return demo, json.loads(str(data["info"]))

@@ -104,6 +104,21 @@ def test_bc_only_and_the_v1_recipe(tmp_path: Path) -> None:
     assert ckpt["n_features"] == features.N_FEATURES
 
 
+def test_a_v3_demo_cache_serves_a_v2_run_with_the_same_decisions(tmp_path: Path) -> None:
+    cache = tmp_path / "demos-v3.npz"
+    v3 = train(tiny_args(tmp_path / "v3", episodes=0, features="v3", demo_cache=str(cache)))
+    v2 = train(tiny_args(tmp_path / "v2", episodes=0, features="v2", demo_cache=str(cache)))
+    first, second = (json.loads((o / "summary.json").read_text()) for o in (v3, v2))
+    assert first["demo_steps"] == second["demo_steps"] > 0 and second["demo_seconds"] < first["demo_seconds"]
+    assert first["teacher_rank0_share"] == second["teacher_rank0_share"]
+    for run, feature_set in ((v3, "v3"), (v2, "v2")):
+        ckpt = torch.load(run / "checkpoints" / "bc.pt", weights_only=False)
+        assert ckpt["n_features"] == features.n_features(feature_set)
+    with pytest.raises(ValueError, match="demo cache"):  # v1 rows are not a prefix of v3's
+        train(tiny_args(tmp_path / "v1", episodes=0, features="v1", demo_cache=str(cache)))
+    assert features.extends("v3", "v2") and features.extends("v2", "v2") and not features.extends("v2", "v3")
+
+
 def test_the_cnn_trains_clones_and_acts_on_running_statistics(tmp_path: Path) -> None:
     out = train(tiny_args(tmp_path / "cnn", net="cnn", hidden=(16, 8), dataset="mix", val_episodes=2, demo_episodes=2))
     summary = json.loads((out / "summary.json").read_text())
