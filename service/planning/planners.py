@@ -4,13 +4,25 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - The planners rank with the policy's planning view where it has one (`planning()`: feature_score's keeps
   the seed's points where a decision made alone searches every cell, FeatureScore.cells_new; PackMan's
   ranks its candidates so): a planner ranks hundreds of times a decision. A look-ahead with nothing
-  upcoming and a pick from one box are the policy's own decision.
+  upcoming and a pick from one box are the policy's own decision, and a look-ahead ranks the box in hand
+  by the policy itself (below).
 - A roll-out places boxes one by one with `policy.choose` on a copy of the state, skipping a box that
   fits nowhere. Its value is (placed volume, fewer open containers, the sum of the policy's scores of
   the placements made, 0 where a policy gives none), compared in that order; ties keep the candidate
   the policy ranked first.
-- Look-ahead: the policy's top LOOKAHEAD_K placements of the box in hand, each followed by a roll-out
-  of at most LOOKAHEAD_DEPTH upcoming boxes. With no upcoming box it is the policy's own choice.
+- Look-ahead: the policy's top LOOKAHEAD_K placements of the box in hand, ranked by the policy itself
+  (every cell where its own decision searches so), each followed by a roll-out of at most
+  LOOKAHEAD_DEPTH upcoming boxes with the planning view. Where the view searches differently from the
+  decision (`searches()`: feature_score's points against every cell, for a flow of new boxes), the
+  roll-outs compare placed volume and open containers alone, ties to the policy's first candidate:
+  their scores come from the coarser search. With no upcoming box it is the policy's own choice.
+  Tuning seeds (feature_score, look-ahead 5, seed 1000; candidates and roll-outs by the view -> as
+  here): parcels 10 episodes 47.3 -> 50.2 % (online 50.1: the look-ahead had packed 2.8 points worse
+  than none), cut 10 episodes 13.0 containers either way, containers - 1 + the last one's fill 12.25
+  -> 12.21 (online 12.19); RS and BR-like unchanged (their view searches as the decision does). With
+  the candidates by the policy but the scores kept: parcels 49.0, cut 12.22; with the scores dropped
+  everywhere: RS corners / none / upright 81.4 / 87.6 / 65.8 -> 79.6 / 86.2 / 60.2 % (60 episodes),
+  BR-like 72.3 -> 69.5 (8).
 - Pick: each buffered box's best placement by the policy; preferred: an earlier container, then the
   lowest resting level z, then the larger box, then the policy's score. The best PICK_ROLLOUTS of
   those are each followed by a roll-out of the other buffered boxes and the upcoming ones (at most
@@ -290,18 +302,31 @@ def lookahead(
     future = list(upcoming[:depth])
     if not future:
         return next(iter(candidates(policy, state, box, 1)), None)
-    policy = _planning(policy)
     ranked = candidates(policy, state, box, k)
     if len(ranked) <= 1:
         return ranked[0] if ranked else None
+    view = _planning(policy)
+    scores_count = _searches_alike(policy, view, state, box)
     best, best_value = ranked[0], None
     for p in ranked:
         trial = state.copy()
         trial.place(p, box)
-        value = _rollout(policy, trial, future, _score(p))
+        value = _rollout(view, trial, future, _score(p))
+        if not scores_count:
+            value = (*value[:2], 0.0)
         if best_value is None or value > best_value:
             best, best_value = p, value
     return best
+
+
+def _searches_alike(policy: Policy, view: Policy, state: ShipmentState, box: Box) -> bool:
+    """Whether the planning view searches for `box` as the policy's own decision does (`searches()`, where
+    both say), so that the scores of its roll-outs weigh the candidates (module docstring, look-ahead)."""
+    if view is policy:
+        return True
+    mine: Callable[[ShipmentState, Box], str | None] | None = getattr(policy, "searches", None)
+    theirs: Callable[[ShipmentState, Box], str | None] | None = getattr(view, "searches", None)
+    return mine is None or theirs is None or mine(state, box) == theirs(state, box)
 
 
 def _preference(p: Placement) -> tuple[int, int, int, float]:

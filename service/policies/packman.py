@@ -91,6 +91,11 @@ class PackMan:
         other._ranker = view()
         return other
 
+    def searches(self, state: ShipmentState, box: Box) -> str | None:
+        """How its candidate policy searches for `box` (FeatureScore.searches); None where it does not say."""
+        search = getattr(self._ranker, "searches", None)
+        return None if search is None else str(search(state, box))
+
     @property
     def comparable_scores(self) -> bool:
         """Its placements carry the candidate policy's scores: comparable across boxes where that

@@ -128,6 +128,12 @@ class FeatureScore:
             return "cells"
         return "points"
 
+    def searches(self, state: ShipmentState, box: Box) -> str:
+        """How `rank` searches for `box` in `state`: "cells" or "points" (search_for); the planners compare
+        it with their planning view's."""
+        ext, _ = state.fitting_extents(box)
+        return self.search_for(state.container, len(ext), state.repetition)
+
     def planning(self) -> FeatureScore:
         """The ranking the planners use: the same, but the points beyond cells_below (cells_new = 0)."""
         return dataclasses.replace(self, cells_new=0) if self.cells_new else self

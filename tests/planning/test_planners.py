@@ -354,17 +354,32 @@ def test_a_greedy_pass_past_its_stop_is_abandoned_and_one_within_it_is_the_plain
 
 
 def test_planners_rank_with_the_planning_view_and_a_lone_decision_is_the_policys() -> None:
-    """On a pallet of new parcels feature_score decides alone over every cell (cells_new); a planner ranks
-    with planning() (the points), so its choices are those of FeatureScore(cells_new=0), while a look-ahead
-    with nothing upcoming and a pick from one box are the policy's own choice."""
+    """On a pallet of new parcels feature_score decides alone over every cell (cells_new); a planner rolls
+    out with planning() (the points). A pick ranks with it too, so its choices are FeatureScore(cells_new=0)'s.
+    A look-ahead ranks the box in hand by the policy itself and, the view searching differently
+    (`searches()`), keeps the first of those candidates unless a roll-out by the view places more volume
+    or opens fewer containers. With nothing upcoming, or one box to pick from, it is the policy's choice."""
     ep = next(parcel_episodes(1, seed=4))
     fs, points = FeatureScore(), FeatureScore(cells_new=0)
     state = ShipmentState(ep.container, ep.max_containers)
     boxes = list(ep.boxes)
     alone_differs = 0
+
+    def rolled_out(p: Placement, box: Box, rest: list[Box]) -> tuple[int, int]:
+        trial = state.copy()
+        trial.place(p, box)
+        for b in rest:
+            q = points.choose(trial, b)
+            if q is not None:
+                trial.place(q, b)
+        return int(trial.packed_volume.sum()), -trial.n_open
+
     for n in range(40):
         box, rest = boxes[n], boxes[n + 1 : n + 6]
-        assert lookahead(fs, state, box, rest) == lookahead(points, state, box, rest)
+        assert (fs.searches(state, box), points.searches(state, box)) == ("cells", "points")
+        ranked = fs.rank(state, box, LOOKAHEAD_K)
+        best = max(range(len(ranked)), key=lambda i: (rolled_out(ranked[i], box, rest), -i))
+        assert lookahead(fs, state, box, rest) == ranked[best]
         assert pick(fs, state, boxes[n : n + 4]) == pick(points, state, boxes[n : n + 4])
         own = fs.choose(state, box)
         assert lookahead(fs, state, box, ()) == own

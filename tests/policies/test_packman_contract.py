@@ -160,7 +160,9 @@ def test_v2_model_serves_feature_score_candidates(tmp_path: Path) -> None:
     for box in ep.boxes[:60]:
         p = policy.choose(state, box)
         assert p in fs.rank(state, box, 10)
+        assert policy.searches(state, box) == fs.searches(state, box) == "cells"  # its candidates' search (planners)
         state.place(p)  # type: ignore[arg-type]
+    assert PackMan(ModelRegistry.load(DEFAULT_MODELS_DIR), "packman-max-v1").searches(state, Box(5, 5, 5)) is None
 
 
 def test_v3_model_serves_feature_score_candidates(tmp_path: Path) -> None:
