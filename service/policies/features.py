@@ -106,7 +106,7 @@ def check_feature_set(feature_set: str) -> FeatureSet:
 
 def n_features(feature_set: str = "v1") -> int:
     """F, the row width, of a feature set."""
-    return N_FEATURES + len(extra_names(feature_set)) - N_EXTRAS
+    return 2 * VIEW_SIZE + len(extra_names(feature_set))
 
 
 def extra_names(feature_set: str) -> tuple[str, ...]:
@@ -329,7 +329,7 @@ def extras(
     best = candidates[0].score if candidates and candidates[0].score is not None else 0.0
     past = state.placements[-HISTORY:][::-1] if feature_set == "v3" else []
     history = [_past_terms(q, spec, n_lined) for q in past]
-    history += [[0.0] * len(HISTORY_TERMS)] * (HISTORY - len(history)) if feature_set == "v3" else []
+    absent = [0.0] * len(HISTORY_TERMS) * (HISTORY - len(past)) if feature_set == "v3" else []
     for rank, p in enumerate(candidates):
         if scored:
             s_norm = float(terms[rank, -1]) / (spec.height * 2 * (p.dx + p.dy))
@@ -352,16 +352,15 @@ def extras(
         if scored:
             score = p.score if p.score is not None else 0.0
             row += [*terms[rank, :-1].tolist(), score, score - best]
-        for j, terms_j in enumerate(history):
-            row += [*terms_j[:-1], float(j < len(past) and touches(p, past[j]))]
-        rows.append(row)
+        for q, terms_q in zip(past, history, strict=True):
+            row += [*terms_q, float(touches(p, q))]
+        rows.append(row + absent)
     width = n_features(feature_set) - 2 * VIEW_SIZE
     return np.array(rows, dtype=np.float32).reshape(-1, width)
 
 
 def _past_terms(q: Placement, spec: ContainerSpec, n_lined: int) -> list[float]:
-    """HISTORY_TERMS of one past placement; the last ("touches") depends on the candidate and is
-    filled per candidate."""
+    """HISTORY_TERMS of one past placement but the last ("touches"), which each candidate adds."""
     return [
         1.0,
         (q.container * spec.length + q.x) / n_lined,
@@ -370,7 +369,6 @@ def _past_terms(q: Placement, spec: ContainerSpec, n_lined: int) -> list[float]:
         q.dx / spec.length,
         q.dy / spec.width,
         q.dz / spec.height,
-        0.0,
     ]
 
 
