@@ -297,6 +297,25 @@ def imm_like_episodes(episodes: int, seed: int = 0) -> Iterator[Episode]:
         yield Episode(f"immlike-{seed}-{e}", container, 64, tuple(boxes[i] for i in order))
 
 
+def imm_tiling_episodes(episodes: int, seed: int = 0) -> Iterator[Episode]:
+    """imm-like, but with box sides that divide the container's (for tuning, never the reported file): each
+    side of a kind is one container side (the sides in a random turn) over 1..5, the first halved while
+    the box would be more than half the container; as in thpack9, whole multiples of a box tile the
+    container, which random fractions of its sides (imm-like) rarely do."""
+    for e in range(episodes):
+        rng = np.random.default_rng([seed, e, 19])
+        length, width, height = (int(v) for v in rng.integers(10, 71, 3))
+        boxes: list[Box] = []
+        for _ in range(int(rng.integers(2, 6))):
+            turned = rng.permutation((length, width, height))
+            a, b, c = (max(1, int(side) // int(rng.integers(1, 6))) for side in turned)
+            if 2 * a * b * c > length * width * height:
+                a = max(1, a // 2)
+            boxes.extend([Box(a, b, c)] * int(rng.integers(20, 61)))
+        order = rng.permutation(len(boxes))
+        yield Episode(f"immtiling-{seed}-{e}", ContainerSpec(length, width, height), 64, tuple(boxes[i] for i in order))
+
+
 @dataclass(frozen=True)
 class ThpackProblem:
     file: int
@@ -362,8 +381,8 @@ def thpack_episodes(
 
 
 DATASETS = (
-    "cut", "rs", "rs-upright", "parcels", *WEIGHTED_PARCELS, "parcels-types", "br-like", "imm-like", "imm",
-    "thpack1..thpack9",
+    "cut", "rs", "rs-upright", "parcels", *WEIGHTED_PARCELS, "parcels-types", "br-like", "imm-like", "imm-tiling",
+    "imm", "thpack1..thpack9",
     "br1..br7",
 )
 """The dataset names `episodes` takes (imm = thpack9, the Ivancic multi-container problems)."""
@@ -388,6 +407,8 @@ def episodes(name: str, count: int, seed: int = 0) -> Iterator[Episode]:
         return br_like_episodes(count, seed)
     if name == "imm-like":
         return imm_like_episodes(count, seed)
+    if name == "imm-tiling":
+        return imm_tiling_episodes(count, seed)
     if name == "imm":
         return thpack_episodes(9, count, seed)
     for prefix in ("thpack", "br"):

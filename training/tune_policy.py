@@ -5,9 +5,12 @@ every kernels.FEATURES term and the RERANK_TERMS) or walle (scale-free WallE, it
     python -m training.tune_policy --policy walle --out training/tuned/walle.json
     python -m training.tune_policy --grid dead_top=0,0.5,1,2 dead_side=0,0.5,1,2 \
         --out training/tuned/feature_score_dead.json                                    # ~2 min
+    python -m training.tune_policy --seed 1000 --grid repeated.g_var=0,0.3 repeated.across=0,-0.3 \
+        --out training/tuned/feature_score_repeated_1000.json
 
 Cross-entropy search over the weights of TERMS (kernels.FEATURES, then feature_score's
-RERANK_TERMS): each generation samples `population` weight vectors around the mean (the mean
+RERANK_TERMS; feature_score's repeated-flow offsets, scored.REPEATED_OFFSETS, stay as shipped): each
+generation samples `population` weight vectors around the mean (the mean
 itself included), scores each on the tuning suites, and moves the mean and spread to the `elite`
 best. Weight vectors are normalised to unit length (a
 score's scale does not change a ranking).
@@ -15,8 +18,11 @@ score's scale does not change a ranking).
 Objective, per weight vector: the weighted mean fill % over the tuning suites, minus the points by
 which it falls below the best reference (dbl, hm, first_fit, column_building, walle_seed) on each.
 
+A grid axis `repeated.TERM` sets feature_score's repeated-flow offset of that kernels.FEATURES term
+instead of its weight (the offsets not named stay as shipped).
+
 The tuning suites are generated instances with dataset seeds >= TUNING_SEED (cut, rs in its three
-settings, parcels, br-like); they never include the OR-Library files (the reported BR and IMM
+settings, parcels, br-like, imm-like, imm-tiling); they never include the OR-Library files (the reported BR and IMM
 suites) nor the evaluation seed 0, and `tuning_episodes` refuses a seed below TRAIN_SEED_MIN.
 """
 
@@ -36,7 +42,7 @@ import numpy as np
 
 from service.engine import Support, kernels, warm_up
 from service.policies import FeatureScore, WallE, make_policy
-from service.policies.scored import DEFAULT_WEIGHTS, RERANK_TERMS
+from service.policies.scored import DEFAULT_WEIGHTS, REPEATED_OFFSETS, RERANK_TERMS
 from service.policies.walle import FREE_ALPHAS, FREE_TERMS, free_weights
 
 from .datasets import Episode, episodes
@@ -45,6 +51,8 @@ from .seeds import TRAIN_SEED_MIN, TUNING_SEED, SeedOverlap
 
 TERMS = (*kernels.FEATURES, *RERANK_TERMS)
 """What the search weighs, in vector order."""
+REPEATED = "repeated."
+"""Prefix of a grid axis that sets a repeated-flow offset (scored.REPEATED_OFFSETS) instead of a weight."""
 REFERENCES = ("dbl", "hm", "first_fit", "column_building", "walle_seed")
 
 
@@ -65,10 +73,14 @@ TUNING_SUITES = (
     TuningSuite("rs_upright", "rs-upright", 40, Support.CORNERS, 1.0),
     TuningSuite("br_like", "br-like", 20, Support.CORNERS, 3.0),
     TuningSuite("parcels", "parcels", 6, Support.CORNERS, 1.0),
+    TuningSuite("imm_like", "imm-like", 10, Support.CORNERS, 1.0),
+    TuningSuite("imm_tiling", "imm-tiling", 10, Support.CORNERS, 1.0),
 )
-"""BR-like counts three times: seven of the reported table's thirteen columns are BR."""
+"""BR-like counts three times: seven of the reported table's thirteen columns are BR. imm-like and imm-tiling (their
+fill: the boxes' volume over the containers used) joined at stop 29, with the repeated-flow offsets,
+which act on their few-SKU flows; the records of earlier searches were made without them."""
 
-_GENERATED = {"cut", "rs", "rs-upright", "parcels", "br-like"}
+_GENERATED = {"cut", "rs", "rs-upright", "parcels", "br-like", "imm-like", "imm-tiling"}
 
 
 def tuning_episodes(s: TuningSuite, seed: int) -> list[Episode]:
@@ -88,20 +100,24 @@ def _init(seed: int, quick: bool) -> None:
     _EPISODES[:] = [tuning_episodes(s, seed)[: 1 if quick else None] for s in TUNING_SUITES]
 
 
-Spec = str | tuple[str, tuple[float, ...]]
-"""A reference policy by name, or (tuned policy, one weight per TERMS entry)."""
+Spec = str | tuple[str, tuple[float, ...]] | tuple[str, tuple[float, ...], tuple[float, ...]]
+"""A reference policy by name, or (tuned policy, one weight per TERMS entry[, feature_score's repeated-flow
+offset per kernels.FEATURES entry; without it the shipped offsets])."""
 
 
 def _policy(spec: Spec) -> Any:
     if isinstance(spec, str):
         return make_policy(spec)
-    name, weights = spec
+    name, weights = spec[0], spec[1]
     if name == "walle":
         # WallE's alphas carry the signs of S: -a1 G_var + a2 G_high + a3 G_flush - a4 ij - a5 z
         signed = dict(zip(TERMS, weights, strict=True))
         base = free_weights((1.0, 1.0, 1.0, 1.0, 1.0))
         alphas = tuple(signed[t] * base[kernels.FEATURES.index(t)] for t in FREE_TERMS)
         return WallE(alphas=alphas)
+    if len(spec) == 3:
+        offsets = {n: v for n, v in zip(kernels.FEATURES, spec[2], strict=True) if v}
+        return FeatureScore(weights=dict(zip(TERMS, weights, strict=True)), repeated=offsets)
     return FeatureScore(weights=dict(zip(TERMS, weights, strict=True)))
 
 
@@ -151,8 +167,10 @@ def parse_grid(items: Sequence[str]) -> list[dict[str, float]]:
     axes: list[tuple[str, list[float]]] = []
     for item in items:
         term, sep, listed = item.partition("=")
-        if not sep or term not in TERMS:
-            raise ValueError(f"grid axis must be TERM=V1,V2,... with TERM one of {', '.join(TERMS)}: {item!r}")
+        offset = term.startswith(REPEATED) and term[len(REPEATED):] in kernels.FEATURES
+        if not sep or not (term in TERMS or offset):
+            raise ValueError(f"grid axis must be TERM=V1,V2,... with TERM one of {', '.join(TERMS)} or "
+                             f"{REPEATED}<one of {', '.join(kernels.FEATURES)}>: {item!r}")
         axes.append((term, [float(v) for v in listed.split(",")]))
     points: list[dict[str, float]] = [{}]
     for term, values in axes:
@@ -242,15 +260,19 @@ def _grid(pool: Any, args: argparse.Namespace, refs: dict[str, float], ref_fills
     """Score the shipped weights with each grid point's terms set; record every point, best first."""
     points: list[dict[str, Any]] = []
     for point in parse_grid(args.grid):
-        weights = DEFAULT_WEIGHTS | point
-        fills = score(pool, ("feature_score", tuple(weights.get(n, 0.0) for n in TERMS)), args.quick)
+        weights = DEFAULT_WEIGHTS | {t: v for t, v in point.items() if not t.startswith(REPEATED)}
+        offsets = REPEATED_OFFSETS | {t[len(REPEATED):]: v for t, v in point.items() if t.startswith(REPEATED)}
+        spec = ("feature_score", tuple(weights.get(n, 0.0) for n in TERMS),
+                tuple(offsets.get(n, 0.0) for n in kernels.FEATURES))
+        fills = score(pool, spec, args.quick)
         j = objective(fills, refs)
         points.append({"set": point, "objective": j, "fills": fills})
         print(f"{json.dumps(point)}: objective {j:.3f} {json.dumps({k: round(v, 2) for k, v in fills.items()})}",
               flush=True)
     points.sort(key=lambda t: -float(t["objective"]))
     _write_record(args, started, {
-        "grid": points, "base_weights": DEFAULT_WEIGHTS, "references": ref_fills, "best_reference": refs,
+        "grid": points, "base_weights": DEFAULT_WEIGHTS, "base_repeated": REPEATED_OFFSETS, "references": ref_fills,
+        "best_reference": refs,
     })
     print(f"best point {json.dumps(points[0]['set'])}\nwrote {args.out}")
     return 0

@@ -63,6 +63,26 @@ NEW_FLOW = 0.5
 """ShipmentState.repetition below which a flow counts as new boxes (cells_new): cut pieces and mixed parcels
 stay near 0, a flow of a few SKUs passes it within its first boxes."""
 
+REPEATED_OFFSETS: dict[str, float] = {"g_var": 0.3, "across": -0.3}
+"""Added to the weights (per kernels.FEATURES name) in proportion to ShipmentState.repetition cubed
+(REPEATED_POWER), for a box at most 1/REPEATED_SMALL of the container's volume: a flow of a few SKUs of
+small boxes (BR's 3 to 20 box types in a truck; repetition near 1 after its first boxes) is packed by a
+steeper ring-difference term (g_var: a box set into a step of its neighbours' height) and footprints
+laid along the container's length (across), walls like first fit's uniform ones. RS's 125 box kinds
+(repetition about 0.3 mid-episode, 0.03 once cubed) and new flows keep the weights as they were, and so
+do boxes a few of which fill a container, where whole multiples of the box tile it. Chosen on tuning
+seeds 1000 / 2000 / 3000 only (generated BR-like, RS, imm-like and commensurate imm-like instances; the
+README's stop-29 table): BR-like with 3 and 5 types +1.2 to +2.2 points at every seed, RS and imm-like
+within their noise. Applied linearly (power 1) the same offsets cost RS corners up to 3.7 points and
+imm-like up to 4 containers in 30 problems; without the size gate, imm-like with sides that divide the
+container's cost 6 / 14 / 6 containers (353 / 421 / 403)."""
+REPEATED_POWER = 3
+"""The power of ShipmentState.repetition that weighs REPEATED_OFFSETS (above)."""
+REPEATED_SMALL = 30
+"""REPEATED_OFFSETS act on a box whose volume is at most the container's / this (above). Tuning seeds:
+at 30 every BR-like gain stayed and commensurate imm-like went 359 / 435 / 409 -> 354 / 421 / 405
+containers (without the offsets 353 / 421 / 403); at 100 BR-like lost up to a point of the gain."""
+
 RERANK_TERMS = (
     "dead_top",  # (g - best[g]) / H, g = H - (z + dz): the gap above the box that no stack of the sides seen can fill
     "dead_side",  # the same for the gaps to the far walls, (gx - best[gx]) / L + (gy - best[gy]) / W
@@ -77,6 +97,9 @@ kinds, the stack heights and row lengths that add up to the container's sides.""
 class FeatureScore:
     weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
     """Weight per kernels.FEATURES or RERANK_TERMS name; missing names weigh 0."""
+    repeated: dict[str, float] = field(default_factory=lambda: dict(REPEATED_OFFSETS))
+    """Per kernels.FEATURES name, added to the weight in proportion to repetition ** REPEATED_POWER
+    (REPEATED_OFFSETS); {}: the weights alone, whatever the flow."""
     rerank: int = 10
     """How many of the kernel's best candidates the RERANK_TERMS re-order (when one of them weighs)."""
     cells_below: int = 2048
@@ -104,21 +127,35 @@ class FeatureScore:
         if unknown:
             known = ", ".join((*kernels.FEATURES, *RERANK_TERMS))
             raise ValueError(f"unknown features {sorted(unknown)}; known: {known}")
+        unknown = set(self.repeated) - set(kernels.FEATURES)
+        if unknown:
+            raise ValueError(f"unknown repeated-flow features {sorted(unknown)}; known: {', '.join(kernels.FEATURES)}")
         if self.rerank < 1:
             raise ValueError("rerank must be >= 1")
-        if not all(np.isfinite(v) for v in self.weights.values()):
+        if not all(np.isfinite(v) for v in (*self.weights.values(), *self.repeated.values())):
             raise ValueError("weights must be finite")
         self._weights = np.zeros(kernels.N_FEATURES, dtype=np.float64)
         for name, value in self.weights.items():
             if name in kernels.FEATURES:
                 self._weights[kernels.FEATURES.index(name)] = value
+        self._repeated = np.zeros(kernels.N_FEATURES, dtype=np.float64)
+        for name, value in self.repeated.items():
+            self._repeated[kernels.FEATURES.index(name)] = value
         self._dead_top = float(self.weights.get("dead_top", 0.0))
         self._dead_side = float(self.weights.get("dead_side", 0.0))
 
     @property
     def score_weights(self) -> tuple[float, ...]:
-        """One weight per kernels.FEATURES entry, in order."""
+        """One weight per kernels.FEATURES entry, in order (without the repeated-flow offsets: weights_for)."""
         return tuple(float(w) for w in self._weights)
+
+    def weights_for(self, state: ShipmentState, box: Box) -> np.ndarray:
+        """The kernel's weights for `box` in `state`: the weights plus repetition ** REPEATED_POWER times
+        the repeated-flow offsets, where the box is small beside the container (REPEATED_SMALL)."""
+        repetition = state.repetition
+        if repetition <= 0.0 or not self._repeated.any() or state.container.volume < REPEATED_SMALL * box.volume:
+            return self._weights
+        return self._weights + repetition**REPEATED_POWER * self._repeated
 
     def search_for(self, container: ContainerSpec, n_orientations: int, repetition: float = 1.0) -> str:
         """"cells" where every anchor is cheap to score (or, for a flow of new boxes, cheap enough), else
@@ -154,14 +191,15 @@ class FeatureScore:
         repetition = state.repetition
         dead = repetition > 0.0 and (self._dead_top != 0.0 or self._dead_side != 0.0)
         search = self.search_for(state.container, len(ext), repetition)
+        weights = self.weights_for(state, box)
         if not dead:
-            return rank_candidates(state, box, k, scorer=kernels.SCORE_FEATURES, weights=self._weights,
+            return rank_candidates(state, box, k, scorer=kernels.SCORE_FEATURES, weights=weights,
                                    in_order=self.in_order, search=search)
         # re-scored in the kernel on the raw top-k (kernels.rescore_dead_gaps); the first k of the
         # re-ordering come from the earliest containers holding k candidates, so the scan may stop there
         # (enough=k) however many it ranks for the re-ordering
         gaps = (state.reach(box), self._dead_top * repetition, self._dead_side * repetition)
         return rank_candidates(
-            state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=self._weights,
+            state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=weights,
             in_order=self.in_order, search=search, enough=k, dead_gaps=gaps,
         )

@@ -34,7 +34,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from service.engine import DIMENSIONS, Box, ContainerSpec, InvalidInput, Placement, ShipmentState
+from service.engine import DIMENSIONS, Box, ContainerSpec, InvalidInput, Placement, ShipmentState, kernels
 from service.policies import (
     DEFAULT_ALPHAS,
     HEURISTICS,
@@ -47,6 +47,7 @@ from service.policies import (
     WallE,
     WallESeed,
 )
+from service.policies.scored import REPEATED_POWER, REPEATED_SMALL
 from service.policies.walle import FREE_ALPHAS
 from tests.checker import GivenBox, replay
 from tests.engine import brute_force as bf
@@ -122,6 +123,12 @@ def expected_choice(
     new = [oracle.n_open] if oracle.n_open < oracle.max_containers else []
     if isinstance(policy, WallE | FeatureScore):
         alphas = policy.score_weights
+        if isinstance(policy, FeatureScore):  # documented: the repeated-flow offsets by repetition ** power
+            dx, dy, dz = extents[0]
+            small = oracle_spec(oracle).volume >= REPEATED_SMALL * dx * dy * dz
+            weigh = oracle.repetition**REPEATED_POWER if small else 0.0
+            alphas = tuple(w + weigh * policy.repeated.get(n, 0.0)
+                           for n, w in zip(kernels.FEATURES, alphas, strict=True))
         key = bf.walle_key(not isinstance(policy, WallE) or policy.containers == "in_order")
         if search_space(policy, oracle, extents) == "points":
             found = oracle.point_candidates(extents, oracle.points, alphas)

@@ -3,6 +3,7 @@ OR-Library thpack parser against the files and a hand-checked problem."""
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 from pathlib import Path
 
@@ -231,6 +232,22 @@ def test_imm_like_is_shaped_like_thpack9() -> None:
         for b in counts:  # every kind fits the container, a fifth to seven tenths of a side each way
             assert all(x <= y for x, y in zip(sorted(b.sides), sorted(sides), strict=True))
             assert all(0.2 * min(sides) - 1 <= s <= 0.7 * max(sides) + 1 for s in b.sides)
+
+
+def test_imm_tiling_boxes_divide_the_container() -> None:
+    eps = list(episodes("imm-tiling", 8, seed=2000))
+    assert [e.boxes for e in eps] == [e.boxes for e in episodes("imm-tiling", 8, seed=2000)]
+    for e in eps:
+        sides = (e.container.length, e.container.width, e.container.height)
+        assert e.max_containers == 64
+        counts = Counter(e.boxes)
+        assert 2 <= len(counts) <= 5 and all(20 <= n <= 60 for n in counts.values())
+        for b in counts:
+            assert 2 * b.volume <= e.container.volume or min(b.sides) == 1
+            # each side but a halved one is a container side over 1..5, matched to some turn of the container
+            matches = [t for t in itertools.permutations(sides)
+                       if sum(any(s == c // k for k in range(1, 6)) for s, c in zip(b.sides, t, strict=True)) >= 2]
+            assert matches, (b, sides)
 
 
 # -- weighted parcels ------------------------------------------------------------------------------

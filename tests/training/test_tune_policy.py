@@ -32,7 +32,8 @@ def test_tuning_refuses_evaluation_seeds_and_reported_data() -> None:
     for dataset in ("br1", "imm", "thpack9"):
         with pytest.raises(SeedOverlap, match="reported data"):
             tuning_episodes(TuningSuite("x", dataset, 1, TUNING_SUITES[0].support, 1.0), TUNING_SEED)
-    assert {s.dataset for s in TUNING_SUITES} <= {"cut", "rs", "rs-upright", "parcels", "br-like"}
+    generated = {"cut", "rs", "rs-upright", "parcels", "br-like", "imm-like", "imm-tiling"}
+    assert {s.dataset for s in TUNING_SUITES} <= generated
 
 
 def test_objective_is_the_weighted_mean_less_the_shortfalls() -> None:
@@ -41,8 +42,8 @@ def test_objective_is_the_weighted_mean_less_the_shortfalls() -> None:
     assert objective(fills, refs) == pytest.approx(50.0)
     refs["parcels"] = 53.0  # 3 points short on one suite
     assert objective(fills, refs) == pytest.approx(47.0)
-    fills["br_like"] = 64.0  # br_like counts three times in the mean: +14 * 3 / 8
-    assert objective(fills, refs) == pytest.approx(47.0 + 14 * 3 / 8)
+    fills["br_like"] = 64.0  # br_like counts three times in the mean: +14 * 3 / 10
+    assert objective(fills, refs) == pytest.approx(47.0 + 14 * 3 / 10)
 
 
 def test_tuned_weights_become_policies() -> None:
@@ -74,9 +75,17 @@ def test_parse_grid_is_every_combination_in_listed_order() -> None:
         {"dead_top": 0.0, "dead_side": 0.5}, {"dead_top": 0.0, "dead_side": 2.0},
         {"dead_top": 1.0, "dead_side": 0.5}, {"dead_top": 1.0, "dead_side": 2.0},
     ]
-    for bad in (["dead_top"], ["nope=1"], ["dead_top=a"]):
+    for bad in (["dead_top"], ["nope=1"], ["dead_top=a"], ["repeated.dead_top=1"], ["repeated.nope=1"]):
         with pytest.raises(ValueError):
             parse_grid(bad)
+    assert parse_grid(["repeated.g_var=0,0.3"]) == [{"repeated.g_var": 0.0}, {"repeated.g_var": 0.3}]
+
+
+def test_a_spec_with_offsets_sets_the_repeated_flow_offsets() -> None:
+    weights = tuple(FeatureScore().weights.get(t, 0.0) for t in TERMS)
+    offsets = tuple(0.5 if n == "x" else 0.0 for n in kernels.FEATURES)
+    assert _policy(("feature_score", weights, offsets)).repeated == {"x": 0.5}
+    assert _policy(("feature_score", weights)).repeated == FeatureScore().repeated  # the shipped offsets
 
 
 def test_a_grid_smoke_run_writes_every_point(tmp_path: Path) -> None:
