@@ -63,25 +63,27 @@ NEW_FLOW = 0.5
 """ShipmentState.repetition below which a flow counts as new boxes (cells_new): cut pieces and mixed parcels
 stay near 0, a flow of a few SKUs passes it within its first boxes."""
 
-REPEATED_OFFSETS: dict[str, float] = {"g_var": 0.3, "across": -0.3}
+REPEATED_OFFSETS: dict[str, float] = {"g_var": 0.3}
 """Added to the weights (per kernels.FEATURES name) in proportion to ShipmentState.repetition cubed
-(REPEATED_POWER), for a box at most 1/REPEATED_SMALL of the container's volume: a flow of a few SKUs of
-small boxes (BR's 3 to 20 box types in a truck; repetition near 1 after its first boxes) is packed by a
-steeper ring-difference term (g_var: a box set into a step of its neighbours' height) and footprints
-laid along the container's length (across), walls like first fit's uniform ones. RS's 125 box kinds
-(repetition about 0.3 mid-episode, 0.03 once cubed) and new flows keep the weights as they were, and so
-do boxes a few of which fill a container, where whole multiples of the box tile it. Chosen on tuning
-seeds 1000 / 2000 / 3000 only (generated BR-like, RS, imm-like and commensurate imm-like instances; the
-README's stop-29 table): BR-like with 3 and 5 types +1.2 to +2.2 points at every seed, RS and imm-like
-within their noise. Applied linearly (power 1) the same offsets cost RS corners up to 3.7 points and
-imm-like up to 4 containers in 30 problems; without the size gate, imm-like with sides that divide the
-container's cost 6 / 14 / 6 containers (353 / 421 / 403)."""
+(REPEATED_POWER), for a box at most 1/REPEATED_SMALL of the container's volume. A flow of a few SKUs of
+small boxes (BR's 3 to 20 box types in a truck; repetition near 1 after its first boxes) is packed with
+a steeper ring-difference term (g_var: a box set into a step of its neighbours' height, where a row of
+its own kind will continue). RS's 125 box kinds (repetition about 0.3 mid-episode, 0.03 once cubed) and
+new flows keep the weights as they were, and so do boxes a few of which fill a container, where whole
+multiples of the box tile it. Chosen on tuning seeds 1000 / 2000 / 3000 only (generated BR-like, RS,
+imm-like and imm-tiling instances; records training/tuned/feature_score_repeated_1000.json and _2000;
+the README's stop-29 table): BR-like with 3 and 5 types +1.1 to +2.5 points at every seed, the BR-like
+mix +0.1 to +0.9, RS, imm-like and imm-tiling within their noise. With across -0.3 as well (the first
+choice, from the 3- and 5-type sets alone) the tuning objective was 0.05 lower over the two seeds.
+Applied linearly (power 1) and ungated, such offsets cost RS corners up to 3.7 points and imm-like up to
+4 containers in 30 problems; without the size gate, imm-tiling lost 6 / 14 / 6 containers."""
 REPEATED_POWER = 3
 """The power of ShipmentState.repetition that weighs REPEATED_OFFSETS (above)."""
 REPEATED_SMALL = 30
-"""REPEATED_OFFSETS act on a box whose volume is at most the container's / this (above). Tuning seeds:
-at 30 every BR-like gain stayed and commensurate imm-like went 359 / 435 / 409 -> 354 / 421 / 405
-containers (without the offsets 353 / 421 / 403); at 100 BR-like lost up to a point of the gain."""
+"""REPEATED_OFFSETS act on a box whose volume is at most the container's / this (above). Tuning seeds,
+measured with the first choice of offsets (g_var and across): at 30 every BR-like gain stayed and
+imm-tiling went 359 / 435 / 409 -> 354 / 421 / 405 containers (without the offsets 353 / 421 / 403); at
+100 BR-like lost up to a point of the gain."""
 
 RERANK_TERMS = (
     "dead_top",  # (g - best[g]) / H, g = H - (z + dz): the gap above the box that no stack of the sides seen can fill

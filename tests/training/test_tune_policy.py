@@ -112,6 +112,22 @@ def test_the_shipped_weights_are_the_tuned_records() -> None:
         assert all(grid["base_weights"][k] == v for k, v in shipped.items() if k not in RERANK_TERMS)
 
 
+def test_the_repeated_flow_offsets_are_the_best_grid_point_over_both_seeds() -> None:
+    tuned = Path(__file__).parents[2] / "training/tuned"
+    totals: dict[tuple[tuple[str, float], ...], float] = {}
+    for seed in (1000, 2000):
+        grid = json.loads((tuned / f"feature_score_repeated_{seed}.json").read_text())
+        assert grid["args"]["seed"] == str(seed) and seed >= TRAIN_SEED_MIN
+        assert {s["name"] for s in grid["suites"]} >= {"imm_like", "imm_tiling", "br_like"}
+        for point in grid["grid"]:
+            offsets = grid["base_repeated"] | {t.removeprefix("repeated."): v for t, v in point["set"].items()}
+            key = tuple(sorted((t, v) for t, v in offsets.items() if v))
+            totals[key] = totals.get(key, 0.0) + point["objective"]
+    assert len(totals) == 4  # every point of the 2 x 2 grid at both seeds
+    best = max(totals, key=lambda k: totals[k])
+    assert dict(best) == FeatureScore().repeated
+
+
 def test_walles_free_alphas_are_the_tuned_record() -> None:
     record = json.loads((Path(__file__).parents[2] / "training/tuned/walle.json").read_text())
     assert free_weights(WallE().alphas) == pytest.approx(
