@@ -115,10 +115,9 @@ def _policy(spec: Spec) -> Any:
         base = free_weights((1.0, 1.0, 1.0, 1.0, 1.0))
         alphas = tuple(signed[t] * base[kernels.FEATURES.index(t)] for t in FREE_TERMS)
         return WallE(alphas=alphas)
-    if len(spec) == 3:
-        offsets = {n: v for n, v in zip(kernels.FEATURES, spec[2], strict=True) if v}
-        return FeatureScore(weights=dict(zip(TERMS, weights, strict=True)), repeated=offsets)
-    return FeatureScore(weights=dict(zip(TERMS, weights, strict=True)))
+    offsets = (REPEATED_OFFSETS if len(spec) == 2
+               else {n: v for n, v in zip(kernels.FEATURES, spec[2], strict=True) if v})
+    return FeatureScore(weights=dict(zip(TERMS, weights, strict=True)), repeated=dict(offsets))
 
 
 def _task(args: tuple[Spec, int, int]) -> tuple[int, float]:

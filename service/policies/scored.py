@@ -151,11 +151,11 @@ class FeatureScore:
         """One weight per kernels.FEATURES entry, in order (without the repeated-flow offsets: weights_for)."""
         return tuple(float(w) for w in self._weights)
 
-    def weights_for(self, state: ShipmentState, box: Box) -> np.ndarray:
-        """The kernel's weights for `box` in `state`: the weights plus repetition ** REPEATED_POWER times
-        the repeated-flow offsets, where the box is small beside the container (REPEATED_SMALL)."""
-        repetition = state.repetition
-        if repetition <= 0.0 or not self._repeated.any() or state.container.volume < REPEATED_SMALL * box.volume:
+    def weights_for(self, repetition: float, container: ContainerSpec, box: Box) -> np.ndarray:
+        """The kernel's weights for `box` in a flow that repeats itself this much: the weights plus
+        repetition ** REPEATED_POWER times the repeated-flow offsets, where the box is small beside the
+        container (REPEATED_SMALL)."""
+        if repetition <= 0.0 or not self._repeated.any() or container.volume < REPEATED_SMALL * box.volume:
             return self._weights
         return self._weights + repetition**REPEATED_POWER * self._repeated
 
@@ -193,7 +193,7 @@ class FeatureScore:
         repetition = state.repetition
         dead = repetition > 0.0 and (self._dead_top != 0.0 or self._dead_side != 0.0)
         search = self.search_for(state.container, len(ext), repetition)
-        weights = self.weights_for(state, box)
+        weights = self.weights_for(repetition, state.container, box)
         if not dead:
             return rank_candidates(state, box, k, scorer=kernels.SCORE_FEATURES, weights=weights,
                                    in_order=self.in_order, search=search)
