@@ -217,7 +217,7 @@ class Learner:
                 next_a = torch.tanh(self.actor_target(nxt)[0])
                 q_next = self.targets[0](nxt, next_a)
             y = rew + a.gamma * (1 - done) * q_next
-        q_loss = sum(((c(obs, act) - y) ** 2).mean() for c in self.critics)
+        q_loss = torch.stack([((c(obs, act) - y) ** 2).mean() for c in self.critics]).sum()
         self.q_opt.zero_grad()
         q_loss.backward()
         self.q_opt.step()
