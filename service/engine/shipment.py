@@ -141,6 +141,9 @@ class ShipmentState:
         self.points = np.zeros((16, 3), dtype=np.int32)
         self.n_points = 0
         self.placements: list[Placement] = []
+        self.boxes: list[Box | None] = []
+        """The box of each placement, in order, as `place` was given it (None where it was given none: a
+        weightless box of unknown kind; what a policy may forecast the rest of the flow from)."""
         self.packed_volume = np.zeros(max_containers, dtype=np.int64)
         self.weight = np.zeros(max_containers, dtype=np.float64)
         self.moment = np.zeros((max_containers, 3), dtype=np.float64)
@@ -175,6 +178,7 @@ class ShipmentState:
         other.points = self.points.copy()
         other.n_points = self.n_points
         other.placements = list(self.placements)
+        other.boxes = list(self.boxes)
         other.packed_volume = self.packed_volume.copy()
         other.weight = self.weight.copy()
         other.moment = self.moment.copy()
@@ -439,6 +443,7 @@ class ShipmentState:
         )
         self.packed_volume[p.container] += p.volume
         self.placements.append(p)
+        self.boxes.append(None if box is WEIGHTLESS else box)
         self._unfit_open.clear()
         self._box_kinds.add(_kind(p.dx, p.dy, p.dz))
         sides = self._sides

@@ -26,6 +26,9 @@ class LiveShipment:
     by_box: dict[str, PlacementRow] = field(default_factory=dict)
     counted: int = 0
     """Bytes this entry adds to the cache total, as last measured."""
+    kinds: dict[Box, Box] = field(default_factory=dict)
+    """One Box per kind of box replayed: the state keeps each placement's box (ShipmentState.boxes), and a
+    Box is about 350 bytes, so each row refers to its kind's instead of holding its own."""
 
     @classmethod
     def empty(cls, row: ShipmentRow) -> LiveShipment:
@@ -45,10 +48,9 @@ class LiveShipment:
     def apply(self, prow: PlacementRow) -> None:
         if prow.seq != self.last_seq + 1:
             raise RuntimeError(f"log of {prow.shipment_id} jumps from seq {self.last_seq} to {prow.seq}")
-        if prow.weight > 0.0 or prow.max_load is not None or prow.container_type is not None:
-            self.state.place(prow.placement, row_box(prow), prow.container_type)
-        else:  # weightless, unlimited, one type: the state's default box
-            self.state.place(prow.placement)
+        # the box as sent, also where it is weightless: the state keeps the kinds seen (ShipmentState.boxes)
+        box = row_box(prow)
+        self.state.place(prow.placement, self.kinds.setdefault(box, box), prow.container_type)
         self.rows.append(prow)
         self.by_box[prow.box_id] = prow
 
