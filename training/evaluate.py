@@ -37,10 +37,10 @@ Decisions made where the task is silent:
 - `--render DIR` (with --dataset) writes DIR/<policy>/<episode>-c<k>.svg, the isometric drawing of each
   container k the episode used, in its final state (service.render, as GET …/render.svg draws it). A box's
   seq is its place in the loading order (1, 2, ...), its label "box <n>" its arrival index in the episode.
-- Policy names: the HEURISTICS of service.policies, plus "walle:cells" (WallE(search="cells")),
-  "walle:lined_up" (WallE(containers="lined_up")) and "packman" (service.policies.packman.PackMan
-  over ModelRegistry.load(), model --model or the registry default; imported only when asked for,
-  so the harness runs without it).
+- Policy names: the HEURISTICS of service.policies, plus "forecast" (service.planning.forecast),
+  "walle:cells" (WallE(search="cells")), "walle:lined_up" (WallE(containers="lined_up")) and "packman"
+  (service.policies.packman.PackMan over ModelRegistry.load(), model --model or the registry default;
+  imported only when asked for, so the harness runs without it).
 """
 
 from __future__ import annotations
@@ -62,7 +62,8 @@ import numpy as np
 
 from service import planning
 from service.engine import Box, InvalidInput, Placement, ShipmentState, Support, warm_up
-from service.policies import DEFAULT_POLICY, HEURISTICS, Policy, WallE, make_policy
+from service.planning.forecast import Forecast
+from service.policies import DEFAULT_POLICY, FORECAST, HEURISTICS, Policy, WallE, make_policy
 from service.render import DrawnBox, render_container_svg
 
 from . import plots
@@ -437,10 +438,11 @@ def evaluate(
 # -- policies by name ---------------------------------------------------------------------------------
 
 VARIANTS: dict[str, Callable[[], Policy]] = {
+    FORECAST: Forecast,
     "walle:cells": lambda: WallE(search="cells"),
     "walle:lined_up": lambda: WallE(containers="lined_up"),
 }
-"""Named variants beyond service.policies.HEURISTICS."""
+"""Named variants beyond service.policies.HEURISTICS (forecast: a policy name the API serves too)."""
 
 
 def _packman_factory(model: str | None) -> PolicyFactory:
@@ -630,7 +632,9 @@ def load_episodes(dataset: str, count: int, seed: int, max_containers: int | Non
     return eps
 
 
-DEFAULT_SUITE_POLICIES = ("dbl", "hm", "first_fit", "column_building", "walle_seed", "walle", "packman", DEFAULT_POLICY)
+DEFAULT_SUITE_POLICIES = (
+    "dbl", "hm", "first_fit", "column_building", "walle_seed", "walle", "packman", FORECAST, DEFAULT_POLICY,
+)
 """The rows of the README's suite table: the references, the seed's heuristics, PackMan and the default."""
 
 

@@ -1,11 +1,12 @@
-"""The policies a shipment may name, as served: one instance per heuristic, one PackMan per model."""
+"""The policies a shipment may name, as served: one instance per heuristic (and forecast), one PackMan per model."""
 
 from __future__ import annotations
 
 import threading
 
 from service.engine import InvalidInput
-from service.policies import HEURISTICS, PACKMAN, POLICY_NAMES, Policy, make_policy
+from service.planning.forecast import Forecast
+from service.policies import FORECAST, HEURISTICS, PACKMAN, POLICY_NAMES, Policy, make_policy
 from service.policies.models import ModelRegistry, ModelUnavailable
 from service.policies.packman import PackMan
 
@@ -16,6 +17,7 @@ class PolicySet:
     def __init__(self, registry: ModelRegistry):
         self.registry = registry
         self._heuristics: dict[str, Policy] = {name: make_policy(name) for name in HEURISTICS}
+        self._heuristics[FORECAST] = Forecast()
         self._packman: dict[str, Policy] = {}
         self._packman_lock = threading.Lock()
 

@@ -33,10 +33,14 @@ HEURISTICS: dict[str, type[Any]] = {
 DEFAULT_POLICY: Final = "feature_score"
 """The policy a shipment gets when it names none."""
 
+FORECAST = "forecast"
+"""feature_score following a plan for the rest of a repeated flow (service/planning/forecast.py: it plans
+with the block builder, a layer above this one; imported only where it is served)."""
+
 PACKMAN = "packman"
 """The model-based policy (packman.py), served from the ModelRegistry; imported only where it is served."""
 
-POLICY_NAMES: tuple[str, ...] = (*HEURISTICS, PACKMAN)
+POLICY_NAMES: tuple[str, ...] = (*HEURISTICS, FORECAST, PACKMAN)
 """Every policy a shipment may name: the API's `policy` values and /v1/policies list exactly these."""
 
 
@@ -53,6 +57,7 @@ def make_policy(name: str, **options: Any) -> Policy:
 __all__ = [
     "DEFAULT_ALPHAS",
     "DEFAULT_POLICY",
+    "FORECAST",
     "HEURISTICS",
     "PACKMAN",
     "POLICY_NAMES",

@@ -1,0 +1,180 @@
+"""forecast: feature_score for a flow of a few kinds of box into one container, following a plan for the
+boxes it expects to come.
+
+Why. Online, a truck loaded from a random sequence of a few SKUs (BR's 3 to 20 box types in a 587 x 233
+x 220 container) ends about 69 % full with feature_score, although almost nothing is lost below the top
+view (0.3 %): a quarter of the container stays empty above it, on floor patches that the first, smaller
+boxes cut too narrow for the large ones that come later. Knowing the whole order, the block builder
+(blocks.py) packs the same boxes to about 90 %. A flow of a few kinds predicts itself: the kinds seen so
+far, in the proportions seen, are what the rest of the container will be filled with.
+
+How. At the scheduled points (after WARM placements, then every EVERY placements), a plan is built from
+the state then: the kinds placed so far, each in proportion to its count, as many as MARGIN of the
+container's free volume, block by block and then what the blocks leave by feature_score (blocks.build,
+each of PLAN_ORDERS; the one that places the most volume). A decision takes the first slot of the plan,
+in its loading order, that is for a box of the same kind, that no placement since has taken, and that
+is feasible now (ShipmentState.check: the engine's rules, so a slot whose support is not built yet
+waits). Where the plan holds no slot of the box's kind any more (a kind it did not expect, or more of
+one), a plan from the present state serves this decision alone; where no slot is ready, feature_score
+decides. Anything else (several containers, container types, a new or mixed flow, a box of unknown
+kind) is feature_score's decision unchanged; so are `rank` and the planners' view (`planning`), so
+look-ahead, picks and orders rank exactly as feature_score does.
+
+Deterministic: a decision is a function of the state's history (its placements and their boxes) alone.
+The plan of a scheduled point is kept in a per-process memo and, where missing (another worker, a
+restart), rebuilt from that prefix of the history, so every process answers alike.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter, OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from service.engine import Box, Placement, ShipmentState
+from service.policies import FeatureScore
+
+from . import blocks
+
+WARM = 10
+"""Placements before the first plan: enough to have seen most kinds of a few-SKU flow."""
+EVERY = 8
+"""Placements between two scheduled plans. BR-like trucks of the tuning seeds (20 each, fill %): every 4
+placements 73.36, every 8 73.88, every 16 70.96 at seed 2000 (feature_score 71.29)."""
+MARGIN = 0.9
+"""The forecast's volume over the container's free volume. Above 1 the builder chooses which kinds to
+leave out, and a whole kind of the flow finds no slot (3-type BR-like trucks: a third of the boxes)."""
+REPEATED = 0.5
+"""The least share of repeated boxes (1 - distinct kinds / boxes placed) for which the flow is forecast."""
+PLAN_ORDERS = ("level", "wall")
+"""blocks.ANCHOR_ORDERS the plan is built with; the one that places the most volume is followed."""
+MEMO = 256
+"""Plans kept per process (least recently used dropped)."""
+
+Slot = tuple[Box, Placement]
+_Key = tuple[int, int, int, int, int, int, int]
+
+
+def _key(p: Placement) -> _Key:
+    return (p.container, p.x, p.y, p.z, p.dx, p.dy, p.dz)
+
+
+@dataclass
+class Forecast:
+    base: FeatureScore = field(default_factory=FeatureScore)
+    """The ranking (and every decision the forecast does not make)."""
+    warm: int = WARM
+    every: int = EVERY
+    margin: float = MARGIN
+    name: str = field(default="forecast", init=False)
+    comparable_scores: ClassVar[bool] = True
+    """Its scores are feature_score's."""
+
+    def __post_init__(self) -> None:
+        if self.warm < 1 or self.every < 1:
+            raise ValueError("warm and every must be >= 1")
+        if not self.margin > 0.0:  # also refuses NaN
+            raise ValueError("margin must be > 0")
+        self._memo: OrderedDict[tuple[object, ...], tuple[Slot, ...]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    # -- what feature_score does -------------------------------------------------------------------
+
+    def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
+        return self.base.rank(state, box, k)
+
+    def planning(self) -> FeatureScore:
+        return self.base.planning()
+
+    def searches(self, state: ShipmentState, box: Box) -> str:
+        return self.base.searches(state, box)
+
+    # -- the forecast ------------------------------------------------------------------------------
+
+    def choose(self, state: ShipmentState, box: Box) -> Placement | None:
+        placed = self.follows(state, box)
+        return placed if placed is not None else self.base.choose(state, box)
+
+    def follows(self, state: ShipmentState, box: Box) -> Placement | None:
+        """The plan's slot for `box` (module docstring), or None where feature_score decides."""
+        n = len(state.placements)
+        if not self._forecasts(state) or n < self.warm:
+            return None
+        at = self.warm + (n - self.warm) // self.every * self.every  # the last scheduled point
+        slots = self._plan(state, at)
+        taken = {_key(p) for p in state.placements[at:]}
+        free = [(kind, p) for kind, p in slots if kind == box and _key(p) not in taken]
+        if not free:
+            free = [(kind, p) for kind, p in self._plan(state, n, box) if kind == box]
+        for _, p in free:
+            if state.check(p, box) is None:
+                return p
+        return None
+
+    def _forecasts(self, state: ShipmentState) -> bool:
+        """Whether the state's flow is one this policy forecasts: one container of one type, every box of
+        known kind, and at least REPEATED of them repeats."""
+        if not state.uniform or state.max_containers != 1 or not state.boxes or None in state.boxes:
+            return False
+        return 1.0 - len(set(state.boxes)) / len(state.boxes) >= REPEATED
+
+    def _plan(self, state: ShipmentState, at: int, box: Box | None = None) -> tuple[Slot, ...]:
+        """The plan made from the first `at` placements, counting `box` among the kinds seen where given
+        (memoised per process)."""
+        key = (state.container, int(state.support), tuple(state.placements[:at]), tuple(state.boxes[:at]), box)
+        with self._lock:
+            found = self._memo.get(key)
+            if found is not None:
+                self._memo.move_to_end(key)
+                return found
+        prefix = state if at == len(state.placements) else _replayed(state, at)
+        plan = self._build(prefix, box)
+        with self._lock:
+            self._memo[key] = plan
+            while len(self._memo) > MEMO:
+                self._memo.popitem(last=False)
+        return plan
+
+    def _build(self, state: ShipmentState, box: Box | None) -> tuple[Slot, ...]:
+        boxes = forecast_boxes(state, self.margin, box)
+        if not boxes:
+            return ()
+        best: tuple[int, tuple[Slot, ...]] | None = None
+        view = self.base.planning()
+        for order in PLAN_ORDERS:
+            steps, _, after = blocks.build(view, state, boxes, order, blocks.BLOCK_SCORES[0][1])
+            volume = int(after.packed_volume.sum())
+            if best is None or volume > best[0]:
+                best = (volume, tuple((boxes[i], p) for i, p in steps))
+        assert best is not None
+        return best[1]
+
+
+def forecast_boxes(state: ShipmentState, margin: float = MARGIN, box: Box | None = None) -> list[Box]:
+    """The boxes the rest of the flow is expected to bring: each kind placed so far (and `box`, where
+    given) in proportion to its count, margin x the free volume of the open container in all (the kinds
+    in the order first seen)."""
+    counts = Counter(b for b in state.boxes if b is not None)
+    if box is not None:
+        counts[box] += 1
+    seen = sum(b.volume * n for b, n in counts.items())
+    free = state.container.volume * max(state.n_open, 1) - int(state.packed_volume.sum())
+    if not seen or free <= 0:
+        return []
+    scale = margin * free / seen
+    out: list[Box] = []
+    for b, n in counts.items():
+        out.extend([b] * round(n * scale))
+    return out
+
+
+def _replayed(state: ShipmentState, at: int) -> ShipmentState:
+    """A fresh state holding the first `at` placements of `state`."""
+    prefix = ShipmentState(state.container, state.max_containers, state.support, state.types, state.sequence)
+    boxes: Sequence[Box | None] = state.boxes
+    for p, b in zip(state.placements[:at], boxes[:at], strict=True):
+        assert b is not None  # _forecasts
+        prefix.place(p, b)
+    return prefix

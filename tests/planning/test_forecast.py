@@ -1,0 +1,157 @@
+"""forecast (service.planning.forecast): feature_score following a block plan for the rest of a flow of a
+few kinds into one container. Its decisions replay under the independent checker, come from the plan
+where the flow is forecast, are a function of the history alone (a process with an empty memo answers
+as the one that planned), and are feature_score's wherever the flow is not forecast."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+
+from service.engine import Box, ContainerSpec, Placement, ShipmentState, warm_up
+from service.planning import forecast
+from service.planning.forecast import Forecast, forecast_boxes
+from service.policies import FeatureScore
+from tests.checker import GivenBox, replay
+from tests.engine.helpers import as_row
+from training.datasets import Episode, br_like_episodes, cut_episodes, rs_episodes
+
+TRUCK = ContainerSpec(120, 60, 60)
+KINDS = (Box(40, 30, 20), Box(30, 20, 20, vertical=frozenset({"height"})), Box(60, 20, 15))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm() -> None:
+    warm_up()
+
+
+def small_truck(n: int = 60, seed: int = 5) -> list[Box]:
+    """A few SKUs in a random order, more than the truck holds."""
+    import random
+
+    rng = random.Random(seed)
+    return [rng.choice(KINDS) for _ in range(n)]
+
+
+def run(policy: Forecast | FeatureScore, spec: ContainerSpec, boxes: list[Box], max_containers: int = 1,
+        support: str = "corners") -> tuple[ShipmentState, list[int], int]:
+    """Online, a box that fits nowhere rejected: (state, indices placed, decisions the plan made)."""
+    state = ShipmentState(spec, max_containers, support)
+    placed: list[int] = []
+    from_plan = 0
+    for i, b in enumerate(boxes):
+        if isinstance(policy, Forecast) and policy.follows(state, b) is not None:
+            from_plan += 1
+        p = policy.choose(state, b)
+        if p is None:
+            continue
+        state.place(p, b)
+        placed.append(i)
+    return state, placed, from_plan
+
+
+def check(spec: ContainerSpec, state: ShipmentState, boxes: list[Box], placed: list[int], support: str) -> None:
+    given = [GivenBox(boxes[i].length, boxes[i].width, boxes[i].height, frozenset(boxes[i].vertical)) for i in placed]
+    replay((spec.length, spec.width, spec.height), [as_row(p) for p in state.placements], support=support,
+           max_containers=state.max_containers, boxes=given)
+
+
+@pytest.mark.parametrize("support", ["corners", "full"])
+def test_a_truck_of_a_few_kinds_follows_its_plan_and_replays(support: str) -> None:
+    boxes = small_truck()
+    state, placed, from_plan = run(Forecast(), TRUCK, boxes, support=support)
+    check(TRUCK, state, boxes, placed, support)
+    # past the first WARM placements most decisions are the plan's slots
+    assert from_plan >= (len(placed) - forecast.WARM) // 2
+    base, _, _ = run(FeatureScore(), TRUCK, boxes, support=support)
+    assert [as_row(p) for p in state.placements] != [as_row(p) for p in base.placements]
+
+
+def test_a_process_with_an_empty_memo_answers_as_the_one_that_planned() -> None:
+    ep = next(iter(br_like_episodes(1, 2000, 5)))
+    warm = Forecast()
+    state = ShipmentState(ep.container, 1, "corners")
+    asked = 0
+    for n, b in enumerate(ep.boxes):
+        p = warm.choose(state, b)
+        # off the schedule too: the plan in force is rebuilt from its prefix of the history
+        if n in (forecast.WARM + 3, forecast.WARM + forecast.EVERY + 5, 2 * forecast.WARM + 2 * forecast.EVERY + 1):
+            assert Forecast().choose(state, b) == p
+            asked += 1
+        if p is not None:
+            state.place(p, b)
+    assert asked == 3
+
+
+def _same_as_feature_score(ep: Episode, support: str = "corners") -> None:
+    boxes = list(ep.boxes)
+    ours, _, from_plan = run(Forecast(), ep.container, boxes, ep.max_containers, support)
+    theirs, _, _ = run(FeatureScore(), ep.container, boxes, ep.max_containers, support)
+    assert from_plan == 0
+    assert ours.placements == theirs.placements
+
+
+def test_several_containers_are_feature_scores() -> None:
+    _same_as_feature_score(next(iter(cut_episodes(1, 3))))
+    boxes = small_truck(80)
+    _same_as_feature_score(Episode("two trucks", TRUCK, 2, tuple(boxes)))
+
+
+def test_a_flow_of_new_boxes_is_feature_scores() -> None:
+    ep = next(iter(rs_episodes(1, 4)))
+    _same_as_feature_score(Episode(ep.name, ep.container, 1, ep.boxes), "none")
+
+
+def test_a_box_of_unknown_kind_in_the_history_turns_the_forecast_off() -> None:
+    boxes = small_truck(30)
+    state = ShipmentState(TRUCK, 1, "corners")
+    policy = Forecast()
+    for n, b in enumerate(boxes[:20]):
+        p = FeatureScore().choose(state, b)
+        assert p is not None
+        state.place(p) if n == 3 else state.place(p, b)  # the fourth without its box: kind unknown
+    assert state.boxes[3] is None
+    assert policy.follows(state, boxes[20]) is None
+    assert policy.choose(state, boxes[20]) == FeatureScore().choose(state, boxes[20])
+
+
+def test_the_forecast_keeps_the_mix_within_the_margin() -> None:
+    state = ShipmentState(TRUCK, 1, "corners")
+    a, b = KINDS[0], KINDS[2]
+    placed = [a, a, a, b]
+    for box in placed:
+        p = FeatureScore().choose(state, box)
+        assert p is not None
+        state.place(p, box)
+    out = forecast_boxes(state, 0.9)
+    counts = Counter(out)
+    assert set(counts) == {a, b}
+    assert counts[a] == pytest.approx(3 * counts[b], abs=1)
+    free = TRUCK.volume - int(state.packed_volume.sum())
+    assert abs(sum(x.volume for x in out) - 0.9 * free) <= a.volume + b.volume
+    # the box in hand counts among the kinds seen (a plan for a kind not placed yet)
+    assert KINDS[1] in forecast_boxes(state, 0.9, KINDS[1])
+
+
+def test_the_rank_and_the_planners_view_are_feature_scores() -> None:
+    boxes = small_truck(40)
+    state, _, _ = run(Forecast(), TRUCK, boxes[:25])
+    policy, base = Forecast(), FeatureScore()
+    assert policy.rank(state, boxes[30], 5) == base.rank(state, boxes[30], 5)
+    assert policy.planning() == base.planning()
+
+
+def test_bad_settings_are_refused() -> None:
+    for kwargs in ({"warm": 0}, {"every": 0}, {"margin": 0.0}, {"margin": float("nan")}):
+        with pytest.raises(ValueError):
+            Forecast(**kwargs)  # type: ignore[arg-type]
+
+
+def test_placements_keep_their_boxes_in_the_state() -> None:
+    state = ShipmentState(TRUCK, 1, "corners")
+    p = Placement(0, 0, 0, 0, 40, 30, 20, "lwh")
+    state.place(p, KINDS[0])
+    copy = state.copy()
+    copy.place(Placement(0, 40, 0, 0, 40, 30, 20, "lwh"))
+    assert state.boxes == [KINDS[0]] and copy.boxes == [KINDS[0], None]
