@@ -144,6 +144,9 @@ class ShipmentState:
         self.boxes: list[Box | None] = []
         """The box of each placement, in order, as `place` was given it (None where it was given none: a
         weightless box of unknown kind; what a policy may forecast the rest of the flow from)."""
+        self.box_counts: dict[Box, int] = {}
+        """How many of `boxes` are of each kind (equal Box values), in the order the kinds first came; the
+        boxes of unknown kind are not counted."""
         self.packed_volume = np.zeros(max_containers, dtype=np.int64)
         self.weight = np.zeros(max_containers, dtype=np.float64)
         self.moment = np.zeros((max_containers, 3), dtype=np.float64)
@@ -179,6 +182,7 @@ class ShipmentState:
         other.n_points = self.n_points
         other.placements = list(self.placements)
         other.boxes = list(self.boxes)
+        other.box_counts = dict(self.box_counts)
         other.packed_volume = self.packed_volume.copy()
         other.weight = self.weight.copy()
         other.moment = self.moment.copy()
@@ -443,7 +447,11 @@ class ShipmentState:
         )
         self.packed_volume[p.container] += p.volume
         self.placements.append(p)
-        self.boxes.append(None if box is WEIGHTLESS else box)
+        if box is WEIGHTLESS:
+            self.boxes.append(None)
+        else:
+            self.boxes.append(box)
+            self.box_counts[box] = self.box_counts.get(box, 0) + 1
         self._unfit_open.clear()
         self._box_kinds.add(_kind(p.dx, p.dy, p.dz))
         sides = self._sides

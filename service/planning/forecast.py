@@ -116,9 +116,12 @@ class Forecast:
     def _forecasts(self, state: ShipmentState) -> bool:
         """Whether the state's flow is one this policy forecasts: one container of one type, every box of
         known kind, and at least REPEATED of them repeats."""
-        if not state.uniform or state.max_containers != 1 or not state.boxes or None in state.boxes:
+        if not state.uniform or state.max_containers != 1 or not state.box_counts:
             return False
-        return 1.0 - len(set(state.boxes)) / len(state.boxes) >= REPEATED
+        n = len(state.boxes)
+        if sum(state.box_counts.values()) != n:
+            return False  # a box of unknown kind
+        return 1.0 - len(state.box_counts) / n >= REPEATED
 
     def _plan(self, state: ShipmentState, at: int, box: Box | None = None) -> tuple[Slot, ...]:
         """The plan made from the first `at` placements, counting `box` among the kinds seen where given
@@ -156,7 +159,7 @@ def forecast_boxes(state: ShipmentState, margin: float = MARGIN, box: Box | None
     """The boxes the rest of the flow is expected to bring: each kind placed so far (and `box`, where
     given) in proportion to its count, margin x the free volume of the open container in all (the kinds
     in the order first seen)."""
-    counts = Counter(b for b in state.boxes if b is not None)
+    counts = Counter(state.box_counts)
     if box is not None:
         counts[box] += 1
     seen = sum(b.volume * n for b, n in counts.items())

@@ -155,3 +155,5 @@ def test_placements_keep_their_boxes_in_the_state() -> None:
     copy = state.copy()
     copy.place(Placement(0, 40, 0, 0, 40, 30, 20, "lwh"))
     assert state.boxes == [KINDS[0]] and copy.boxes == [KINDS[0], None]
+    copy.place(Placement(0, 0, 30, 0, 40, 30, 20, "lwh"), KINDS[0])
+    assert state.box_counts == {KINDS[0]: 1} and copy.box_counts == {KINDS[0]: 2}
