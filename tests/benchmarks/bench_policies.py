@@ -6,7 +6,8 @@ Cases (the issue's "Speed" section):
   (a) cut: 16 containers of 80 x 45 x 45 (the seed's line of containers), boxes of the cut
       dataset (10 containers' worth per episode), `--episodes` episodes;
   (b) br1: one BR container 587 x 233 x 220 with the boxes of thpack1 (BR1), `--problems` problems.
-Policies: feature_score (the default), walle (scale-free) and walle_seed, walle:cells, the dbl and hm
+Policies: feature_score (the default), forecast (feature_score following a block plan on (b); on (a),
+with its 16 containers, feature_score itself), walle (scale-free) and walle_seed, walle:cells, the dbl and hm
 references and the three baselines.
 
 A script, never a timed test: it prints what it measured and asserts nothing. The run goes through
@@ -28,7 +29,7 @@ from training.datasets import cut_episodes, thpack_episodes
 from training.evaluate import evaluate, policy_factories
 
 POLICIES = (
-    "feature_score", "walle", "walle_seed", "walle:cells", "dbl", "hm", "first_fit", "floor_building",
+    "feature_score", "forecast", "walle", "walle_seed", "walle:cells", "dbl", "hm", "first_fit", "floor_building",
     "column_building",
 )
 TARGET_P50_MS = {"cut": 0.5, "br1": 3.0}
