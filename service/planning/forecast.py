@@ -16,9 +16,10 @@ in its loading order, that is for a box of the same kind, that no placement sinc
 is feasible now (ShipmentState.check: the engine's rules, so a slot whose support is not built yet
 waits). Where the plan holds no slot of the box's kind any more (a kind it did not expect, or more of
 one), a plan from the present state serves this decision alone; where no slot is ready, feature_score
-decides. Anything else (several containers, container types, a new or mixed flow, a box of unknown
-kind) is feature_score's decision unchanged; so are `rank` and the planners' view (`planning`), so
-look-ahead, picks and orders rank exactly as feature_score does.
+decides. A planned slot's placement has no score (null over HTTP): the plan chose it, no score did.
+Anything else (several containers, container types, a new or mixed flow, a box of unknown kind) is
+feature_score's decision unchanged; so are `rank` and the planners' view (`planning`), so look-ahead,
+picks and orders rank exactly as feature_score does.
 
 Deterministic: a decision is a function of the state's history (its placements and their boxes) alone.
 The plan of a scheduled point is kept in a per-process memo and, where missing (another worker, a
@@ -27,6 +28,7 @@ restart), rebuilt from that prefix of the history, so every process answers alik
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections import Counter, OrderedDict
 from collections.abc import Sequence
@@ -110,7 +112,8 @@ class Forecast:
             free = [(kind, p) for kind, p in self._plan(state, n, box) if kind == box]
         for _, p in free:
             if state.check(p, box) is None:
-                return p
+                # the plan chose it, no score did (a gap fill's score was feature_score's in the plan's state)
+                return p if p.score is None else dataclasses.replace(p, score=None)
         return None
 
     def _forecasts(self, state: ShipmentState) -> bool:

@@ -67,7 +67,8 @@ def test_readyz_reports_a_refused_model(client_for: Any, db_url: str, tmp_path: 
 def test_policies_lists_every_policy(client: TestClient) -> None:
     body = client.get("/v1/policies", headers=AUTH_A).json()
     names = {p["name"]: p for p in body["policies"]}
-    heuristics = {"feature_score", "walle", "walle_seed", "dbl", "hm", "first_fit", "floor_building", "column_building"}
+    heuristics = {"feature_score", "forecast", "walle", "walle_seed", "dbl", "hm", "first_fit", "floor_building",
+                  "column_building"}
     assert set(names) == heuristics | {"packman"}
     assert all(names[n]["available"] for n in heuristics)
     assert names["packman"]["available"] is False

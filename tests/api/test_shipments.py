@@ -34,7 +34,8 @@ def test_create_returns_the_contract_fields_with_defaults(client: TestClient) ->
 
 
 @pytest.mark.parametrize(
-    "policy", ["feature_score", "walle", "walle_seed", "dbl", "hm", "first_fit", "floor_building", "column_building"]
+    "policy",
+    ["feature_score", "forecast", "walle", "walle_seed", "dbl", "hm", "first_fit", "floor_building", "column_building"],
 )
 @pytest.mark.parametrize("support", ["corners", "full", "none"])
 def test_create_with_each_policy_and_support(client: TestClient, policy: str, support: str) -> None:
@@ -48,7 +49,7 @@ def test_create_with_each_policy_and_support(client: TestClient, policy: str, su
         headers=AUTH_A,
     )
     assert r.status_code == 201, r.text
-    if policy in ("feature_score", "walle", "walle_seed"):
+    if policy in ("feature_score", "forecast", "walle", "walle_seed"):  # forecast: feature_score's first decisions
         assert isinstance(r.json()["score"], float)
     else:
         assert r.json()["score"] is None
