@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 import threading
 from collections import Counter, OrderedDict
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -179,8 +178,7 @@ def forecast_boxes(state: ShipmentState, margin: float = MARGIN, box: Box | None
 def _replayed(state: ShipmentState, at: int) -> ShipmentState:
     """A fresh state holding the first `at` placements of `state`."""
     prefix = ShipmentState(state.container, state.max_containers, state.support, state.types, state.sequence)
-    boxes: Sequence[Box | None] = state.boxes
-    for p, b in zip(state.placements[:at], boxes[:at], strict=True):
+    for p, b in zip(state.placements[:at], state.boxes[:at], strict=True):
         assert b is not None  # _forecasts
         prefix.place(p, b)
     return prefix
