@@ -517,6 +517,23 @@ def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: i
 
 
 @njit(cache=True, nogil=True)
+def rests_anywhere(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: int) -> bool:
+    """Whether a (dx, dy, dz) box rests somewhere on `hm`: (level_map(...) >= 0).any(), stopping at the
+    first resting place. Under corners each anchor is refused by its four corners in a few reads, so the
+    scan stops early or stays cheap; the other rules take level_map's sliding windows."""
+    length, width = hm.shape
+    if dx > length or dy > width or dz > height:
+        return False
+    if support != CORNERS:
+        return bool((level_map(hm, dx, dy, dz, height, support) >= 0).any())
+    for x in range(length - dx + 1):
+        for y in range(width - dy + 1):
+            if rest_level(hm, x, y, dx, dy, dz, height, CORNERS) >= 0:
+                return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def rank_cells(
     heights: np.ndarray,
     c_lo: int,

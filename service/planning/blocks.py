@@ -469,8 +469,9 @@ def _fill_gaps(policy: Policy, trial: ShipmentState, kinds: dict[Box, list[int]]
 
 
 def _rests_somewhere(trial: ShipmentState, kind: Box, first: int) -> bool:
-    """Whether some orientation of `kind` has a resting place under the support rule (kernels.level_map,
-    the engine's every-cell search; weights aside) in an open container from `first` on."""
+    """Whether some orientation of `kind` has a resting place under the support rule (kernels.rests_anywhere,
+    the engine's every-cell search stopping at the first; weights aside) in an open container from `first`
+    on."""
     try:
         exts, _ = kind.fitting_extents(trial.container)
     except InvalidInput:
@@ -479,7 +480,7 @@ def _rests_somewhere(trial: ShipmentState, kind: Box, first: int) -> bool:
     for c in range(first, trial.n_open):
         hm = trial.heights[c]
         for e in exts:
-            if (kernels.level_map(hm, int(e[0]), int(e[1]), int(e[2]), height, support) >= 0).any():
+            if kernels.rests_anywhere(hm, int(e[0]), int(e[1]), int(e[2]), height, support):
                 return True
     return False
 

@@ -100,6 +100,8 @@ def test_check_and_place_agree_with_the_oracle(
         expected_levels = oracle.levels(0, extent)
         if expected_levels.size:
             assert np.array_equal(kernels.level_map(hm, dx, dy, dz, container[2], code), expected_levels)
+        # and whether any anchor at all takes it, the scan stopping at the first
+        assert kernels.rests_anywhere(hm, dx, dy, dz, container[2], code) == bool((expected_levels >= 0).any())
         for wrong_z in {max(z, 0) - 1, max(z, 0) + 1}:
             p = Placement(0, x, y, wrong_z, dx, dy, dz)
             before = snapshot(state)
