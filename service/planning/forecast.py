@@ -1,5 +1,5 @@
-"""forecast: feature_score for a flow of a few kinds of box into one container, following a plan for the
-boxes it expects to come.
+"""forecast: the default policy. feature_score for a flow of a few kinds of box into one container,
+following a plan for the boxes it expects to come.
 
 Why. Online, a truck loaded from a random sequence of a few SKUs (BR's 3 to 20 box types in a 587 x 233
 x 220 container) ends about 69 % full with feature_score, although almost nothing is lost below the top
@@ -15,11 +15,13 @@ each of PLAN_ORDERS; the one that places the most volume). A decision takes the 
 in its loading order, that is for a box of the same kind, that no placement since has taken, and that
 is feasible now (ShipmentState.check: the engine's rules, so a slot whose support is not built yet
 waits). Where the plan holds no slot of the box's kind any more (a kind it did not expect, or more of
-one), a plan from the present state serves this decision alone; where no slot is ready, feature_score
-decides. A planned slot's placement has no score (null over HTTP): the plan chose it, no score did.
-Anything else (several containers, container types, a new or mixed flow, a box of unknown kind) is
-feature_score's decision unchanged; so are `rank` and the planners' view (`planning`), so look-ahead,
-picks and orders rank exactly as feature_score does.
+one), a plan from the present state serves this decision alone; where no slot is ready, the base
+(feature_score; PackMan's model where the shipment names "packman") decides. A planned slot's placement
+has no score (null over HTTP): the plan chose it, no score did. Anything else (several containers,
+container types, a new or mixed flow, a box of unknown kind) is the base's decision unchanged; so are
+`rank` and the planners' view (`planning`). The planners ask `planned` first: a look-ahead takes the
+ready slot of the box in hand, a pick the buffered box whose ready slot comes first in the plan
+(planners.lookahead, planners.pick); what the plan does not decide they rank as the base does.
 
 Deterministic: a decision is a function of the state's history (its placements and their boxes) alone.
 The plan of a scheduled point is kept in a per-process memo and, where missing (another worker, a
@@ -32,10 +34,10 @@ import dataclasses
 import threading
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Protocol
 
 from service.engine import Box, Placement, ShipmentState
-from service.policies import FeatureScore
+from service.policies import FeatureScore, Policy
 
 from . import blocks
 
@@ -54,6 +56,19 @@ PLAN_ORDERS = ("level", "wall")
 MEMO = 256
 """Plans kept per process (least recently used dropped)."""
 
+
+
+class Ranking(Policy, Protocol):
+    """A base a forecast stands on: a policy with a ranking, a planning view and a search it can name
+    (FeatureScore, PackMan)."""
+
+    def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]: ...
+
+    def planning(self) -> Policy: ...
+
+    def searches(self, state: ShipmentState, box: Box) -> str | None: ...
+
+
 Slot = tuple[Box, Placement]
 _Key = tuple[int, int, int, int, int, int, int]
 
@@ -64,14 +79,22 @@ def _key(p: Placement) -> _Key:
 
 @dataclass
 class Forecast:
-    base: FeatureScore = field(default_factory=FeatureScore)
-    """The ranking (and every decision the forecast does not make)."""
+    base: Ranking = field(default_factory=FeatureScore)
+    """The ranking, the planners' view, and every decision the plan does not make: feature_score (policy
+    "forecast"), or PackMan (policy "packman", PolicySet)."""
+    builder: FeatureScore = field(default_factory=FeatureScore)
+    """What fills the gaps the blocks leave in a plan (its planning view): a plan is the same whatever the
+    base decides elsewhere."""
     warm: int = WARM
     every: int = EVERY
     margin: float = MARGIN
-    name: str = field(default="forecast", init=False)
-    comparable_scores: ClassVar[bool] = True
-    """Its scores are feature_score's."""
+    name: str = field(default="forecast")
+    """The policy name it serves as: "forecast", or the base's name where it serves as that policy."""
+
+    @property
+    def comparable_scores(self) -> bool:
+        """Its scores are the base's (a planned slot has none)."""
+        return bool(getattr(self.base, "comparable_scores", False))
 
     def __post_init__(self) -> None:
         if self.warm < 1 or self.every < 1:
@@ -86,10 +109,10 @@ class Forecast:
     def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
         return self.base.rank(state, box, k)
 
-    def planning(self) -> FeatureScore:
+    def planning(self) -> Policy:
         return self.base.planning()
 
-    def searches(self, state: ShipmentState, box: Box) -> str:
+    def searches(self, state: ShipmentState, box: Box) -> str | None:
         return self.base.searches(state, box)
 
     # -- the forecast ------------------------------------------------------------------------------
@@ -100,19 +123,27 @@ class Forecast:
 
     def follows(self, state: ShipmentState, box: Box) -> Placement | None:
         """The plan's slot for `box` (module docstring), or None where feature_score decides."""
+        slot = self.planned(state, box)
+        return None if slot is None else slot[1]
+
+    def planned(self, state: ShipmentState, box: Box, one_off: bool = True) -> tuple[int, Placement] | None:
+        """(its place in the plan's loading order, the slot) for `box`, or None where the plan has no
+        ready slot of its kind. `one_off`: where the scheduled plan holds no untaken slot of the kind, a
+        plan from the present state is made for this decision (follows); without it only the scheduled
+        plan's slots count (a planner asking for each box of a buffer: its positions compare across boxes)."""
         n = len(state.placements)
         if not self._forecasts(state) or n < self.warm:
             return None
         at = self.warm + (n - self.warm) // self.every * self.every  # the last scheduled point
         slots = self._plan(state, at)
         taken = {_key(p) for p in state.placements[at:]}
-        free = [(kind, p) for kind, p in slots if kind == box and _key(p) not in taken]
-        if not free:
-            free = [(kind, p) for kind, p in self._plan(state, n, box) if kind == box]
-        for _, p in free:
+        free = [(i, p) for i, (kind, p) in enumerate(slots) if kind == box and _key(p) not in taken]
+        if not free and one_off:
+            free = [(i, p) for i, (kind, p) in enumerate(self._plan(state, n, box)) if kind == box]
+        for i, p in free:
             if state.check(p, box) is None:
                 # the plan chose it, no score did (a gap fill's score was feature_score's in the plan's state)
-                return p if p.score is None else dataclasses.replace(p, score=None)
+                return i, (p if p.score is None else dataclasses.replace(p, score=None))
         return None
 
     def _forecasts(self, state: ShipmentState) -> bool:
@@ -147,7 +178,7 @@ class Forecast:
         if not boxes:
             return ()
         best: tuple[int, tuple[Slot, ...]] | None = None
-        view = self.base.planning()
+        view = self.builder.planning()
         for order in PLAN_ORDERS:
             steps, _, after = blocks.build(view, state, boxes, order, blocks.BLOCK_SCORES[0][1])
             volume = int(after.packed_volume.sum())

@@ -10,6 +10,13 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
   fits nowhere. Its value is (placed volume, fewer open containers, the sum of the policy's scores of
   the placements made, 0 where a policy gives none), compared in that order; ties keep the candidate
   the policy ranked first.
+- A policy that follows a plan for the rest of the flow (forecast, and PackMan as served; `planned`)
+  has its ready slot taken first: the look-ahead's box in hand takes its slot, a pick takes the buffered
+  box whose ready slot comes first in the plan's loading order (only the scheduled plan's slots, whose
+  places compare across boxes). The plan foresees more than a list of 5 or a buffer of 10. Tuning seeds
+  (BR-like, 20 trucks, seed 1000, fill %; feature_score -> forecast): online 70.8 -> 73.2, look-ahead 5
+  72.7 -> 73.6, buffer 3 72.5 -> 73.6, buffer 10 73.7 -> 74.4. What the plan does not decide is planned
+  as below.
 - Look-ahead: the policy's top LOOKAHEAD_K placements of the box in hand, ranked by the policy itself
   (every cell where its own decision searches so), each followed by a roll-out of at most
   LOOKAHEAD_DEPTH upcoming boxes with the planning view. Where the view searches differently from the
@@ -299,6 +306,9 @@ def lookahead(
     depth: int = LOOKAHEAD_DEPTH,
 ) -> Placement | None:
     """Where `box` goes, knowing the boxes that come after it; None when it fits nowhere."""
+    slot = _planned(policy, state, box, one_off=True)
+    if slot is not None:
+        return slot[1]  # a plan for the rest of the flow chose it (forecast), knowing more than the list
     future = list(upcoming[:depth])
     if not future:
         return next(iter(candidates(policy, state, box, 1)), None)
@@ -317,6 +327,14 @@ def lookahead(
         if best_value is None or value > best_value:
             best, best_value = p, value
     return best
+
+
+def _planned(policy: Policy, state: ShipmentState, box: Box, one_off: bool) -> tuple[int, Placement] | None:
+    """(its place in the plan's loading order, the slot) where the policy follows a plan for the rest of
+    the flow and holds a ready slot for `box` (Forecast.planned), else None."""
+    planned: Callable[[ShipmentState, Box, bool], tuple[int, Placement] | None] | None = getattr(
+        policy, "planned", None)
+    return None if planned is None else planned(state, box, one_off)
 
 
 def _searches_alike(policy: Policy, view: Policy, state: ShipmentState, box: Box) -> bool:
@@ -353,6 +371,12 @@ def pick(
 
     Raises InvalidInput when a buffered box fits no container in any allowed orientation.
     """
+    # a plan for the rest of the flow (forecast): its earliest ready slot among the buffered boxes; only
+    # the scheduled plan's slots, whose positions compare across boxes (no plan is made per box)
+    slots = [(s[0], i, s[1]) for i, box in enumerate(boxes) if (s := _planned(policy, state, box, False))]
+    if slots:
+        _, i, p = min(slots, key=lambda s: (s[0], s[1]))
+        return Pick(i, p)
     if len(boxes) + len(upcoming) > 1:
         policy = _planning(policy)
     if state.support is Support.NONE and len(boxes) >= FLAT_FIRST_BUFFER:

@@ -157,3 +157,64 @@ def test_placements_keep_their_boxes_in_the_state() -> None:
     assert state.boxes == [KINDS[0]] and copy.boxes == [KINDS[0], None]
     copy.place(Placement(0, 0, 30, 0, 40, 30, 20, "lwh"), KINDS[0])
     assert state.box_counts == {KINDS[0]: 1} and copy.box_counts == {KINDS[0]: 2}
+
+
+def test_a_look_ahead_takes_the_ready_slot_and_replays() -> None:
+    from service.planning import planners
+
+    boxes = small_truck()
+    policy = Forecast()
+    state = ShipmentState(TRUCK, 1, "corners")
+    placed: list[int] = []
+    slots = 0
+    for i, b in enumerate(boxes):
+        slot = policy.follows(state, b)
+        p = planners.lookahead(policy, state, b, boxes[i + 1 : i + 6])
+        if slot is not None:
+            assert p == slot  # the plan for the rest of the flow, not a roll-out, chose it
+            slots += 1
+        if p is not None:
+            state.place(p, b)
+            placed.append(i)
+    assert slots >= (len(placed) - forecast.WARM) // 2
+    check(TRUCK, state, boxes, placed, "corners")
+
+
+def test_a_pick_takes_the_earliest_ready_slot_of_the_buffer() -> None:
+    from service.planning import planners
+
+    boxes = small_truck(40)
+    state, _, _ = run(Forecast(), TRUCK, boxes[:20])
+    policy = Forecast()
+    buffer = list(KINDS)
+    ready = [(s[0], i, s[1]) for i, b in enumerate(buffer) if (s := policy.planned(state, b, one_off=False))]
+    assert ready  # the truck's plan holds a ready slot for some kind
+    chosen = planners.pick(policy, state, buffer)
+    assert chosen is not None
+    _, i, p = min(ready)
+    assert (chosen.index, chosen.placement) == (i, p)
+    assert state.check(p, buffer[i]) is None
+    # where the plan does not apply (two trucks), the pick is feature_score's
+    two = ShipmentState(TRUCK, 2, "corners")
+    assert planners.pick(policy, two, buffer) == planners.pick(FeatureScore(), two, buffer)
+
+
+def test_a_base_other_than_feature_score_decides_what_the_plan_does_not() -> None:
+    class Lowest(FeatureScore):
+        """feature_score's candidates, the last of its top 3 taken: a base that decides differently."""
+
+        def choose(self, state: ShipmentState, box: Box) -> Placement | None:
+            ranked = self.rank(state, box, 3)
+            return ranked[-1] if ranked else None
+
+    boxes = small_truck()
+    ours = Forecast(Lowest(), name="lowest")
+    state, placed, from_plan = run(ours, TRUCK, boxes)
+    check(TRUCK, state, boxes, placed, "corners")
+    assert from_plan > 0 and ours.name == "lowest"
+    # the plan is built the same whatever the base (builder: feature_score's view), so the first
+    # scheduled plan's slots agree with the default's
+    prefix = ShipmentState(TRUCK, 1, "corners")
+    for p, b in zip(state.placements[: forecast.WARM], state.boxes[: forecast.WARM], strict=True):
+        prefix.place(p, b)
+    assert ours._plan(prefix, forecast.WARM) == Forecast()._plan(prefix, forecast.WARM)
