@@ -458,7 +458,8 @@ def _packman_factory(model: str | None) -> PolicyFactory:
     model_id = registry.resolve(model)  # raises ModelUnavailable (an InvalidInput) with the reason
 
     def factory() -> Policy:
-        policy: Policy = packman.PackMan(registry, model_id)
+        # as served (PolicySet): the model follows forecast's plan where the flow admits one
+        policy: Policy = Forecast(packman.PackMan(registry, model_id), name="packman")
         return policy
 
     return factory
@@ -633,9 +634,10 @@ def load_episodes(dataset: str, count: int, seed: int, max_containers: int | Non
 
 
 DEFAULT_SUITE_POLICIES = (
-    "dbl", "hm", "first_fit", "column_building", "walle_seed", "walle", "packman", FORECAST, DEFAULT_POLICY,
+    "dbl", "hm", "first_fit", "column_building", "walle_seed", "walle", "packman", "feature_score", DEFAULT_POLICY,
 )
-"""The rows of the README's suite table: the references, the seed's heuristics, PackMan and the default."""
+"""The rows of the README's suite table: the references, the seed's heuristics, PackMan, feature_score (the
+ranking forecast stands on) and the default (forecast)."""
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:

@@ -1,4 +1,5 @@
-"""The policies a shipment may name, as served: one instance per heuristic (and forecast), one PackMan per model."""
+"""The policies a shipment may name, as served: one instance per heuristic (and forecast), one PackMan per model
+(following forecast's plan where its gate admits the flow, as the default policy does)."""
 
 from __future__ import annotations
 
@@ -63,7 +64,9 @@ class PolicySet:
             policy = self._packman.get(model_id)
             if policy is None:
                 try:
-                    policy = PackMan(self.registry, model_id)
+                    # the model decides what a plan for the rest of the flow does not (forecast's gate
+                    # alone: elsewhere every decision is the model's)
+                    policy = Forecast(PackMan(self.registry, model_id), name=PACKMAN)
                 except InvalidInput as exc:  # ModelUnavailable from the registry
                     raise ModelUnavailable(str(exc)) from None
                 except (ValueError, KeyError, RuntimeError) as exc:
