@@ -30,12 +30,13 @@ HEURISTICS: dict[str, type[Any]] = {
 }
 """The model-free policies by name."""
 
-DEFAULT_POLICY: Final = "feature_score"
-"""The policy a shipment gets when it names none."""
-
-FORECAST = "forecast"
+FORECAST: Final = "forecast"
 """feature_score following a plan for the rest of a repeated flow (service/planning/forecast.py: it plans
 with the block builder, a layer above this one; imported only where it is served)."""
+
+DEFAULT_POLICY: Final = FORECAST
+"""The policy a shipment gets when it names none: forecast, which is feature_score's decision wherever
+its gate does not admit the flow (several containers, container types, boxes that do not repeat)."""
 
 PACKMAN = "packman"
 """The model-based policy (packman.py), served from the ModelRegistry; imported only where it is served."""

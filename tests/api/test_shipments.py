@@ -25,7 +25,7 @@ def test_create_returns_the_contract_fields_with_defaults(client: TestClient) ->
     assert set(body) == SHIPMENT_FIELDS
     assert body["container"] == CONTAINER and body["container_cells"] == CONTAINER
     assert (body["unit"], body["resolution"]) == ("cm", 1)
-    assert (body["max_containers"], body["policy"], body["support"]) == (16, "feature_score", "corners")
+    assert (body["max_containers"], body["policy"], body["support"]) == (16, "forecast", "corners")
     assert body["model"] is None and body["reference"] is None
     assert (body["containers_used"], body["boxes_placed"], body["fill"], body["closed"]) == (0, 0, 0.0, False)
     created = datetime.fromisoformat(body["created_at"])

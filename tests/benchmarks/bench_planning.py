@@ -27,9 +27,9 @@ import numpy as np
 
 from service import planning
 from service.engine import Box, ContainerSpec, ShipmentState, warm_up
-from service.policies import DEFAULT_POLICY, make_policy
+from service.policies import DEFAULT_POLICY
 from training.datasets import Episode, cut_episodes, episodes
-from training.evaluate import run_episode
+from training.evaluate import policy_factory, run_episode
 from training.seeds import TUNING_SEED
 
 CUT_CONTAINER = ContainerSpec(80, 45, 45)
@@ -54,7 +54,7 @@ def lookahead_rows(policy_name: str, eps: list[Episode], ks: list[int]) -> list[
 
 
 def _lookahead_episode(policy_name: str, ep: Episode, k: int) -> tuple[float, np.ndarray]:
-    policy = make_policy(policy_name)
+    policy = policy_factory(policy_name)()
     state = ShipmentState(ep.container, ep.max_containers, "corners")
     times = np.empty(len(ep.boxes))
     for n, box in enumerate(ep.boxes):
@@ -70,7 +70,7 @@ def _lookahead_episode(policy_name: str, ep: Episode, k: int) -> tuple[float, np
 def buffer_rows(policy_name: str, eps: list[Episode], sizes: list[int]) -> list[str]:
     rows = ["| buffer | ms p50 | ms p99 | ratio |", "|---|---|---|---|"]
     for size in sizes:
-        results = [run_episode(make_policy(policy_name), ep, "corners", mode=f"buffer:{size}") for ep in eps]
+        results = [run_episode(policy_factory(policy_name)(), ep, "corners", mode=f"buffer:{size}") for ep in eps]
         all_t = np.concatenate([t for _, t in results])
         ratio = np.mean([r.competitive_ratio for r, _ in results])
         rows.append(f"| {size} | {np.percentile(all_t, 50):.3f} | {np.percentile(all_t, 99):.3f} | {ratio:.3f} |")
@@ -115,7 +115,7 @@ def _order_rows(policy_name: str, container: ContainerSpec, boxes: list[Box]) ->
     for budget in (0.0, None):
         state = ShipmentState(container, max(16, 3 * bound), "corners")
         t0 = time.perf_counter()
-        plan = planning.plan_free(make_policy(policy_name), state, boxes, seconds=budget)
+        plan = planning.plan_free(policy_factory(policy_name)(), state, boxes, seconds=budget)
         seconds = time.perf_counter() - t0
         shown = planning.planners.free_budget(len(boxes)) if budget is None else budget
         rows.append(

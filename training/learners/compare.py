@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from service.policies import DEFAULT_POLICY, Policy, make_policy
+from service.policies import DEFAULT_POLICY, Policy
 from training import plots
 from training.env import PositionRules
-from training.evaluate import evaluate, format_suite_table, run_suites, suite_cell
+from training.evaluate import evaluate, format_suite_table, policy_factory, run_suites, suite_cell
 from training.suites import suite
 
 from . import cloning, hierarchical, policy_gradient, stability_net
@@ -159,7 +159,7 @@ def format_table(cells: dict[str, dict[str, dict[str, Any]]], suite_names: Seque
 def validation_check(found: dict[str, Path], episodes: int) -> dict[str, Any]:
     """Mean fill on cut validation episodes of every learner and of the default heuristic."""
     eps = learner_validation("cut", episodes)
-    default = float(np.mean([play(make_policy(DEFAULT_POLICY), ep, "corners").fill for ep in eps]))
+    default = float(np.mean([play(policy_factory(DEFAULT_POLICY)(), ep, "corners").fill for ep in eps]))
     out: dict[str, Any] = {DEFAULT_POLICY: default}
     for name, path in found.items():
         _, build = LEARNERS[name]
