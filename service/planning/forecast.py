@@ -53,6 +53,14 @@ REPEATED = 0.5
 """The least share of repeated boxes (1 - distinct kinds / boxes placed) for which the flow is forecast."""
 PLAN_ORDERS = ("level", "wall")
 """blocks.ANCHOR_ORDERS the plan is built with; the one that places the most volume is followed."""
+PLAN_BOXES = 600
+"""The most boxes a plan is made for: where the free volume would hold more of the flow's boxes, the plan
+is for the next PLAN_BOXES of them (in the same proportions), a horizon rather than the whole container.
+A plan costs about its box count. A truck of three kinds of small cartons (30 x 20 x 15, 25 x 25 x 20,
+40 x 30 x 10 cm), 1000 arrivals: decision p99 585 ms uncapped, 123 ms at 600. 3000 arrivals: fill 91.4 %
+at 600, 87.6 % at 300 (whose short plans run out and are remade from the present state: p99 1040 ms),
+feature_score 86.1 %. Every BR problem's first plan holds at most 437 boxes (BR1), so BR is planned as
+before."""
 MEMO = 256
 """Plans kept per process (least recently used dropped)."""
 
@@ -190,8 +198,8 @@ class Forecast:
 
 def forecast_boxes(state: ShipmentState, margin: float = MARGIN, box: Box | None = None) -> list[Box]:
     """The boxes the rest of the flow is expected to bring: each kind placed so far (and `box`, where
-    given) in proportion to its count, margin x the free volume of the open container in all (the kinds
-    in the order first seen)."""
+    given) in proportion to its count, margin x the free volume of the open container in all, at most
+    PLAN_BOXES of them (the kinds in the order first seen)."""
     counts = Counter(state.box_counts)
     if box is not None:
         counts[box] += 1
@@ -200,6 +208,9 @@ def forecast_boxes(state: ShipmentState, margin: float = MARGIN, box: Box | None
     if not seen or free <= 0:
         return []
     scale = margin * free / seen
+    many = sum(counts.values())
+    if many * scale > PLAN_BOXES:
+        scale = PLAN_BOXES / many  # the next PLAN_BOXES boxes' worth, in the same proportions
     out: list[Box] = []
     for b, n in counts.items():
         out.extend([b] * round(n * scale))

@@ -218,3 +218,18 @@ def test_a_base_other_than_feature_score_decides_what_the_plan_does_not() -> Non
     for p, b in zip(state.placements[: forecast.WARM], state.boxes[: forecast.WARM], strict=True):
         prefix.place(p, b)
     assert ours._plan(prefix, forecast.WARM) == Forecast()._plan(prefix, forecast.WARM)
+
+
+def test_a_flow_of_many_small_boxes_is_planned_a_horizon_ahead(monkeypatch: pytest.MonkeyPatch) -> None:
+    state = ShipmentState(TRUCK, 1, "corners")
+    a, b = KINDS[0], KINDS[2]
+    for box in (a, a, a, b):
+        p = FeatureScore().choose(state, box)
+        assert p is not None
+        state.place(p, box)
+    whole = forecast_boxes(state, 0.9)
+    monkeypatch.setattr(forecast, "PLAN_BOXES", 8)
+    ahead = forecast_boxes(state, 0.9)
+    assert len(whole) > 8 and len(ahead) <= 8
+    counts = Counter(ahead)
+    assert counts[a] == pytest.approx(3 * counts[b], abs=1)  # the same proportions
