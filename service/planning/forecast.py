@@ -65,7 +65,6 @@ MEMO = 256
 """Plans kept per process (least recently used dropped)."""
 
 
-
 class Ranking(Policy, Protocol):
     """A base a forecast stands on: a policy with a ranking, a planning view and a search it can name
     (FeatureScore, PackMan)."""
@@ -130,7 +129,7 @@ class Forecast:
         return placed if placed is not None else self.base.choose(state, box)
 
     def follows(self, state: ShipmentState, box: Box) -> Placement | None:
-        """The plan's slot for `box` (module docstring), or None where feature_score decides."""
+        """The plan's slot for `box` (module docstring), or None where the base decides."""
         slot = self.planned(state, box)
         return None if slot is None else slot[1]
 

@@ -6,7 +6,7 @@ Cases (the issue's "Speed" section):
   (a) cut: 16 containers of 80 x 45 x 45 (the seed's line of containers), boxes of the cut
       dataset (10 containers' worth per episode), `--episodes` episodes;
   (b) br1: one BR container 587 x 233 x 220 with the boxes of thpack1 (BR1), `--problems` problems.
-Policies: feature_score (the default), forecast (feature_score following a block plan on (b); on (a),
+Policies: feature_score, forecast (the default: feature_score following a block plan on (b); on (a),
 with its 16 containers, feature_score itself), walle (scale-free) and walle_seed, walle:cells, the dbl and hm
 references and the three baselines.
 
