@@ -26,6 +26,11 @@ MODE_HIGHEST = 2
 MODE_DBL = 3
 MODE_HM = 4
 
+SEEN_EMPTY = 1
+"""rank_points / rank_cells `seen`: the container was searched and holds no feasible anchor."""
+SEEN_FIT = 2
+"""rank_points / rank_cells `seen`: the container holds a feasible anchor."""
+
 SCORE_STABILITY = 0
 """Scorer code: the seed's S in its literal units (cells); weights are the five alphas."""
 SCORE_FEATURES = 1
@@ -391,9 +396,16 @@ def rank_points(
     out_s: np.ndarray,
     out_i: np.ndarray,
     limits: tuple,
+    skip: np.ndarray,
+    seen: np.ndarray,
 ) -> int:
     """Ranking over the seed's search space: every point (c, px, py) and orientation, at the anchors
     (px + sx*dx, py + sy*dy) for sx, sy in {-1, 0, 1}. Fills the top-k; returns how many.
+
+    skip, seen: uint8 per container. A container with skip[c] set is not searched (known to hold no
+    feasible anchor for these extents: ShipmentState.unfit_skip). seen[c] is set to SEEN_EMPTY when
+    every point of container c was searched without a feasible anchor, SEEN_FIT when one was found
+    (whether or not it entered the top-k); it is left as it was for a container not searched.
 
     `points` rows are grouped by ascending container (update_points keeps them so). In "in_order"
     mode candidates from earlier containers cannot be displaced by a later one's, so the scan stops at
@@ -410,8 +422,10 @@ def rank_points(
             if in_order and n >= enough:
                 break
             prev_c = c
-        if not has_room(limits, c):
+        if skip[c] or not has_room(limits, c):
             continue
+        if seen[c] == 0:
+            seen[c] = SEEN_EMPTY
         px = points[p, 1]
         py = points[p, 2]
         hm = heights[c]
@@ -431,6 +445,7 @@ def rank_points(
                     z = rest_level(hm, x, y, dx, dy, dz, height, support)
                     if z < 0 or (weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False)):
                         continue
+                    seen[c] = SEEN_FIT
                     s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
     return n
@@ -549,17 +564,22 @@ def rank_cells(
     out_s: np.ndarray,
     out_i: np.ndarray,
     limits: tuple,
+    skip: np.ndarray,
+    seen: np.ndarray,
 ) -> int:
     """Ranking over every cell of containers c_lo..c_hi-1 and every orientation. Fills the top-k;
-    in_order: stops at the first container once `enough` are held (rank_points)."""
+    in_order: stops at the first container once `enough` are held (rank_points). skip, seen: as in
+    rank_points, for every cell of the container."""
     n = 0
     scratch = np.empty(N_FEATURES, dtype=np.float64)
     weighed = bears(limits)
     for c in range(c_lo, c_hi):
         if in_order and n >= enough:
             break  # later containers cannot displace these (kernels docstring)
-        if not has_room(limits, c):
+        if skip[c] or not has_room(limits, c):
             continue
+        if seen[c] == 0:
+            seen[c] = SEEN_EMPTY
         hm = heights[c]
         for o in range(ext.shape[0]):
             dx = ext[o, 0]
@@ -573,12 +593,14 @@ def rank_cells(
                         continue
                     s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     # the load-bearing walk only for a candidate that would enter the top-k: what would
-                    # not enter changes nothing, feasible or not (every cell makes that most of them)
-                    if weighed and (
-                        _slot(k, n, s, c, x, y, o, out_s, out_i, in_order) >= k
-                        or not _spread(limits, c, x, y, dx, dy, z, hm, False)
-                    ):
+                    # not enter changes nothing, feasible or not (every cell makes that most of them);
+                    # unwalked, it counts as a fit for `seen` (a container is noted empty only surely)
+                    if weighed and _slot(k, n, s, c, x, y, o, out_s, out_i, in_order) >= k:
+                        seen[c] = SEEN_FIT
                         continue
+                    if weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False):
+                        continue
+                    seen[c] = SEEN_FIT
                     n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
     return n
 
@@ -767,8 +789,10 @@ def warm_up() -> None:
         rest_level(heights[0], 0, 0, 2, 2, 2, 9, support)
         for in_order in (False, True):
             for scorer, w in ((SCORE_STABILITY, alphas), (SCORE_FEATURES, weights)):
-                rank_points(heights, 9, points, n, ext, support, scorer, w, in_order, 4, 4, out_s, out_i, lim)
-                rank_cells(heights, 0, 2, 9, ext, support, scorer, w, in_order, 4, 4, out_s, out_i, lim)
+                skip, seen = np.zeros(2, dtype=np.uint8), np.zeros(2, dtype=np.uint8)
+                top = (in_order, 4, 4, out_s, out_i, lim, skip, seen)
+                rank_points(heights, 9, points, n, ext, support, scorer, w, *top)
+                rank_cells(heights, 0, 2, 9, ext, support, scorer, w, *top)
         for mode in (MODE_FIRST, MODE_LOWEST, MODE_HIGHEST, MODE_DBL, MODE_HM):
             scan(heights, 0, 2, 9, ext, support, mode, out, lim)
     dims = np.zeros((0, 3), dtype=np.int64)

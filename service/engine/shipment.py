@@ -6,6 +6,7 @@ environments step. It never chooses anything: policies do (service/policies/).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from functools import lru_cache
@@ -17,6 +18,17 @@ from .world import Box, ContainerSpec, InvalidInput, Placement, Support
 
 WEIGHTLESS = Box(1, 1, 1)
 """What `check` and `place` assume when no box is given: 0 kg, unlimited max_load."""
+
+UNFIT_MEMO = 20_000
+"""Entries of the per-container misfit memo (ShipmentState.unfit_skip) before it is cleared."""
+SEARCH_POINTS = 0
+"""unfit_skip's `search`: the seed's points (kernels.rank_points)."""
+SEARCH_CELLS = 1
+"""unfit_skip's `search`: every cell (kernels.rank_cells); a container with no feasible cell has no
+feasible point either."""
+
+_CONTENT_IDS = itertools.count(1)
+"""Source of ShipmentState.contents: one id per container content ever made, in any state (0: empty)."""
 
 
 class _Bearing:
@@ -156,6 +168,15 @@ class ShipmentState:
         # valid until the next placement, which clears it. Repeated misfits of one box type (BR's
         # skip-and-continue protocol, repeated 422s) then skip the full every-cell search.
         self._unfit_open: set[bytes] = set()
+        self.contents = np.zeros(max_containers, dtype=np.int64)
+        """An id of each container's content: 0 while empty, a new one (_CONTENT_IDS) at each placement
+        into it, so equal ids mean equal contents in this state and every copy of it."""
+        # (content id, unfit_skip key) of the containers a search found no feasible anchor in, for those
+        # extents, weight, search and support rule. Shared with every copy (the ids are unique to each
+        # content, so one copy's entries hold for another): a look-ahead's roll-outs and a buffer's
+        # picks rank the same boxes again and again, and a container that did not change is then skipped
+        # at once (most of a 16-container search's points lie in containers full for the box).
+        self._unfit_in: dict[tuple[int, bytes], None] = {}
         self._sides: set[int] = set()
         """Every side length (cells) of the boxes placed so far: what rows of later boxes may be made of."""
         self._sides_key: tuple[int, ...] = ()
@@ -189,6 +210,8 @@ class ShipmentState:
         other.room = self.room.copy()
         other._bearing = None if self._bearing is None else self._bearing.copy()
         other._unfit_open = set(self._unfit_open)
+        other.contents = self.contents.copy()
+        other._unfit_in = self._unfit_in  # shared on purpose (see __init__)
         other._sides = set(self._sides)
         other._sides_key = self._sides_key
         other._box_kinds = set(self._box_kinds)
@@ -293,6 +316,38 @@ class ShipmentState:
     def note_unfit(self, ext: np.ndarray, weight: float = 0.0) -> None:
         """Record that a full search of every open container found no feasible anchor for `ext`."""
         self._unfit_open.add(_unfit_key(ext, weight))
+
+    def unfit_skip(self, ext: np.ndarray, weight: float, search: int) -> tuple[np.ndarray, bytes]:
+        """(skip, key) for kernels.rank_points / rank_cells: skip[c] = 1 for each open container an earlier
+        search (`search`: SEARCH_POINTS or SEARCH_CELLS) of these extents, at this weight and support
+        rule, found no feasible anchor in, while its content has not changed since (a cache, exact: a
+        container's candidates depend on its own top view, load and bearing alone). Pass the search's
+        `seen` and `key` to note_seen afterwards."""
+        key = _unfit_key(ext, weight) + bytes((search, int(self.support)))
+        memo = self._unfit_in
+        if not memo:
+            return np.zeros(self.heights.shape[0], dtype=np.uint8), key
+        known = [1 if (content, key) in memo else 0 for content in self.contents[: self.n_open].tolist()]
+        known += [0] * (self.heights.shape[0] - len(known))
+        return np.array(known, dtype=np.uint8), key
+
+    def note_seen(self, seen: np.ndarray, key: bytes) -> None:
+        """Record the containers a search marked kernels.SEEN_EMPTY (unfit_skip's other half); a
+        search of every cell counts for the points too."""
+        marks = seen[: self.n_open].tobytes()
+        if kernels.SEEN_EMPTY not in marks:
+            return
+        memo = self._unfit_in
+        if len(memo) > UNFIT_MEMO:
+            memo.clear()
+        keys = [key]
+        if key[-2] == SEARCH_CELLS:
+            keys.append(key[:-2] + bytes((SEARCH_POINTS, key[-1])))
+        contents = self.contents
+        for c, mark in enumerate(marks):
+            if mark == kernels.SEEN_EMPTY:
+                for k in keys:
+                    memo[(int(contents[c]), k)] = None
 
     @property
     def bearing(self) -> bool:
@@ -446,6 +501,7 @@ class ShipmentState:
             spec.width,
         )
         self.packed_volume[p.container] += p.volume
+        self.contents[p.container] = next(_CONTENT_IDS)
         self.placements.append(p)
         if box is WEIGHTLESS:
             self.boxes.append(None)

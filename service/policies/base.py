@@ -7,6 +7,7 @@ from typing import Protocol
 import numpy as np
 
 from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
+from service.engine.shipment import SEARCH_CELLS, SEARCH_POINTS
 
 
 class Policy(Protocol):
@@ -24,7 +25,7 @@ class Policy(Protocol):
 
 def placement_from(box: Box, orient_idx: np.ndarray, row: np.ndarray, score: float | None = None) -> Placement:
     """Build a Placement from a kernel result row (c, x, y, z, o), o indexing `orient_idx`."""
-    c, x, y, z, o = (int(v) for v in row[:5])
+    c, x, y, z, o = row[:5].tolist()  # Python ints, at once (a planner builds thousands of these)
     orientation = box.orientations[int(orient_idx[o])]
     return Placement(c, x, y, z, orientation.dx, orientation.dy, orientation.dz, orientation.name, score)
 
@@ -67,33 +68,42 @@ def rank_candidates(
     n = 0
     if state.n_open and not state.known_unfit(ext, box.weight):
         if search == "points":
+            skip, key = state.unfit_skip(ext, box.weight, SEARCH_POINTS)
+            seen = np.zeros_like(skip)
             n = kernels.rank_points(
                 state.heights, height, state.points, state.n_points, ext, support, scorer, weights, in_order, k,
-                enough, out_s, out_i, limits,
+                enough, out_s, out_i, limits, skip, seen,
             )
+            state.note_seen(seen, key)
         if n == 0:
+            skip, key = state.unfit_skip(ext, box.weight, SEARCH_CELLS)
+            seen = np.zeros_like(skip)
             n = kernels.rank_cells(
                 state.heights, 0, state.n_open, height, ext, support, scorer, weights, in_order, k, enough, out_s,
-                out_i, limits,
+                out_i, limits, skip, seen,
             )
+            state.note_seen(seen, key)
         if n == 0:
             state.note_unfit(ext, box.weight)
     if n == 0 and state.can_open:
         c = state.n_open
+        skip = np.zeros(state.heights.shape[0], dtype=np.uint8)  # a new container: nothing known of it
+        seen = np.zeros_like(skip)
         if search == "points":
             start = np.array([[c, 0, 0]], dtype=np.int32)
             n = kernels.rank_points(
                 state.heights, height, start, 1, ext, support, scorer, weights, in_order, k, enough, out_s, out_i,
-                limits,
+                limits, skip, seen,
             )
         else:
             n = kernels.rank_cells(
                 state.heights, c, c + 1, height, ext, support, scorer, weights, in_order, k, enough, out_s, out_i,
-                limits,
+                limits, skip, seen,
             )
     if dead_gaps is not None and n:
         spec = state.container
-        dims = np.tile(np.array([spec.length, spec.width, spec.height], dtype=np.int64), (n, 1))
+        dims = np.empty((n, 3), dtype=np.int64)
+        dims[:] = (spec.length, spec.width, spec.height)
         kernels.rescore_dead_gaps(out_s, out_i, n, ext, dims, *dead_gaps, in_order)
     return [placement_from(box, orient_idx, out_i[t], float(out_s[t])) for t in range(min(n, enough))]
 
@@ -155,14 +165,17 @@ def _rank_one(
     stack = state.stack_of(c, spec)
     limits = state.limits_of(box, c, spec)
     support = int(state.support)
+    skip = np.zeros(stack.shape[0], dtype=np.uint8)  # one container searched alone: nothing to skip
+    seen = np.zeros_like(skip)
     if points is not None:
         n = kernels.rank_points(
             stack, spec.height, points, len(points), ext, support, scorer, weights, in_order, k, k, out_s, out_i,
-            limits,
+            limits, skip, seen,
         )
     else:
         n = kernels.rank_cells(
-            stack, 0, 1, spec.height, ext, support, scorer, weights, in_order, k, k, out_s, out_i, limits
+            stack, 0, 1, spec.height, ext, support, scorer, weights, in_order, k, k, out_s, out_i, limits, skip,
+            seen,
         )
     rows: list[Row] = []
     for t in range(n):

@@ -143,6 +143,7 @@ class FeatureScore:
         self._repeated = np.zeros(kernels.N_FEATURES, dtype=np.float64)
         for name, value in self.repeated.items():
             self._repeated[kernels.FEATURES.index(name)] = value
+        self._any_repeated = bool(self._repeated.any())
         self._dead_top = float(self.weights.get("dead_top", 0.0))
         self._dead_side = float(self.weights.get("dead_side", 0.0))
 
@@ -155,7 +156,7 @@ class FeatureScore:
         """The kernel's weights for `box` in a flow that repeats itself this much: the weights plus
         repetition ** REPEATED_POWER times the repeated-flow offsets, where the box is small beside the
         container (REPEATED_SMALL)."""
-        if repetition <= 0.0 or not self._repeated.any() or container.volume < REPEATED_SMALL * box.volume:
+        if repetition <= 0.0 or not self._any_repeated or container.volume < REPEATED_SMALL * box.volume:
             return self._weights
         return self._weights + repetition**REPEATED_POWER * self._repeated
 
