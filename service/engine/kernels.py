@@ -169,9 +169,13 @@ def placement_features(
     hm: np.ndarray, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int, height: int, out: np.ndarray
 ) -> None:
     """The FEATURES of a feasible placement (resting at z) into out[:N_FEATURES]."""
-    length, width = hm.shape
-    top = z + dz
-    ring, g_var, g_high, g_flush, contact = ring_terms(hm, x, y, dx, dy, z, top)
+    below, at_z = footprint_sums(hm, x, y, dx, dy, z)
+    features_from(hm, c, x, y, z, dx, dy, dz, height, below, at_z, out)
+
+
+@njit(cache=True, nogil=True)
+def footprint_sums(hm: np.ndarray, x: int, y: int, dx: int, dy: int, z: int) -> tuple[int, int]:
+    """(sum of the heights under the footprint, cells of it at level z): the void and support terms'."""
     below = 0
     at_z = 0
     for i in range(x, x + dx):
@@ -180,6 +184,18 @@ def placement_features(
             below += v
             if v == z:
                 at_z += 1
+    return below, at_z
+
+
+@njit(cache=True, nogil=True)
+def features_from(
+    hm: np.ndarray, c: int, x: int, y: int, z: int, dx: int, dy: int, dz: int, height: int, below: int, at_z: int,
+    out: np.ndarray,
+) -> None:
+    """placement_features given the footprint's sums (footprint_sums, or rank_cells' window maps)."""
+    length, width = hm.shape
+    top = z + dz
+    ring, g_var, g_high, g_flush, contact = ring_terms(hm, x, y, dx, dy, z, top)
     area = dx * dy
     if ring > 0:
         out[0] = g_var / (ring * height)
@@ -223,10 +239,55 @@ def candidate_score(
     if scorer == SCORE_STABILITY:
         return stability_score(hm, c, x, y, z, dx, dy, dz, weights)
     placement_features(hm, c, x, y, z, dx, dy, dz, height, scratch)
+    return _weighed(weights, scratch)
+
+
+@njit(cache=True, nogil=True)
+def _weighed(weights: np.ndarray, features: np.ndarray) -> float:
     s = 0.0
     for f in range(N_FEATURES):
-        s += weights[f] * scratch[f]
+        s += weights[f] * features[f]
     return s
+
+
+@njit(cache=True, nogil=True)
+def max_counts(hm: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """How many cells of each dx x dy window hold the window's highest level: int32 (L-dx+1, W-dy+1).
+    A box rests on the highest cell under it (every support rule), so at a feasible anchor this is
+    footprint_sums' at_z. Along y, each row's window maximum and its count; then along x, the maximum
+    of those and the sum of the counts that reach it."""
+    length, width = hm.shape
+    nx = length - dx + 1
+    ny = width - dy + 1
+    row_max = np.empty((length, ny), dtype=np.int32)
+    row_n = np.empty((length, ny), dtype=np.int32)
+    for i in range(length):
+        for j in range(ny):
+            m = hm[i, j]
+            n = 1
+            for t in range(j + 1, j + dy):
+                v = hm[i, t]
+                if v > m:
+                    m = v
+                    n = 1
+                elif v == m:
+                    n += 1
+            row_max[i, j] = m
+            row_n[i, j] = n
+    out = np.empty((nx, ny), dtype=np.int32)
+    for x in range(nx):
+        for j in range(ny):
+            m = row_max[x, j]
+            n = row_n[x, j]
+            for i in range(x + 1, x + dx):
+                v = row_max[i, j]
+                if v > m:
+                    m = v
+                    n = row_n[i, j]
+                elif v == m:
+                    n += row_n[i, j]
+            out[x, j] = n
+    return out
 
 
 LOAD_TOLERANCE = 1e-6
@@ -581,17 +642,40 @@ def rank_cells(
         if seen[c] == 0:
             seen[c] = SEEN_EMPTY
         hm = heights[c]
+        length, width = hm.shape
+        sat = np.zeros((0, 0), dtype=np.int64)
         for o in range(ext.shape[0]):
             dx = ext[o, 0]
             dy = ext[o, 1]
             dz = ext[o, 2]
             levels = level_map(hm, dx, dy, dz, height, support)
-            for x in range(levels.shape[0]):
-                for y in range(levels.shape[1]):
+            nx, ny = levels.shape
+            # The footprint's sums of every feasible anchor, from window maps where that is cheaper than
+            # a walk of each footprint (many feasible anchors, e.g. an empty floor): same integers.
+            maps = False
+            if scorer == SCORE_FEATURES and nx > 0 and ny > 0:
+                feasible = 0
+                for x in range(nx):
+                    for y in range(ny):
+                        if levels[x, y] >= 0:
+                            feasible += 1
+                if feasible * dx * dy > 2 * (length * ny * dy + nx * ny * dx):
+                    maps = True
+                    if sat.shape[0] == 0:
+                        sat = np.zeros((length + 1, width + 1), dtype=np.int64)
+                        _summed_area(hm, sat)
+                    counts = max_counts(hm, dx, dy)
+            for x in range(nx):
+                for y in range(ny):
                     z = levels[x, y]
                     if z < 0:
                         continue
-                    s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
+                    if maps:
+                        below = sat[x + dx, y + dy] - sat[x, y + dy] - sat[x + dx, y] + sat[x, y]
+                        features_from(hm, c, x, y, z, dx, dy, dz, height, below, counts[x, y], scratch)
+                        s = _weighed(weights, scratch)
+                    else:
+                        s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
                     # the load-bearing walk only for a candidate that would enter the top-k: what would
                     # not enter changes nothing, feasible or not (every cell makes that most of them);
                     # unwalked, it counts as a fit for `seen` (a container is noted empty only surely)

@@ -125,3 +125,65 @@ def test_hm_prefers_the_placement_that_traps_no_void() -> None:
     state.place(Placement(0, 1, 0, 0, 1, 4, 2))
     p = HeightmapMinimisation().choose(state, Box(2, 1, 1, frozenset({"height"})))
     assert p is not None and (p.x, p.y, p.z, p.dx, p.dy) == (0, 0, 0, 1, 2)
+
+
+def _direct_counts(hm: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    nx, ny = hm.shape[0] - dx + 1, hm.shape[1] - dy + 1
+    out = np.empty((nx, ny), dtype=np.int32)
+    for x in range(nx):
+        for y in range(ny):
+            window = hm[x : x + dx, y : y + dy]
+            out[x, y] = int((window == window.max()).sum())
+    return out
+
+
+@given(data=st.data())
+def test_max_counts_counts_each_windows_highest_cells(data: st.DataObject) -> None:
+    length, width = data.draw(st.integers(1, 9)), data.draw(st.integers(1, 9))
+    hm = np.array(data.draw(st.lists(st.integers(0, 3), min_size=length * width, max_size=length * width)),
+                  dtype=np.int32).reshape(length, width)
+    dx, dy = data.draw(st.integers(1, length)), data.draw(st.integers(1, width))
+    assert np.array_equal(kernels.max_counts(hm, dx, dy), _direct_counts(hm, dx, dy))
+
+
+def _walked_ranking(hm: np.ndarray, ext: np.ndarray, height: int, support: int, weights: np.ndarray, k: int
+                    ) -> list[tuple[float, int, int, int, int]]:
+    """Every feasible anchor scored by walking its footprint (candidate_score), best first by the kernels'
+    key (-score, x, y, o): what rank_cells must return whichever way it sums the footprints."""
+    scratch = np.empty(kernels.N_FEATURES)
+    rows = []
+    for o, (dx, dy, dz) in enumerate(ext.tolist()):
+        levels = kernels.level_map(hm, dx, dy, dz, height, support)
+        for x, y in zip(*np.nonzero(levels >= 0), strict=True):
+            z = int(levels[x, y])
+            s = kernels.candidate_score(hm, 0, int(x), int(y), z, dx, dy, dz, height, kernels.SCORE_FEATURES,
+                                        weights, scratch)
+            rows.append((s, int(x), int(y), z, o))
+    rows.sort(key=lambda r: (-r[0], r[1], r[2], r[4]))
+    return rows[:k]
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), support=st.sampled_from([kernels.NONE, kernels.CORNERS, kernels.FULL]))
+def test_rank_cells_scores_as_a_walk_of_each_footprint(data: st.DataObject, support: int) -> None:
+    """Floors of a few flat blocks, where most anchors are feasible and rank_cells sums the footprints
+    from window maps (kernels.max_counts and a summed-area table): the same top-k, score for score."""
+    spec = ContainerSpec(30, 20, 30)
+    state = ShipmentState(spec, max_containers=1, support="none")
+    for _ in range(data.draw(st.integers(0, 4))):
+        dx, dy, dz = data.draw(st.integers(2, 12)), data.draw(st.integers(2, 10)), data.draw(st.integers(1, 4))
+        x, y = data.draw(st.integers(0, spec.length - dx)), data.draw(st.integers(0, spec.width - dy))
+        z = kernels.rest_level(state.heights[0], x, y, dx, dy, dz, spec.height, kernels.NONE)
+        if z >= 0:
+            state.place(Placement(0, x, y, z, dx, dy, dz))
+    box = Box(data.draw(st.integers(3, 10)), data.draw(st.integers(3, 8)), data.draw(st.integers(1, 10)))
+    ext, _ = box.fitting_extents(spec)
+    weights = np.array(data.draw(st.lists(st.floats(-2, 2), min_size=kernels.N_FEATURES,
+                                          max_size=kernels.N_FEATURES)))
+    k = 12
+    out_s, out_i = np.empty(k), np.empty((k, 5), dtype=np.int64)
+    skip, seen = np.zeros(1, dtype=np.uint8), np.zeros(1, dtype=np.uint8)
+    n = kernels.rank_cells(state.heights, 0, 1, spec.height, ext, support, kernels.SCORE_FEATURES, weights, False,
+                           k, k, out_s, out_i, state.limits(box), skip, seen)
+    got = [(float(out_s[t]), *(int(v) for v in out_i[t, 1:5])) for t in range(n)]
+    assert got == _walked_ranking(state.heights[0], ext, spec.height, support, weights, k)
