@@ -531,12 +531,18 @@ def _slide_max(src: np.ndarray, w: int, dst: np.ndarray, g: np.ndarray, h: np.nd
 @njit(cache=True, nogil=True)
 def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: int) -> np.ndarray:
     """Resting level of a (dx, dy, dz) box at every anchor: int32 (L-dx+1, W-dy+1), -1 = infeasible."""
+    return counted_levels(hm, dx, dy, dz, height, support)[0]
+
+
+@njit(cache=True, nogil=True)
+def counted_levels(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: int) -> tuple[np.ndarray, int]:
+    """(level_map, how many of its anchors are feasible)."""
     length, width = hm.shape
     nx = length - dx + 1
     ny = width - dy + 1
     out = np.full((max(nx, 0), max(ny, 0)), -1, dtype=np.int32)
     if nx <= 0 or ny <= 0 or dz > height:
-        return out
+        return out, 0
     if support == CORNERS:
         # Cheap per-anchor tests first (four corners level, z + dz <= H). When few anchors pass,
         # as in the nearly full containers that the every-cell fallback meets, checking their
@@ -551,14 +557,15 @@ def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: i
                     out[x, y] = z
                     passed += 1
         if passed == 0:
-            return out
+            return out, 0
         if passed * dx * dy <= 4 * length * width:
             for x in range(nx):
                 for y in range(ny):
                     z = out[x, y]
                     if z >= 0 and rest_level(hm, x, y, dx, dy, dz, height, CORNERS) < 0:
                         out[x, y] = -1
-            return out
+                        passed -= 1
+            return out, passed
         out[:, :] = -1
     line = max(length, width)
     g = np.empty(line, dtype=np.int32)
@@ -573,12 +580,15 @@ def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: i
         _slide_max(neg, dx, tmp, g, h)
         wneg = np.empty((nx, ny), dtype=np.int32)
         _slide_max(tmp.T, dy, wneg.T, g, h)
+        n = 0
         for x in range(nx):
             for y in range(ny):
                 z = wmax[x, y]
                 if z == -wneg[x, y] and z + dz <= height:
                     out[x, y] = z
-        return out
+                    n += 1
+        return out, n
+    n = 0
     for x in range(nx):
         for y in range(ny):
             z = wmax[x, y]
@@ -589,7 +599,59 @@ def level_map(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: i
             if support == CORNERS and (hm[x, y] != z or hm[x1, y] != z or hm[x, y1] != z or hm[x1, y1] != z):
                 continue
             out[x, y] = z
-    return out
+            n += 1
+    return out, n
+
+
+@njit(cache=True, nogil=True)
+def feasible_anchors(
+    hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: int, buf: np.ndarray
+) -> int:
+    """The feasible anchors of level_map, listed: buf[t] = (x, y, z) for t < n in x-major order, returns
+    n (buf: int32, at least (L-dx+1) (W-dy+1) rows of 3). Under corners, where few anchors pass the
+    four-corner test (the full containers a search passes on its way), only those are listed and
+    checked, with no map of the rest to fill and read."""
+    length, width = hm.shape
+    nx = length - dx + 1
+    ny = width - dy + 1
+    if nx <= 0 or ny <= 0 or dz > height:
+        return 0
+    if support == CORNERS:
+        passed = 0
+        for x in range(nx):
+            x1 = x + dx - 1
+            for y in range(ny):
+                z = hm[x, y]
+                y1 = y + dy - 1
+                if z + dz <= height and hm[x1, y] == z and hm[x, y1] == z and hm[x1, y1] == z:
+                    buf[passed, 0] = x
+                    buf[passed, 1] = y
+                    buf[passed, 2] = z
+                    passed += 1
+        if passed == 0:
+            return 0
+        if passed * dx * dy <= 4 * length * width:  # level_map's rule for checking footprints directly
+            n = 0
+            for t in range(passed):
+                x = buf[t, 0]
+                y = buf[t, 1]
+                if rest_level(hm, x, y, dx, dy, dz, height, CORNERS) >= 0:
+                    buf[n, 0] = x
+                    buf[n, 1] = y
+                    buf[n, 2] = buf[t, 2]
+                    n += 1
+            return n
+    levels, _ = counted_levels(hm, dx, dy, dz, height, support)
+    n = 0
+    for x in range(nx):
+        for y in range(ny):
+            z = levels[x, y]
+            if z >= 0:
+                buf[n, 0] = x
+                buf[n, 1] = y
+                buf[n, 2] = z
+                n += 1
+    return n
 
 
 @njit(cache=True, nogil=True)
@@ -634,6 +696,8 @@ def rank_cells(
     n = 0
     scratch = np.empty(N_FEATURES, dtype=np.float64)
     weighed = bears(limits)
+    length, width = heights.shape[1], heights.shape[2]
+    anchors = np.empty((length * width, 3), dtype=np.int32)
     for c in range(c_lo, c_hi):
         if in_order and n >= enough:
             break  # later containers cannot displace these (kernels docstring)
@@ -642,50 +706,45 @@ def rank_cells(
         if seen[c] == 0:
             seen[c] = SEEN_EMPTY
         hm = heights[c]
-        length, width = hm.shape
         sat = np.zeros((0, 0), dtype=np.int64)
         for o in range(ext.shape[0]):
             dx = ext[o, 0]
             dy = ext[o, 1]
             dz = ext[o, 2]
-            levels = level_map(hm, dx, dy, dz, height, support)
-            nx, ny = levels.shape
+            feasible = feasible_anchors(hm, dx, dy, dz, height, support, anchors)
+            if feasible == 0:
+                continue  # most orientations in the full containers before the one that takes the box
+            nx = length - dx + 1
+            ny = width - dy + 1
             # The footprint's sums of every feasible anchor, from window maps where that is cheaper than
             # a walk of each footprint (many feasible anchors, e.g. an empty floor): same integers.
-            maps = False
-            if scorer == SCORE_FEATURES and nx > 0 and ny > 0:
-                feasible = 0
-                for x in range(nx):
-                    for y in range(ny):
-                        if levels[x, y] >= 0:
-                            feasible += 1
-                if feasible * dx * dy > 2 * (length * ny * dy + nx * ny * dx):
-                    maps = True
-                    if sat.shape[0] == 0:
-                        sat = np.zeros((length + 1, width + 1), dtype=np.int64)
-                        _summed_area(hm, sat)
-                    counts = max_counts(hm, dx, dy)
-            for x in range(nx):
-                for y in range(ny):
-                    z = levels[x, y]
-                    if z < 0:
-                        continue
-                    if maps:
-                        below = sat[x + dx, y + dy] - sat[x, y + dy] - sat[x + dx, y] + sat[x, y]
-                        features_from(hm, c, x, y, z, dx, dy, dz, height, below, counts[x, y], scratch)
-                        s = _weighed(weights, scratch)
-                    else:
-                        s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
-                    # the load-bearing walk only for a candidate that would enter the top-k: what would
-                    # not enter changes nothing, feasible or not (every cell makes that most of them);
-                    # unwalked, it counts as a fit for `seen` (a container is noted empty only surely)
-                    if weighed and _slot(k, n, s, c, x, y, o, out_s, out_i, in_order) >= k:
-                        seen[c] = SEEN_FIT
-                        continue
-                    if weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False):
-                        continue
+            maps = scorer == SCORE_FEATURES and feasible * dx * dy > 2 * (length * ny * dy + nx * ny * dx)
+            counts = np.zeros((0, 0), dtype=np.int32)
+            if maps:
+                if sat.shape[0] == 0:
+                    sat = np.zeros((length + 1, width + 1), dtype=np.int64)
+                    _summed_area(hm, sat)
+                counts = max_counts(hm, dx, dy)
+            for t in range(feasible):
+                x = anchors[t, 0]
+                y = anchors[t, 1]
+                z = anchors[t, 2]
+                if maps:
+                    below = sat[x + dx, y + dy] - sat[x, y + dy] - sat[x + dx, y] + sat[x, y]
+                    features_from(hm, c, x, y, z, dx, dy, dz, height, below, counts[x, y], scratch)
+                    s = _weighed(weights, scratch)
+                else:
+                    s = candidate_score(hm, c, x, y, z, dx, dy, dz, height, scorer, weights, scratch)
+                # the load-bearing walk only for a candidate that would enter the top-k: what would
+                # not enter changes nothing, feasible or not (every cell makes that most of them);
+                # unwalked, it counts as a fit for `seen` (a container is noted empty only surely)
+                if weighed and _slot(k, n, s, c, x, y, o, out_s, out_i, in_order) >= k:
                     seen[c] = SEEN_FIT
-                    n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
+                    continue
+                if weighed and not _spread(limits, c, x, y, dx, dy, z, hm, False):
+                    continue
+                seen[c] = SEEN_FIT
+                n = _push_topk(k, n, s, c, x, y, z, o, out_s, out_i, in_order)
     return n
 
 

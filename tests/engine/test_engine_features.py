@@ -187,3 +187,17 @@ def test_rank_cells_scores_as_a_walk_of_each_footprint(data: st.DataObject, supp
                            k, k, out_s, out_i, state.limits(box), skip, seen)
     got = [(float(out_s[t]), *(int(v) for v in out_i[t, 1:5])) for t in range(n)]
     assert got == _walked_ranking(state.heights[0], ext, spec.height, support, weights, k)
+
+
+@given(data=st.data(), support=st.sampled_from([kernels.NONE, kernels.CORNERS, kernels.FULL]))
+def test_feasible_anchors_lists_the_level_maps_feasible_anchors(data: st.DataObject, support: int) -> None:
+    length, width, height = data.draw(st.integers(1, 9)), data.draw(st.integers(1, 9)), data.draw(st.integers(1, 6))
+    hm = np.array(data.draw(st.lists(st.integers(0, height), min_size=length * width, max_size=length * width)),
+                  dtype=np.int32).reshape(length, width)
+    dx, dy, dz = data.draw(st.integers(1, length)), data.draw(st.integers(1, width)), data.draw(st.integers(1, 6))
+    buf = np.empty((length * width, 3), dtype=np.int32)
+    n = kernels.feasible_anchors(hm, dx, dy, dz, height, support, buf)
+    levels = kernels.level_map(hm, dx, dy, dz, height, support)
+    xs, ys = np.nonzero(levels >= 0)  # x-major, as the ranking scans
+    assert buf[:n].tolist() == [[int(x), int(y), int(levels[x, y])] for x, y in zip(xs, ys, strict=True)]
+    assert kernels.counted_levels(hm, dx, dy, dz, height, support)[1] == len(xs)
