@@ -477,16 +477,18 @@ def rank_points(
     prev_c = -1
     scratch = np.empty(N_FEATURES, dtype=np.float64)
     weighed = bears(limits)
+    passing = False
     for p in range(n_points):
         c = points[p, 0]
         if c != prev_c:
             if in_order and n >= enough:
                 break
             prev_c = c
-        if skip[c] or not has_room(limits, c):
+            passing = skip[c] != 0 or not has_room(limits, c)
+            if not passing and seen[c] == 0:
+                seen[c] = SEEN_EMPTY
+        if passing:
             continue
-        if seen[c] == 0:
-            seen[c] = SEEN_EMPTY
         px = points[p, 1]
         py = points[p, 2]
         hm = heights[c]
