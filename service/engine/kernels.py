@@ -546,29 +546,69 @@ def counted_levels(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, suppo
     if nx <= 0 or ny <= 0 or dz > height:
         return out, 0
     if support == CORNERS:
-        # Cheap per-anchor tests first (four corners level, z + dz <= H). When few anchors pass,
-        # as in the nearly full containers that the every-cell fallback meets, checking their
-        # footprints directly beats the two sliding-window passes.
-        passed = 0
-        for x in range(nx):
-            x1 = x + dx - 1
-            for y in range(ny):
-                z = hm[x, y]
-                y1 = y + dy - 1
-                if z + dz <= height and hm[x1, y] == z and hm[x, y1] == z and hm[x1, y1] == z:
-                    out[x, y] = z
-                    passed += 1
+        buf = np.empty((nx * ny, 3), dtype=np.int32)
+        passed = _corner_pass(hm, dx, dy, dz, height, buf)
         if passed == 0:
             return out, 0
-        if passed * dx * dy <= 4 * length * width:
-            for x in range(nx):
-                for y in range(ny):
-                    z = out[x, y]
-                    if z >= 0 and rest_level(hm, x, y, dx, dy, dz, height, CORNERS) < 0:
-                        out[x, y] = -1
-                        passed -= 1
-            return out, passed
-        out[:, :] = -1
+        if _few_pass(passed, dx, dy, length, width):
+            n = _footprints_rest(hm, dx, dy, dz, height, buf, passed)
+            for t in range(n):
+                out[buf[t, 0], buf[t, 1]] = buf[t, 2]
+            return out, n
+    return out, _window_levels(hm, dx, dy, dz, height, support, out)
+
+
+@njit(cache=True, nogil=True)
+def _corner_pass(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, buf: np.ndarray) -> int:
+    """Corners' cheap per-anchor test (four corners level, z + dz <= H): the anchors that pass, listed
+    (x, y, z) in x-major order in buf; returns how many."""
+    nx = hm.shape[0] - dx + 1
+    ny = hm.shape[1] - dy + 1
+    passed = 0
+    for x in range(nx):
+        x1 = x + dx - 1
+        for y in range(ny):
+            z = hm[x, y]
+            y1 = y + dy - 1
+            if z + dz <= height and hm[x1, y] == z and hm[x, y1] == z and hm[x1, y1] == z:
+                buf[passed, 0] = x
+                buf[passed, 1] = y
+                buf[passed, 2] = z
+                passed += 1
+    return passed
+
+
+@njit(cache=True, nogil=True)
+def _few_pass(passed: int, dx: int, dy: int, length: int, width: int) -> bool:
+    """Whether checking the footprints of the `passed` anchors directly beats the two sliding-window
+    passes (as in the nearly full containers that the every-cell fallback meets)."""
+    return passed * dx * dy <= 4 * length * width
+
+
+@njit(cache=True, nogil=True)
+def _footprints_rest(
+    hm: np.ndarray, dx: int, dy: int, dz: int, height: int, buf: np.ndarray, passed: int
+) -> int:
+    """Keeps, in order, the first `passed` anchors of buf whose footprint rests at the corners' level;
+    returns how many."""
+    n = 0
+    for t in range(passed):
+        x = buf[t, 0]
+        y = buf[t, 1]
+        if rest_level(hm, x, y, dx, dy, dz, height, CORNERS) >= 0:
+            buf[n, 0] = x
+            buf[n, 1] = y
+            buf[n, 2] = buf[t, 2]
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _window_levels(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, support: int, out: np.ndarray) -> int:
+    """level_map by sliding windows into `out` (all -1 on entry); returns the feasible anchors' count."""
+    length, width = hm.shape
+    nx = length - dx + 1
+    ny = width - dy + 1
     line = max(length, width)
     g = np.empty(line, dtype=np.int32)
     h = np.empty(line, dtype=np.int32)
@@ -576,21 +616,20 @@ def counted_levels(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, suppo
     wmax = np.empty((nx, ny), dtype=np.int32)
     _slide_max(hm, dx, tmp, g, h)
     _slide_max(tmp.T, dy, wmax.T, g, h)
+    n = 0
     if support == FULL:
         # window min via max of the negated map
         neg = -hm
         _slide_max(neg, dx, tmp, g, h)
         wneg = np.empty((nx, ny), dtype=np.int32)
         _slide_max(tmp.T, dy, wneg.T, g, h)
-        n = 0
         for x in range(nx):
             for y in range(ny):
                 z = wmax[x, y]
                 if z == -wneg[x, y] and z + dz <= height:
                     out[x, y] = z
                     n += 1
-        return out, n
-    n = 0
+        return n
     for x in range(nx):
         for y in range(ny):
             z = wmax[x, y]
@@ -602,7 +641,7 @@ def counted_levels(hm: np.ndarray, dx: int, dy: int, dz: int, height: int, suppo
                 continue
             out[x, y] = z
             n += 1
-    return out, n
+    return n
 
 
 @njit(cache=True, nogil=True)
@@ -619,31 +658,13 @@ def feasible_anchors(
     if nx <= 0 or ny <= 0 or dz > height:
         return 0
     if support == CORNERS:
-        passed = 0
-        for x in range(nx):
-            x1 = x + dx - 1
-            for y in range(ny):
-                z = hm[x, y]
-                y1 = y + dy - 1
-                if z + dz <= height and hm[x1, y] == z and hm[x, y1] == z and hm[x1, y1] == z:
-                    buf[passed, 0] = x
-                    buf[passed, 1] = y
-                    buf[passed, 2] = z
-                    passed += 1
+        passed = _corner_pass(hm, dx, dy, dz, height, buf)
         if passed == 0:
             return 0
-        if passed * dx * dy <= 4 * length * width:  # level_map's rule for checking footprints directly
-            n = 0
-            for t in range(passed):
-                x = buf[t, 0]
-                y = buf[t, 1]
-                if rest_level(hm, x, y, dx, dy, dz, height, CORNERS) >= 0:
-                    buf[n, 0] = x
-                    buf[n, 1] = y
-                    buf[n, 2] = buf[t, 2]
-                    n += 1
-            return n
-    levels, _ = counted_levels(hm, dx, dy, dz, height, support)
+        if _few_pass(passed, dx, dy, length, width):
+            return _footprints_rest(hm, dx, dy, dz, height, buf, passed)
+    levels = np.full((nx, ny), -1, dtype=np.int32)
+    _window_levels(hm, dx, dy, dz, height, support, levels)
     n = 0
     for x in range(nx):
         for y in range(ny):
