@@ -29,14 +29,13 @@ vertical dimensions, weight, max_load).
 
 from __future__ import annotations
 
-import bisect
-import heapq
 import random
 import time
 from collections.abc import Callable, Sequence
 from typing import NamedTuple, TypeVar, cast
 
 import numpy as np
+from numba import njit
 
 from service.engine import Box, InvalidInput, Placement, ShipmentState, kernels
 from service.policies import Policy
@@ -93,7 +92,7 @@ class _TopView:
     def __init__(self, hm: np.ndarray):
         self.corners: dict[tuple[int, int], int] = {}
         """(x, y) -> z of every back-left corner of a flat region."""
-        self._runs: dict[tuple[int, int, int], list[int]] = {}
+        self._runs: dict[tuple[int, int, int], np.ndarray] = {}
         """_runs_x at anchors asked before (kind after kind asks the same anchors again)."""
         self._find(hm, 0, 0, hm.shape[0], hm.shape[1])
 
@@ -122,15 +121,8 @@ class _TopView:
         """Add the corners in [x0, x1) x [y0, y1) (an empty range adds none)."""
         if x0 >= x1 or y0 >= y1:
             return
-        xa, ya = max(x0 - 1, 0), max(y0 - 1, 0)  # with the neighbours at x0 - 1 and y0 - 1
-        sub = hm[xa:x1, ya:y1]
-        left = np.ones(sub.shape, dtype=bool)  # at x = 0 the wall
-        left[1:, :] = sub[1:, :] != sub[:-1, :]
-        back = np.ones(sub.shape, dtype=bool)
-        back[:, 1:] = sub[:, 1:] != sub[:, :-1]
-        corner = (left & back)[x0 - xa :, y0 - ya :]
-        for x, y in zip(*(i.tolist() for i in np.nonzero(corner)), strict=True):
-            self.corners[x + x0, y + y0] = int(hm[x + x0, y + y0])
+        for x, y, z in _corners(hm, x0, y0, x1, y1).tolist():
+            self.corners[x, y] = z
 
     def copy(self) -> _TopView:
         """An independent copy (a pilot's trial): the corners and the cached runs, whose lists are
@@ -140,8 +132,8 @@ class _TopView:
         other._runs = dict(self._runs)
         return other
 
-    def runs(self, hm: np.ndarray, x: int, y: int, z: int) -> list[int]:
-        """_runs_x(hm, x, y, z) (the caller does not change the list)."""
+    def runs(self, hm: np.ndarray, x: int, y: int, z: int) -> np.ndarray:
+        """_runs_x(hm, x, y, z) (the caller does not change the array)."""
         found = self._runs.get((x, y, z))
         if found is None:
             found = self._runs[x, y, z] = _runs_x(hm, x, y, z)
@@ -156,23 +148,6 @@ class _TopView:
         else:
             found.sort(key=lambda a: (a[2], a[0], a[1]))
         return found
-
-
-def _runs_x(hm: np.ndarray, x: int, y: int, z: int) -> list[int]:
-    """For each width w = 1, 2, ...: how far along x from (x, y) the level stays z over the rows y..y+w-1
-    (the staircase of the flat region at the anchor); ends where it drops to 0."""
-    # the staircase lies within the run along x of row y and the run along y of column x (the first
-    # width whose run is 0): scan only that rectangle, not all of hm[x:, y:]
-    breaks = np.flatnonzero(hm[x:, y] != z)
-    reach = int(breaks[0]) if breaks.size else hm.shape[0] - x
-    if reach == 0:
-        return []
-    breaks = np.flatnonzero(hm[x, y:] != z)
-    widths = int(breaks[0]) if breaks.size else hm.shape[1] - y
-    not_level = hm[x : x + reach, y : y + widths] != z
-    first_break = np.where(not_level.any(axis=0), not_level.argmax(axis=0), reach)
-    runs: list[int] = np.minimum.accumulate(first_break).tolist()
-    return runs
 
 
 class _Shape(NamedTuple):
@@ -201,9 +176,12 @@ class _Table(list[Row]):
     """(kinds,) each kind's lowest extent."""
     orientations: np.ndarray
     """(orientations, 5) int64: dx, dy, dz, the orientation's index in its shape's extents, the kind's index."""
+    lefts: list[list[int]]
+    """Each row's list of copies left (the same lists: a build pops them)."""
 
     def __init__(self, rows: Sequence[Row], like: _Table | None = None):
         super().__init__(rows)
+        self.lefts = [left for _, left, _ in self]
         if like is not None and len(like) == len(self):
             self.narrowest, self.lowest, self.orientations = like.narrowest, like.lowest, like.orientations
             return
@@ -218,7 +196,7 @@ class _Table(list[Row]):
 
     def counts(self) -> np.ndarray:
         """The copies left of each kind."""
-        return np.fromiter((len(left) for _, left, _ in self), dtype=np.int64, count=len(self))
+        return np.array(list(map(len, self.lefts)), dtype=np.int64)
 
     def copy_lefts(self) -> _Table:
         """The same kinds with copies of the lists of copies left (a pilot's trial)."""
@@ -243,9 +221,6 @@ Block = tuple[Box, np.ndarray, int, int, int]
 """(kind, extent row, nx, ny, nz): nx x ny x nz copies of the kind in one orientation."""
 _Option = tuple[tuple[float, ...], int, Box, np.ndarray, int, int, int]
 
-SINGLES_AT_ONCE = 16
-"""From this many kinds with one copy left, their options are worked out as arrays (the same options, and
-the same order among equal keys, as one at a time): a cut order is hundreds of distinct boxes."""
 _KIND, _ORIENTATION, _NY = 1 << 40, 1 << 32, 1 << 16
 
 
@@ -257,7 +232,7 @@ def _position(kind: int, orientation: int, ny: int, nx: int) -> int:
 
 def _best_block(
     state: ShipmentState,
-    runs: list[int],
+    runs: np.ndarray,
     z: int,
     kinds: _Table,
     score: BlockScore,
@@ -270,134 +245,192 @@ def _best_block(
     if not options:
         return None
     if rng is None:
-        best = max(options)
+        best = options[0]
     else:
-        top = heapq.nlargest(RANDOM_TOP, options)
         i = 0
-        while i < len(top) - 1 and rng.random() < RANDOM_P:
+        while i < len(options) - 1 and rng.random() < RANDOM_P:
             i += 1
-        best = top[i]
+        best = options[i]
     _, _, kind, ext, nx, ny, nz = best
     return kind, ext, nx, ny, nz
 
 
 def _best_blocks(
-    state: ShipmentState, runs: list[int], z: int, kinds: _Table, score: BlockScore, n: int
+    state: ShipmentState, runs: np.ndarray, z: int, kinds: _Table, score: BlockScore, n: int
 ) -> list[Block]:
     """The n best blocks for the flat region (as _best_block), best first."""
-    top = heapq.nlargest(n, _options(state, runs, z, kinds, score, n))
-    return [(kind, ext, nx, ny, nz) for _, _, kind, ext, nx, ny, nz in top]
+    return [(kind, ext, nx, ny, nz) for _, _, kind, ext, nx, ny, nz in _options(state, runs, z, kinds, score, n)]
 
 
 def _options(
     state: ShipmentState,
-    runs: list[int],
+    runs: np.ndarray,
     z: int,
     kinds: _Table,
     score: BlockScore,
     top: int,
 ) -> list[_Option]:
-    """Every block that fits the flat region at level z whose staircase is `runs`, as (key, position,
-    kind, extent, nx, ny, nz), but of the single copies' blocks only the `top` best where they are worked
-    out at once (the best `top` of all are among the answer either way)."""
-    n_runs = len(runs)
-    if n_runs == 0:
+    """The `top` best blocks that fit the flat region at level z whose staircase is `runs`, best first, as
+    (key, position, kind, extent, nx, ny, nz): of every kind with copies left, each orientation and each
+    count nx x ny x nz that fits (block_counts). The position (_position: the enumeration order) breaks
+    ties, so no two options compare equal."""
+    if len(runs) == 0:
         return []
     headroom = state.container.height - z
-    counts = kinds.counts()
-    alive = counts > 0
-    # what any remaining box could still use: a strip narrower than `narrowest`, or a space lower than
-    # `lowest`, is stranded
-    narrowest = int(kinds.narrowest[alive].min())
-    lowest = int(kinds.lowest[alive].min())
-    at_once = int(np.count_nonzero(counts == 1)) >= SINGLES_AT_ONCE
-    falling: list[int] | None = None
-    # (key, position, block): the position (_position: enumeration order) breaks ties, so no two options
-    # compare equal and max / nlargest never look past it
-    options: list[_Option] = []
-    if at_once:
-        options = _single_options(runs, headroom, kinds, counts, score, narrowest, lowest, top)
-    for k in np.flatnonzero(counts > 1 if at_once else alive).tolist():
-        kind, _, shape = kinds[k]
-        copies = int(counts[k])
-        for o, (dx, dy, dz, ext) in enumerate(shape.extents):
-            nz_max = headroom // dz
-            if nz_max < 1 or dy > n_runs or runs[dy - 1] < dx:
-                continue
-            if falling is None:
-                falling = [-r for r in runs]  # ascending (runs never grows), for bisect
-            box_volume = dx * dy * dz
-            # wide[nx - 1]: how many widths reach at least nx * dx (for every nx any ny allows)
-            wide = [bisect.bisect_right(falling, -nx * dx) for nx in range(1, min(runs[dy - 1] // dx, copies) + 1)]
-            for ny in range(1, min(copies, n_runs // dy) + 1):
-                ny_dy = ny * dy
-                reach = runs[ny_dy - 1]
-                nx_max = min(reach // dx, copies // ny)
-                if nx_max < 1:
-                    break
-                for nx in range(1, nx_max + 1):
-                    nz = copies // (nx * ny)
-                    if nz > nz_max:
-                        nz = nz_max
-                    nx_dx = nx * dx
-                    side_x, side_y = reach - nx_dx, wide[nx - 1] - ny_dy
-                    strip = 0
-                    if 0 < side_x < narrowest:
-                        strip = side_x * ny_dy
-                    if 0 < side_y < narrowest:
-                        strip += side_y * nx_dx
-                    nz_dz = nz * dz
-                    above = headroom - nz_dz
-                    stranded = strip * nz_dz
-                    if 0 < above < lowest:
-                        stranded += above * nx_dx * ny_dy
-                    key = score(box_volume, nx * ny * nz * box_volume, stranded)
-                    options.append((key, _position(k, o, ny, nx), kind, ext, nx, ny, nz))
-    return options
-
-
-def _single_options(
-    runs: list[int],
-    headroom: int,
-    kinds: _Table,
-    counts: np.ndarray,
-    score: BlockScore,
-    narrowest: int,
-    lowest: int,
-    top: int,
-) -> list[_Option]:
-    """The `top` best options of the kinds with one copy left, as _options works them out one by one (a
-    block of one box: nx = ny = nz = 1), over the array of their orientations."""
-    rows = kinds.orientations[counts[kinds.orientations[:, 4]] == 1]
-    orientation_at, kind_at = rows[:, 3], rows[:, 4]
-    dx, dy, dz = rows[:, 0], rows[:, 1], rows[:, 2]
-    run = np.asarray(runs, dtype=np.int64)
-    n_runs = len(runs)
-    reach = run[np.minimum(dy, n_runs) - 1]
-    fits = (dz <= headroom) & (dy <= n_runs) & (reach >= dx)
-    if not fits.any():
+    found = block_counts(runs, headroom, kinds.orientations, kinds.counts(), kinds.narrowest, kinds.lowest)
+    if not len(found):
         return []
-    dx, dy, dz, reach = dx[fits], dy[fits], dz[fits], reach[fits]
-    kind_at, orientation_at = kind_at[fits], orientation_at[fits]
-    # the widths whose run reaches dx (runs never grow: a leading stretch of them)
-    wide = np.searchsorted(-run, -dx, side="right")
-    side_x, side_y = reach - dx, wide - dy
-    strip = np.where((side_x > 0) & (side_x < narrowest), side_x * dy, 0)
-    strip += np.where((side_y > 0) & (side_y < narrowest), side_y * dx, 0)
-    above = headroom - dz
-    stranded = strip * dz + np.where((above > 0) & (above < lowest), above * dx * dy, 0)
-    volume = dx * dy * dz
+    rows, ny, nx, nz, stranded = found.T
+    dx, dy, dz = kinds.orientations[rows, 0], kinds.orientations[rows, 1], kinds.orientations[rows, 2]
+    orientation_at, kind_at = kinds.orientations[rows, 3], kinds.orientations[rows, 4]
+    box = dx * dy * dz
     # a score is arithmetic on its arguments, so over arrays it gives each key part as an array
-    keys = cast(tuple[np.ndarray, ...], score(volume, volume, stranded))
-    position = cast(np.ndarray, _position(kind_at, orientation_at, 1, 1))  # elementwise, as the loop's
+    keys = cast(tuple[np.ndarray, ...], score(box, nx * ny * nz * box, stranded))
+    position = cast(np.ndarray, _position(kind_at, orientation_at, ny, nx))  # elementwise
     best = np.lexsort((position, *reversed(keys)))[::-1][:top]
     out: list[_Option] = []
     for i in best.tolist():
-        k = int(kind_at[i])
-        kind, _, shape = kinds[k]
+        kind, _, shape = kinds[int(kind_at[i])]
         key = tuple(int(part[i]) for part in keys)
-        out.append((key, int(position[i]), kind, shape.extents[int(orientation_at[i])][3], 1, 1, 1))
+        ext = shape.extents[int(orientation_at[i])][3]
+        out.append((key, int(position[i]), kind, ext, int(nx[i]), int(ny[i]), int(nz[i])))
     return out
+
+
+@njit(cache=True, nogil=True)
+def _widths_reaching(runs: np.ndarray, length: int) -> int:
+    """How many of the (non-increasing) runs reach at least `length`: a leading stretch of them."""
+    lo, hi = 0, len(runs)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if runs[mid] >= length:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, nogil=True)
+def _block_pass(
+    runs: np.ndarray,
+    headroom: int,
+    orientations: np.ndarray,
+    counts: np.ndarray,
+    narrowest: int,
+    lowest: int,
+    out: np.ndarray,
+    write: bool,
+) -> int:
+    """block_counts' enumeration: how many blocks fit, and with `write` each one's row into `out`."""
+    n_runs = len(runs)
+    n = 0
+    for r in range(orientations.shape[0]):
+        dx, dy, dz = orientations[r, 0], orientations[r, 1], orientations[r, 2]
+        copies = counts[orientations[r, 4]]
+        nz_max = headroom // dz
+        if copies < 1 or nz_max < 1 or dy > n_runs or runs[dy - 1] < dx:
+            continue
+        for ny in range(1, min(copies, n_runs // dy) + 1):
+            ny_dy = ny * dy
+            reach = runs[ny_dy - 1]
+            nx_max = min(reach // dx, copies // ny)
+            if nx_max < 1:
+                break
+            if not write:
+                n += nx_max
+                continue
+            for nx in range(1, nx_max + 1):
+                nz = min(copies // (nx * ny), nz_max)
+                nx_dx = nx * dx
+                side_x = reach - nx_dx
+                side_y = _widths_reaching(runs, nx_dx) - ny_dy
+                strip = 0
+                if 0 < side_x < narrowest:
+                    strip = side_x * ny_dy
+                if 0 < side_y < narrowest:
+                    strip += side_y * nx_dx
+                nz_dz = nz * dz
+                above = headroom - nz_dz
+                stranded = strip * nz_dz
+                if 0 < above < lowest:
+                    stranded += above * nx_dx * ny_dy
+                out[n, 0] = r
+                out[n, 1] = ny
+                out[n, 2] = nx
+                out[n, 3] = nz
+                out[n, 4] = stranded
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def block_counts(
+    runs: np.ndarray,
+    headroom: int,
+    orientations: np.ndarray,
+    counts: np.ndarray,
+    narrowest: np.ndarray,
+    lowest: np.ndarray,
+) -> np.ndarray:
+    """Every block that fits the flat region whose staircase is `runs` (_runs_x) under `headroom`, in the
+    enumeration order (kind, orientation, ny, nx), as rows (row of `orientations`, ny, nx, nz, stranded
+    volume), int64. For each orientation row (dx, dy, dz, orientation, kind) of a kind with
+    counts[kind] copies left: each ny x nx that the staircase holds and the copies allow, as high as the
+    copies and the headroom allow (nz). Stranded: the strip beside the block on the region (along x, and
+    along y where the region is as long as the block) where it is narrower than any remaining kind's
+    narrowest side (`narrowest`, per kind), times the block's height, and the space above it where that
+    is lower than any remaining kind's lowest extent (`lowest`): nothing could go there (BlockScore)."""
+    empty = np.empty((0, 5), np.int64)
+    narrow, low, alive = 0, 0, False
+    for k in range(len(counts)):
+        if counts[k] > 0:
+            narrow = narrowest[k] if not alive else min(narrow, narrowest[k])
+            low = lowest[k] if not alive else min(low, lowest[k])
+            alive = True
+    if not alive:
+        return empty
+    narrowest_left, lowest_left = narrow, low
+    n = _block_pass(runs, headroom, orientations, counts, narrowest_left, lowest_left, empty, False)
+    out = np.empty((n, 5), np.int64)
+    _block_pass(runs, headroom, orientations, counts, narrowest_left, lowest_left, out, True)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _corners(hm: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """(x, y, z) of each back-left corner of a flat region in [x0, x1) x [y0, y1) of the top view, in
+    row-major order: a cell whose level differs from its neighbour at x - 1 (or that touches the wall
+    there) and from its neighbour at y - 1 (or the wall), int64."""
+    out = np.empty(((x1 - x0) * (y1 - y0), 3), np.int64)
+    n = 0
+    for x in range(x0, x1):
+        for y in range(y0, y1):
+            z = hm[x, y]
+            if (x == 0 or hm[x - 1, y] != z) and (y == 0 or hm[x, y - 1] != z):
+                out[n, 0], out[n, 1], out[n, 2] = x, y, z
+                n += 1
+    return out[:n]
+
+
+@njit(cache=True, nogil=True)
+def _runs_x(hm: np.ndarray, x: int, y: int, z: int) -> np.ndarray:
+    """For each width w = 1, 2, ...: how far along x from (x, y) the level stays z over the rows y..y+w-1
+    (the staircase of the flat region at the anchor), int64; ends where it drops to 0."""
+    length, width = hm.shape
+    reach = 0
+    while x + reach < length and hm[x + reach, y] == z:
+        reach += 1
+    widths = 0
+    while y + widths < width and hm[x, y + widths] == z:
+        widths += 1
+    runs = np.empty(widths, np.int64)
+    for w in range(widths):
+        i = 1  # hm[x, y + w] is at z (widths)
+        while i < reach and hm[x + i, y + w] == z:
+            i += 1
+        runs[w] = i
+        reach = i  # the staircase never widens: the next row need not be read past it
+    return runs
 
 
 def orientation_name(box: Box, ext: np.ndarray) -> str:
@@ -567,7 +600,7 @@ def _fill_container(
     # next the block a pilot ranks first, so that block's finish is known without trying it again
     known: int | None = None
 
-    def choose(runs: list[int], anchor: tuple[int, int, int]) -> tuple[Block, int | None] | None:
+    def choose(runs: np.ndarray, anchor: tuple[int, int, int]) -> tuple[Block, int | None] | None:
         if pilot > 1 and (deadline is None or time.perf_counter() < deadline):
             options = _best_blocks(trial, runs, anchor[2], table, score, pilot)
             if not options:
@@ -594,7 +627,7 @@ def _first_taker(
     hm: np.ndarray,
     dead: set[tuple[int, int, int]],
     anchor_order: str,
-    choose: Callable[[list[int], tuple[int, int, int]], T | None],
+    choose: Callable[[np.ndarray, tuple[int, int, int]], T | None],
 ) -> tuple[tuple[int, int, int], T] | None:
     """The first anchor (in `anchor_order`) for which choose(its runs, anchor) finds a block, and what
     it found; the anchors before it take none and are added to `dead`. None when no anchor takes one."""

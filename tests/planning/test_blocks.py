@@ -8,6 +8,7 @@ import random
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from service.engine import Box, ContainerSpec, ShipmentState, Support, warm_up
@@ -164,29 +165,108 @@ def test_a_cut_order_built_box_by_box_saves_a_container_over_the_sorted_greedy()
         assert _greedy(policy, state, bs, order).containers_used == 12
 
 
-def test_the_single_copies_options_at_once_are_the_options_one_by_one(monkeypatch: pytest.MonkeyPatch) -> None:
-    # distinct boxes and a few repeated ones, at flat regions of a started container: the array path's
-    # best options (and their order among equal keys) are the loop's
+def _staircase(hm: np.ndarray, x: int, y: int, z: int) -> list[int]:
+    """For each width w from (x, y): how far along x every row y..y+w-1 stays at level z, read cell by
+    cell (the reference for blocks._runs_x); ends at the first width whose run is 0."""
+    runs: list[int] = []
+    while y + len(runs) < hm.shape[1]:
+        row = y + len(runs)
+        run = 0
+        while x + run < hm.shape[0] and all(hm[x + run, r] == z for r in range(y, row + 1)):
+            run += 1
+        if run == 0:
+            break
+        runs.append(run)
+    return runs
+
+
+def _blocks_by_hand(runs: list[int], headroom: int, table: blocks._Table) -> list[tuple[int, int, int, int, int, int]]:
+    """Every block on the flat region, enumerated kind, orientation, ny, nx: (kind index, orientation
+    index, ny, nx, nz, stranded volume), each figure worked out from its definition (blocks.BlockScore):
+    the region ny x nx copies cover and the strips and space they leave that no remaining box could use."""
+    alive = [k for k, (_, left, _) in enumerate(table) if left]
+    narrowest = min(table[k][2].narrowest for k in alive)
+    lowest = min(table[k][2].lowest for k in alive)
+    out = []
+    for k in alive:
+        copies = len(table[k][1])
+        for o, (dx, dy, dz, _) in enumerate(table[k][2].extents):
+            for ny in range(1, copies + 1):
+                if ny * dy > len(runs):
+                    break
+                reach = runs[ny * dy - 1]  # how far along x the widths the block covers all stay level
+                for nx in range(1, copies // ny + 1):
+                    if nx * dx > reach:
+                        break
+                    nz = min(copies // (nx * ny), headroom // dz)
+                    if nz < 1:
+                        continue
+                    wide = sum(1 for r in runs if r >= nx * dx)  # the widths as long as the block
+                    side_x, side_y = reach - nx * dx, wide - ny * dy
+                    strip = (side_x * ny * dy if 0 < side_x < narrowest else 0) + (
+                        side_y * nx * dx if 0 < side_y < narrowest else 0)
+                    above = headroom - nz * dz
+                    stranded = strip * nz * dz + (above * nx * dx * ny * dy if 0 < above < lowest else 0)
+                    out.append((k, o, ny, nx, nz, stranded))
+    return out
+
+
+def test_staircases_and_corners_of_random_top_views_are_the_cell_by_cell_ones() -> None:
+    # levels 0..2 at random (rows that run further than the row before them included): every cell's
+    # staircase and the corners of every sub-rectangle
+    gen = np.random.default_rng(7)
+    for _ in range(20):
+        hm = gen.integers(0, 3, size=(9, 7)).astype(np.int32)
+        hm[gen.integers(0, 9), :] = 1
+        for x in range(9):
+            for y in range(7):
+                assert blocks._runs_x(hm, x, y, int(hm[x, y])).tolist() == _staircase(hm, x, y, int(hm[x, y]))
+        x0, y0 = int(gen.integers(0, 9)), int(gen.integers(0, 7))
+        x1, y1 = int(gen.integers(x0, 10)), int(gen.integers(y0, 8))
+        expected = [(x, y, int(hm[x, y])) for x in range(x0, x1) for y in range(y0, y1)
+                    if (x == 0 or hm[x - 1, y] != hm[x, y]) and (y == 0 or hm[x, y - 1] != hm[x, y])]
+        assert blocks._corners(hm, x0, y0, x1, y1).tolist() == [list(c) for c in expected]
+
+
+def test_the_block_kernels_agree_with_the_top_view_read_by_hand() -> None:
+    # distinct boxes and repeated ones at the flat regions of started containers: the anchors, their
+    # staircases and every block with its stranded volume equal what a cell-by-cell reading gives, and
+    # _options' best are the best of those under each score (ties: the first enumerated)
     rng = random.Random(4)
     bs = [Box(rng.randint(2, 9), rng.randint(2, 9), rng.randint(2, 9)) for _ in range(60)] + [Box(3, 3, 3)] * 5
-    spec = ContainerSpec(30, 20, 20)
-    state = ShipmentState(spec, 1, "corners")
-    *_, after = blocks.build(FeatureScore(), state, bs[:12], "level", blocks.BLOCK_SCORES[0][1])
-    table = blocks._shapes(after, blocks.copies_by_kind(bs[12:]))
-    view = blocks._TopView(after.heights[0])
+    bs += [Box(4, 2, 5)] * 9 + [Box(6, 5, 2, vertical=("height",))] * 7
     compared = 0
-    for x, y, z in view.anchors(set(), "level"):
-        runs = view.runs(after.heights[0], x, y, z)
-        for _, score in blocks.BLOCK_SCORES:
-            for top in (1, 3):
-                monkeypatch.setattr(blocks, "SINGLES_AT_ONCE", 1)
-                at_once = sorted(blocks._options(after, runs, z, table, score, top), reverse=True)[:top]
-                monkeypatch.setattr(blocks, "SINGLES_AT_ONCE", 10**9)
-                one_by_one = sorted(blocks._options(after, runs, z, table, score, top), reverse=True)[:top]
-                assert [(o[0], o[1], o[2], o[4:]) for o in at_once] == [(o[0], o[1], o[2], o[4:]) for o in one_by_one]
-                assert all((a[3] == b[3]).all() for a, b in zip(at_once, one_by_one, strict=True))
-                compared += bool(at_once)
-    assert compared > 10
+    for spec, first in ((ContainerSpec(30, 20, 20), 12), (ContainerSpec(17, 23, 11), 25)):
+        state = ShipmentState(spec, 1, "corners")
+        *_, after = blocks.build(FeatureScore(), state, bs[:first], "level", blocks.BLOCK_SCORES[0][1])
+        hm = after.heights[0]
+        table = blocks._shapes(after, blocks.copies_by_kind(bs[first:]))
+        view = blocks._TopView(hm)
+        corners = {(x, y): int(hm[x, y]) for x in range(spec.length) for y in range(spec.width)
+                   if (x == 0 or hm[x - 1, y] != hm[x, y]) and (y == 0 or hm[x, y - 1] != hm[x, y])}
+        assert view.corners == corners
+        for x, y, z in view.anchors(set(), "level"):
+            runs = view.runs(hm, x, y, z)
+            assert runs.tolist() == _staircase(hm, x, y, z)
+            by_hand = _blocks_by_hand(runs.tolist(), spec.height - z, table)
+            found = blocks.block_counts(runs, spec.height - z, table.orientations, table.counts(), table.narrowest,
+                                        table.lowest)
+            rows = table.orientations[found[:, 0]]
+            assert [(int(r[4]), int(r[3]), *map(int, f[1:])) for r, f in zip(rows, found, strict=True)] == by_hand
+            for _, score in blocks.BLOCK_SCORES:
+                ranked = sorted(
+                    ((score(table[k][2].extents[o][0] * table[k][2].extents[o][1] * table[k][2].extents[o][2],
+                            nx * ny * nz * table[k][2].extents[o][0] * table[k][2].extents[o][1]
+                            * table[k][2].extents[o][2], lost), -i, k, o, nx, ny, nz)
+                     for i, (k, o, ny, nx, nz, lost) in enumerate(by_hand)), reverse=True)
+                for top in (1, 3, 8):
+                    got = blocks._options(after, runs, z, table, score, top)
+                    assert [(g[0], g[2], g[4:]) for g in got] == [
+                        (r[0], table[r[2]][0], r[4:]) for r in ranked[:top]]
+                    extents = [table[r[2]][2].extents[r[3]][3] for r in ranked[: len(got)]]
+                    assert all((g[3] == e).all() for g, e in zip(got, extents, strict=True))
+                    compared += bool(got)
+    assert compared > 30
 
 
 def test_gap_filling_skips_only_kinds_the_policy_would_not_place(monkeypatch: pytest.MonkeyPatch) -> None:
