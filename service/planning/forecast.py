@@ -19,7 +19,8 @@ one), a plan from the present state serves this decision alone; where no slot is
 (feature_score; PackMan's model where the shipment names "packman") decides. A planned slot's placement
 has no score (null over HTTP): the plan chose it, no score did. Anything else (several containers,
 container types, a new or mixed flow, a box of unknown kind) is the base's decision unchanged; so are
-`rank` and the planners' view (`planning`). The planners ask `planned` first: a look-ahead takes the
+`rank` and the planners' view (`planning`). A given order's copy (`given`, planners.plan_given) plans
+for the rest of the order's list instead of a forecast. The planners ask `planned` first: a look-ahead takes the
 ready slot of the box in hand, a pick the buffered box whose ready slot comes first in the plan
 (planners.lookahead, planners.pick); what the plan does not decide they rank as the base does.
 
@@ -33,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 from collections import Counter, OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -51,6 +53,11 @@ MARGIN = 0.9
 leave out, and a whole kind of the flow finds no slot (3-type BR-like trucks: a third of the boxes)."""
 REPEATED = 0.5
 """The least share of repeated boxes (1 - distinct kinds / boxes placed) for which the flow is forecast."""
+REPEATED_COMING = 2 / 3
+"""The least share of repeats in the rest of a given order (`Forecast.given`) that opens the gate however
+few boxes repeat so far: about three copies a kind. At REPEATED (0.5) it opened for RS's given orders (200
+boxes of about 96 kinds), where planning packs less: 30 episodes of seed 1000, 83.8 -> 83.2 % with corners,
+87.5 -> 86.9 without support; at 2/3 RS stays at 83.8 and BR-like trucks gain as much (`Forecast.given`)."""
 PLAN_ORDERS = ("level", "wall")
 """blocks.ANCHOR_ORDERS the plan is built with; the one that places the most volume is followed."""
 PLAN_BOXES = 600
@@ -97,6 +104,9 @@ class Forecast:
     margin: float = MARGIN
     name: str = field(default="forecast")
     """The policy name it serves as: "forecast", or the base's name where it serves as that policy."""
+    order: tuple[Box, ...] | None = None
+    """A given order's boxes, in their listed sequence, where this copy serves that order alone (`given`):
+    its plans are for the boxes of the order still to come, not for a forecast of them."""
 
     @property
     def comparable_scores(self) -> bool:
@@ -110,6 +120,28 @@ class Forecast:
             raise ValueError("margin must be > 0")
         self._memo: OrderedDict[tuple[object, ...], tuple[Slot, ...]] = OrderedDict()
         self._lock = threading.Lock()
+        self._offered = 0  # a given order's box in hand: order[_offered] (offer)
+
+    def given(self, order: Sequence[Box]) -> Forecast:
+        """A copy for one order whose boxes arrive in the listed sequence (planners.plan_given), with a
+        memo of its own: where it plans, the plan is for the rest of `order` (the box in hand, `offer`,
+        and every box after it) instead of the kinds seen so far in their proportions. The gate also opens
+        where that rest repeats (REPEATED_COMING).
+
+        Why: BR-like trucks of the tuning seeds (20 each), given orders, fill %: 73.64 -> 74.79 (seed
+        1000) and 73.70 -> 75.62 (seed 2000); with the gate of the boxes placed alone 74.00 / 74.88; the
+        first plan after 20 placements instead of WARM (rest gate at 0.5) 74.32 / 75.50, after 1 placement
+        73.44 (seed 1000; every 4: 73.60)."""
+        return dataclasses.replace(self, order=tuple(order))
+
+    def offer(self, index: int) -> None:
+        """The box in hand is order[index] (a copy made by `given`; plan_given tells it before each
+        decision)."""
+        self._offered = index
+
+    def _coming(self) -> tuple[Box, ...] | None:
+        """The boxes of a given order still to come, the box in hand first; None without an order."""
+        return None if self.order is None else self.order[self._offered :]
 
     # -- what feature_score does -------------------------------------------------------------------
 
@@ -161,6 +193,9 @@ class Forecast:
         n = len(state.boxes)
         if sum(state.box_counts.values()) != n:
             return False  # a box of unknown kind
+        coming = self._coming()
+        if coming and 1.0 - len(set(coming)) / len(coming) >= REPEATED_COMING:
+            return True  # a given order whose rest repeats: known, not forecast
         return 1.0 - len(state.box_counts) / n >= REPEATED
 
     def _plan(self, state: ShipmentState, at: int, box: Box | None = None) -> tuple[Slot, ...]:
@@ -181,7 +216,8 @@ class Forecast:
         return plan
 
     def _build(self, state: ShipmentState, box: Box | None) -> tuple[Slot, ...]:
-        boxes = forecast_boxes(state, self.margin, box)
+        coming = self._coming()
+        boxes = forecast_boxes(state, self.margin, box) if coming is None else list(coming[:PLAN_BOXES])
         if not boxes:
             return ()
         best: tuple[int, tuple[Slot, ...]] | None = None

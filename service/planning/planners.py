@@ -455,10 +455,17 @@ def plan_given(
     depth: int = LOOKAHEAD_DEPTH,
     seconds: float = ORDER_GIVEN_SECONDS,
 ) -> Plan:
-    """Every box in the listed order, each decision seeing the next `depth` boxes of the list."""
+    """Every box in the listed order, each decision seeing the next `depth` boxes of the list; a policy
+    that plans for the rest of a flow (forecast: `given`) plans for the rest of the list."""
     deadline = time.perf_counter() + seconds
+    given: Callable[[Sequence[Box]], Policy] | None = getattr(policy, "given", None)
+    if given is not None:
+        policy = given(boxes)
+    offer: Callable[[int], None] | None = getattr(policy, "offer", None)
 
     def decide(trial: ShipmentState, i: int) -> Placement | None:
+        if offer is not None:
+            offer(i)
         rest = boxes[i + 1 : i + 1 + depth] if time.perf_counter() < deadline else ()
         return lookahead(policy, trial, boxes[i], rest, k, depth)
 

@@ -233,3 +233,48 @@ def test_a_flow_of_many_small_boxes_is_planned_a_horizon_ahead(monkeypatch: pyte
     assert len(whole) > 8 and len(ahead) <= 8
     counts = Counter(ahead)
     assert counts[a] == pytest.approx(3 * counts[b], abs=1)  # the same proportions
+
+
+def test_a_given_order_is_planned_for_the_rest_of_its_list(monkeypatch: pytest.MonkeyPatch) -> None:
+    from service.planning import planners
+
+    # WARM boxes of one kind, then a kind not seen yet: a forecast from the kinds seen plans none of the
+    # second kind, a copy bound to the order (`given`) plans its boxes, from the same state
+    order = [KINDS[0]] * forecast.WARM + [KINDS[2]] * 12 + [KINDS[0]] * 6
+    state, _, _ = run(Forecast(), TRUCK, order[: forecast.WARM])
+    shared = Forecast()
+    bound = shared.given(order)
+    bound.offer(forecast.WARM)
+    assert shared.planned(state, KINDS[2], one_off=False) is None
+    slot = bound.planned(state, KINDS[2], one_off=False)
+    assert slot is not None and state.check(slot[1], KINDS[2]) is None
+    planned_kinds = Counter(kind for kind, _ in bound._plan(state, forecast.WARM))
+    coming = Counter(order[forecast.WARM :])
+    assert planned_kinds[KINDS[2]] >= 1 and all(n <= coming[kind] for kind, n in planned_kinds.items())
+    # the shared policy is not bound: its plans stay forecasts, its memo holds nothing of the order
+    assert shared.order is None and all(key[-1] is None for key in shared._memo)
+    # the whole order through the planner: each box in its turn, replayed, the same plan twice
+    offered: list[int] = []
+    real_offer = Forecast.offer
+    monkeypatch.setattr(Forecast, "offer", lambda self, i: (offered.append(i), real_offer(self, i))[1])
+    plan = planners.plan_given(shared, ShipmentState(TRUCK, 1, "corners"), order)
+    assert offered == list(range(len(order)))  # each decision knows which box of the list is in hand
+    again = planners.plan_given(Forecast(), ShipmentState(TRUCK, 1, "corners"), order)
+    assert plan.steps == again.steps
+    assert [i for i, _ in plan.steps] == sorted(i for i, _ in plan.steps)
+    placed = [i for i, _ in plan.steps]
+    check(TRUCK, plan.state, order, placed, "corners")
+
+
+def test_given_orders_follow_the_rest_of_the_list_where_a_forecast_would_not() -> None:
+    from service.planning import planners
+
+    # the same trucks, the order given: a plan for the boxes still to come changes the decisions of a
+    # forecast of them (the flow's mix is the same, the plans are not)
+    boxes = small_truck(80, seed=7)
+    plan = planners.plan_given(Forecast(), ShipmentState(TRUCK, 1, "corners"), boxes)
+    unbound = Forecast()
+    unbound.given = None  # type: ignore[assignment,method-assign]  # plan_given then forecasts as online
+    forecasting = planners.plan_given(unbound, ShipmentState(TRUCK, 1, "corners"), boxes)
+    assert plan.steps != forecasting.steps
+    check(TRUCK, plan.state, boxes, [i for i, _ in plan.steps], "corners")
