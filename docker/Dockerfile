@@ -34,7 +34,7 @@ COPY models /app/models
 USER packing
 WORKDIR /app
 # compile the numba kernels once at build time, into the user's cache, so a start is fast
-RUN python -c "from service.engine import warm_up; warm_up()"
+RUN python -c "from service.engine import warm_up; warm_up(); from service import planning; planning.warm_up()"
 EXPOSE 8000
 VOLUME ["/data"]
 HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \

@@ -29,6 +29,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from fastapi.staticfiles import StaticFiles
 
+from service import planning
 from service.api import containers, docs, health, placements, policies, shipments, view_links, views
 from service.api.assets import STATIC_DIR, STATIC_URL, missing_vendor_files
 from service.api.deps import BEARER_SCHEME
@@ -186,6 +187,7 @@ def _start_warm_up(app: FastAPI, with_packman: bool) -> None:
     def run() -> None:
         try:
             warm_up()
+            planning.warm_up()  # the block builder's kernels: forecast's plans, free orders
             if with_packman:
                 features.warm_up()
             # what start-up built (modules, schemas, compiled kernels: ~160k objects) lives as long as the

@@ -7,6 +7,7 @@ training.evaluate measures them, so both run exactly this code.
 - `lookahead`: the box in hand, knowing the next boxes (a conveyor).
 - `pick`: which of the buffered boxes to place now, and where (a robot cell's reach).
 - `plan_given` / `plan_free`: a whole order, in the listed sequence or in one the planner chooses.
+- `warm_up`: compiles the block builder's kernels (the app's start-up and the image build).
 
 Each uses the policy's own ranking: `policy.rank(state, box, k)` where the policy has it (walle,
 walle_seed, feature_score), else `policy.choose` alone (the scan baselines and packman: a planner
@@ -15,6 +16,7 @@ then has one candidate per box; packman's ranking goes through its model, one ca
 
 from __future__ import annotations
 
+from .blocks import warm_up
 from .planners import (
     LOOKAHEAD_DEPTH,
     LOOKAHEAD_K,
@@ -41,4 +43,5 @@ __all__ = [
     "pick",
     "plan_free",
     "plan_given",
+    "warm_up",
 ]

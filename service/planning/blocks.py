@@ -125,7 +125,7 @@ class _TopView:
             self.corners[x, y] = z
 
     def copy(self) -> _TopView:
-        """An independent copy (a pilot's trial): the corners and the cached runs, whose lists are
+        """An independent copy (a pilot's trial): the corners and the cached runs, whose arrays are
         never changed, only replaced."""
         other = _TopView.__new__(_TopView)
         other.corners = dict(self.corners)
@@ -431,6 +431,16 @@ def _runs_x(hm: np.ndarray, x: int, y: int, z: int) -> np.ndarray:
         runs[w] = i
         reach = i  # the staircase never widens: the next row need not be read past it
     return runs
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) the block kernels with the argument types used at run time (the
+    app's start-up and the image build call it, so that a first plan does not wait for a compile)."""
+    hm = np.zeros((3, 2), dtype=np.int32)
+    runs = _runs_x(hm, 0, 0, 0)
+    _corners(hm, 0, 0, 3, 2)
+    one = np.ones(1, dtype=np.int64)
+    block_counts(runs, 2, np.array([[1, 1, 1, 0, 0]], dtype=np.int64), one, one, one)
 
 
 def orientation_name(box: Box, ext: np.ndarray) -> str:

@@ -20,9 +20,9 @@ one), a plan from the present state serves this decision alone; where no slot is
 has no score (null over HTTP): the plan chose it, no score did. Anything else (several containers,
 container types, a new or mixed flow, a box of unknown kind) is the base's decision unchanged; so are
 `rank` and the planners' view (`planning`). A given order's copy (`given`, planners.plan_given) plans
-for the rest of the order's list instead of a forecast. The planners ask `planned` first: a look-ahead takes the
-ready slot of the box in hand, a pick the buffered box whose ready slot comes first in the plan
-(planners.lookahead, planners.pick); what the plan does not decide they rank as the base does.
+for the rest of the order's list instead of a forecast. The planners ask `planned` first: a look-ahead
+takes the ready slot of the box in hand, a pick the buffered box whose ready slot comes first in the
+plan (planners.lookahead, planners.pick); what the plan does not decide they rank as the base does.
 
 Deterministic: a decision is a function of the state's history (its placements and their boxes) alone.
 The plan of a scheduled point is kept in a per-process memo and, where missing (another worker, a

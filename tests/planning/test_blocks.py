@@ -309,3 +309,18 @@ def test_the_planning_benchmark_prints_the_repeated_boxes_rows() -> None:
     quick, full = ([c.strip() for c in r.strip("|").split("|")] for r in table)
     assert quick[2:5] == ["0", "0", "1"]  # with no time, only the first block build
     assert int(full[2]) >= 1 and int(full[9]) <= int(quick[9])  # orderings tried too, never more containers
+
+
+def test_the_warm_up_compiles_the_kernels_a_build_uses() -> None:
+    # after planning.warm_up, a build (and a pilot's finish, whose top view is a copy) compiles nothing more:
+    # the warm-up's argument types are the run-time ones, so a first plan does not wait for a compile
+    from service import planning
+
+    planning.warm_up()
+    kernels_ = (blocks._runs_x, blocks._corners, blocks.block_counts)
+    compiled = [len(k.signatures) for k in kernels_]
+    assert all(compiled)
+    ep = next(iter(episodes("br-like", 1, 1000)))
+    state = ShipmentState(ep.container, ep.max_containers, "corners")
+    blocks.build(FeatureScore(), state, list(ep.boxes), "level", blocks.BLOCK_SCORES[0][1], pilot=3)
+    assert [len(k.signatures) for k in kernels_] == compiled
