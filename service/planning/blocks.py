@@ -281,8 +281,7 @@ def _options(
     if not len(found):
         return []
     rows, ny, nx, nz, stranded = found.T
-    dx, dy, dz = kinds.orientations[rows, 0], kinds.orientations[rows, 1], kinds.orientations[rows, 2]
-    orientation_at, kind_at = kinds.orientations[rows, 3], kinds.orientations[rows, 4]
+    dx, dy, dz, orientation_at, kind_at = kinds.orientations[rows].T
     box = dx * dy * dz
     # a score is arithmetic on its arguments, so over arrays it gives each key part as an array
     keys = cast(tuple[np.ndarray, ...], score(box, nx * ny * nz * box, stranded))
@@ -381,18 +380,12 @@ def block_counts(
     narrowest side (`narrowest`, per kind), times the block's height, and the space above it where that
     is lower than any remaining kind's lowest extent (`lowest`): nothing could go there (BlockScore)."""
     empty = np.empty((0, 5), np.int64)
-    narrow, low, alive = 0, 0, False
-    for k in range(len(counts)):
-        if counts[k] > 0:
-            narrow = narrowest[k] if not alive else min(narrow, narrowest[k])
-            low = lowest[k] if not alive else min(low, lowest[k])
-            alive = True
-    if not alive:
+    alive = counts > 0
+    if not alive.any():
         return empty
-    narrowest_left, lowest_left = narrow, low
-    n = _block_pass(runs, headroom, orientations, counts, narrowest_left, lowest_left, empty, False)
-    out = np.empty((n, 5), np.int64)
-    _block_pass(runs, headroom, orientations, counts, narrowest_left, lowest_left, out, True)
+    narrow, low = narrowest[alive].min(), lowest[alive].min()
+    out = np.empty((_block_pass(runs, headroom, orientations, counts, narrow, low, empty, False), 5), np.int64)
+    _block_pass(runs, headroom, orientations, counts, narrow, low, out, True)
     return out
 
 

@@ -121,6 +121,15 @@ class Forecast:
         self._memo: OrderedDict[tuple[object, ...], tuple[Slot, ...]] = OrderedDict()
         self._lock = threading.Lock()
         self._offered = 0  # a given order's box in hand: order[_offered] (offer)
+        # a given order's repeats, worked out once: kinds_from[i] = the distinct kinds in order[i:] (the
+        # gate asks at every decision, and a set over the rest each time would cost the square of the order)
+        self._kinds_from: list[int] = []
+        if self.order is not None:
+            seen: set[Box] = set()
+            for b in reversed(self.order):
+                seen.add(b)
+                self._kinds_from.append(len(seen))
+            self._kinds_from.reverse()
 
     def given(self, order: Sequence[Box]) -> Forecast:
         """A copy for one order whose boxes arrive in the listed sequence (planners.plan_given), with a
@@ -193,8 +202,8 @@ class Forecast:
         n = len(state.boxes)
         if sum(state.box_counts.values()) != n:
             return False  # a box of unknown kind
-        coming = self._coming()
-        if coming and 1.0 - len(set(coming)) / len(coming) >= REPEATED_COMING:
+        i, order = self._offered, self.order
+        if order is not None and i < len(order) and 1.0 - self._kinds_from[i] / (len(order) - i) >= REPEATED_COMING:
             return True  # a given order whose rest repeats: known, not forecast
         return 1.0 - len(state.box_counts) / n >= REPEATED
 
