@@ -23,6 +23,7 @@ boxes under a 220 cm roof wastes 25 cm a column and a stack of 24 cm ones 4 cm).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -85,6 +86,10 @@ measured with the first choice of offsets (g_var and across): at 30 every BR-lik
 imm-tiling went 359 / 435 / 409 -> 354 / 421 / 405 containers (without the offsets 353 / 421 / 403); at
 100 BR-like lost up to a point of the gain."""
 
+CAPACITY_FLOW = 0.5
+"""ShipmentState.repetition from which `capacity` re-orders a large box's candidates (the kinds seen then
+foretell the next boxes; RS's 125 kinds stay below it, cut pieces and mixed parcels near 0)."""
+
 RERANK_TERMS = (
     "dead_top",  # (g - best[g]) / H, g = H - (z + dz): the gap above the box that no stack of the sides seen can fill
     "dead_side",  # the same for the gaps to the far walls, (gx - best[gx]) / L + (gy - best[gy]) / W
@@ -117,6 +122,15 @@ class FeatureScore:
     regular layers: imm-like 30 problems at seed 1000, every cell whatever the flow: 655 -> 661
     containers. Not in planners (planning()): a pick from 10 on cut took 62 against 16 ms and packed worse
     (12.2 against 12.0 containers, 6 episodes), on parcels 152 against 4.4 ms (50.8 against 51.4 %)."""
+    capacity: int = 8
+    """How many of the best candidates in the first container holding the box are re-ordered by what the
+    container then still takes (module docstring), for a box of more than 1/REPEATED_SMALL of its container
+    in a flow of repetition CAPACITY_FLOW or more; 0: never. Tuning seeds, online, thpack9-like flows (30
+    problems), containers without -> with (8): imm-like 655 -> 644 (seed 1000), 721 -> 682 (2000);
+    imm-tiling 352 -> 344, 420 -> 421. Each box of the fill counted at its full volume, whatever its kind's
+    share: 649, 683, 345, 417 (and a container that a few rare small boxes fill looked as good as one that
+    holds two more of the common big ones); 16 candidates: 655 and 346 at seed 1000; the largest kind
+    first: 660 and 342. Cut pieces and mixed parcels never pass its gate, nor BR's small boxes in a truck."""
     in_order: bool = True
     """Containers fill in order (any candidate in an earlier one first); False: the score alone decides."""
     name: str = field(default="feature_score", init=False)
@@ -146,6 +160,9 @@ class FeatureScore:
         self._any_repeated = bool(self._repeated.any())
         self._dead_top = float(self.weights.get("dead_top", 0.0))
         self._dead_side = float(self.weights.get("dead_side", 0.0))
+        if self.capacity < 0:
+            raise ValueError("capacity must be >= 0")
+        self._plain: FeatureScore | None = None
 
     @property
     def score_weights(self) -> tuple[float, ...]:
@@ -175,14 +192,47 @@ class FeatureScore:
         return self.search_for(state.container, len(ext), state.repetition)
 
     def planning(self) -> FeatureScore:
-        """The ranking the planners use: the same, but the points beyond cells_below (cells_new = 0)."""
-        return dataclasses.replace(self, cells_new=0) if self.cells_new else self
+        """The ranking the planners use: the same, but the points beyond cells_below (cells_new = 0) and no
+        capacity re-ordering (their roll-outs and picks rank hundreds of times a decision)."""
+        return dataclasses.replace(self, cells_new=0, capacity=0) if self.cells_new or self.capacity else self
 
     def choose(self, state: ShipmentState, box: Box) -> Placement | None:
         ranked = self.rank(state, box, 1)
         return ranked[0] if ranked else None
 
     def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
+        """The k best feasible placements, best first: `ranked` (below), then where the flow repeats and
+        the box is large, its first container's candidates by what the container still takes (capacity)."""
+        if not self.capacity or state.repetition < CAPACITY_FLOW:
+            return self.ranked(state, box, k)
+        ranked = self.ranked(state, box, max(k, self.capacity))
+        if len(ranked) < 2:
+            return ranked[:k]
+        c = ranked[0].container
+        spec = state.spec_of(c) if c < state.n_open else state.types[state.new_type(box) or 0]
+        if spec.volume >= REPEATED_SMALL * box.volume:  # the repeated offsets act there instead
+            return ranked[:k]
+        same = list(itertools.takewhile(lambda p: p.container == c, ranked[: self.capacity]))
+        if len(same) < 2:
+            return ranked[:k]
+        plain = self.plain()
+        kinds = sorted(state.box_counts, key=lambda kind: -state.box_counts[kind])  # stable: first seen first
+        if box not in state.box_counts:
+            kinds.append(box)
+        alone = state.alone(c, box)
+        most = max(state.box_counts.values(), default=1)
+        shares = [state.box_counts.get(kind, 1) / most for kind in kinds]
+        takes = [_takes(plain, alone.copy(), p, box, kinds, shares) for p in same]
+        order = sorted(range(len(same)), key=lambda t: -takes[t])  # stable: ties keep the ranking
+        return ([same[t] for t in order] + ranked[len(same) :])[:k]
+
+    def plain(self) -> FeatureScore:
+        """This policy without the capacity re-ordering: what fills a container in the capacity test."""
+        if self._plain is None:
+            self._plain = dataclasses.replace(self, capacity=0)
+        return self._plain
+
+    def ranked(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
         """The k best feasible placements by the weighted features, best first.
 
         With RERANK_TERMS weighed, the kernel ranks max(k, rerank) candidates by the kernel features and
@@ -206,3 +256,25 @@ class FeatureScore:
             state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=weights,
             in_order=self.in_order, search=search, enough=k, dead_gaps=gaps,
         )
+
+
+def _takes(
+    policy: FeatureScore, one: ShipmentState, p: Placement, box: Box, kinds: list[Box], shares: list[float]
+) -> float:
+    """The box volume a container still takes after `box` is placed at `p`: `one` (the container alone,
+    ShipmentState.alone: changed) filled by `policy` with one of `kinds` at a time, the first of them that
+    still fits each time, until none does; each box's volume weighed by its kind's share (its count over
+    the most frequent kind's), since a kind seen rarely will not come often enough to fill what is left."""
+    one.place(dataclasses.replace(p, container=0), box)
+    volume = 0.0
+    placed = True
+    while placed:
+        placed = False
+        for kind, share in zip(kinds, shares, strict=True):
+            q = policy.choose(one, kind)
+            if q is not None:
+                one.place(q, kind)
+                volume += share * q.volume
+                placed = True
+                break
+    return volume

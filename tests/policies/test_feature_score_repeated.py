@@ -54,7 +54,9 @@ def test_a_box_that_a_few_copies_fill_the_container_with_ranks_as_without_the_of
     assert FeatureScore().rank(state, big, 5) != FeatureScore(repeated={}).rank(state, big, 5)
     bigger = Box(20, 15, 9)
     assert ContainerSpec(60, 40, 30).volume < REPEATED_SMALL * bigger.volume
-    assert FeatureScore().rank(state, bigger, 5) == FeatureScore(repeated={}).rank(state, bigger, 5)
+    # (without the capacity re-ordering, which fills the container with the small kinds, under the offsets)
+    plain = FeatureScore(repeated={}, capacity=0)
+    assert FeatureScore(capacity=0).rank(state, bigger, 5) == plain.rank(state, bigger, 5)
 
 
 def test_a_flow_of_new_boxes_ranks_as_without_the_offsets() -> None:
