@@ -203,7 +203,8 @@ class FeatureScore:
     def rank(self, state: ShipmentState, box: Box, k: int) -> list[Placement]:
         """The k best feasible placements, best first: `ranked` (below), then where the flow repeats and
         the box is large, its first container's candidates by what the container still takes (capacity)."""
-        if not self.capacity or state.repetition < CAPACITY_FLOW:
+        small = state.uniform and state.container.volume >= REPEATED_SMALL * box.volume  # (types: per container)
+        if not self.capacity or state.repetition < CAPACITY_FLOW or small:
             return self.ranked(state, box, k)
         ranked = self.ranked(state, box, max(k, self.capacity))
         if len(ranked) < 2:

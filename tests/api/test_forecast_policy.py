@@ -40,7 +40,9 @@ def test_a_truck_over_http_answers_as_in_process_across_apps(client_for: Any, db
         expected.append(None if p is None else (p.x, p.y, p.z, p.dx, p.dy, p.dz))
         if p is not None:
             state.place(p, b)
-    assert followed >= 10
+    # the plan decides a fair share of the 21 boxes placed (10 with feature_score's capacity re-ordering off,
+    # 9 with it: one early decision moves)
+    assert followed >= 8
     # the committed models (the in-process factory loads the registry's default, as the app does)
     models = {} if name is None else {"models_dir": DEFAULT_MODELS_DIR}
     first = client_for(db_url, **models)

@@ -59,7 +59,10 @@ POLICIES: dict[str, Callable[[], Policy]] = {
     "walle_cells": lambda: WallE(search="cells"),
     "walle_lined_up": lambda: WallE(containers="lined_up"),
     "walle_seed_cells": lambda: WallESeed(search="cells"),
-    "feature_score_points": lambda: FeatureScore(cells_below=0),
+    # the oracle models feature_score's weighted ranking (`FeatureScore.ranked`); the capacity re-ordering on
+    # top of it is checked against a fill worked out by hand in test_feature_score_capacity.py
+    "feature_score": lambda: FeatureScore(capacity=0),
+    "feature_score_points": lambda: FeatureScore(cells_below=0, capacity=0),
 }
 SUPPORTS = ("corners", "full", "none")
 
