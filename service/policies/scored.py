@@ -88,7 +88,8 @@ imm-tiling went 359 / 435 / 409 -> 354 / 421 / 405 containers (without the offse
 
 CAPACITY_FLOW = 0.5
 """ShipmentState.repetition from which `capacity` re-orders a large box's candidates (the kinds seen then
-foretell the next boxes; RS's 125 kinds stay below it, cut pieces and mixed parcels near 0)."""
+foretell the next boxes). thpack9-like flows pass it within their first boxes, RS once its 35 kinds (by
+sorted sides) repeat; cut pieces and mixed parcels stay near 0."""
 
 RERANK_TERMS = (
     "dead_top",  # (g - best[g]) / H, g = H - (z + dz): the gap above the box that no stack of the sides seen can fill
