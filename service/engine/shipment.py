@@ -272,21 +272,24 @@ class ShipmentState:
             return None
         return min(holding, key=lambda t: (self.types[t].cost, -self.types[t].volume, t))
 
+    def spec_for(self, c: int, box: Box = WEIGHTLESS) -> ContainerSpec:
+        """Container c's type: an open one's (spec_of), or for c == n_open the type the next container takes
+        for `box` (InvalidInput when none holds it)."""
+        if c > self.n_open or c < 0:
+            raise ValueError(f"container {c} is neither open nor the next one ({self.n_open} open)")
+        if c < self.n_open:
+            return self.spec_of(c)
+        t = self.new_type(box)
+        if t is None:
+            raise InvalidInput(f"no container type holds {box}")
+        return self.types[t]
+
     def alone(self, c: int, box: Box = WEIGHTLESS) -> ShipmentState:
         """Container c as a shipment of its own: one container of its type, under the same support rule,
         holding c's placements (replayed in their order, as container 0). c == n_open: an empty one of the
         type the next container takes for `box` (none open). What a policy asks "what could this
         container still take?" of, without the other containers."""
-        if c > self.n_open or c < 0:
-            raise ValueError(f"container {c} is neither open nor the next one ({self.n_open} open)")
-        if c == self.n_open:
-            t = self.new_type(box)
-            if t is None:
-                raise InvalidInput(f"no container type holds {box}")
-            spec = self.types[t]
-        else:
-            spec = self.spec_of(c)
-        one = ShipmentState(spec, 1, self.support)
+        one = ShipmentState(self.spec_for(c, box), 1, self.support)
         for p, placed in zip(self.placements, self.boxes, strict=True):
             if p.container == c:
                 one.place(Placement(0, p.x, p.y, p.z, p.dx, p.dy, p.dz, p.orientation, p.score),

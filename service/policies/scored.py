@@ -211,8 +211,7 @@ class FeatureScore:
         if len(ranked) < 2:
             return ranked[:k]
         c = ranked[0].container
-        spec = state.spec_of(c) if c < state.n_open else state.types[state.new_type(box) or 0]
-        if spec.volume >= REPEATED_SMALL * box.volume:  # the repeated offsets act there instead
+        if state.spec_for(c, box).volume >= REPEATED_SMALL * box.volume:  # the repeated offsets act there instead
             return ranked[:k]
         same = list(itertools.takewhile(lambda p: p.container == c, ranked[: self.capacity]))
         if len(same) < 2:
