@@ -20,7 +20,8 @@ one), a plan from the present state serves this decision alone; where no slot is
 has no score (null over HTTP): the plan chose it, no score did. Anything else (several containers,
 container types, a new or mixed flow, a box of unknown kind) is the base's decision unchanged; so are
 `rank` and the planners' view (`planning`). A given order's copy (`given`, planners.plan_given) plans
-for the rest of the order's list instead of a forecast. The planners ask `planned` first: a look-ahead
+for the rest of the order's list instead of a forecast, piloted (GIVEN_PILOT), and stops planning at the
+order's deadline. The planners ask `planned` first: a look-ahead
 takes the ready slot of the box in hand, a pick the buffered box whose ready slot comes first in the
 plan (planners.lookahead, planners.pick); what the plan does not decide they rank as the base does.
 
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import time
 from collections import Counter, OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -70,6 +72,23 @@ feature_score 86.1 %. Every BR problem's first plan holds at most 437 boxes (BR1
 before."""
 MEMO = 256
 """Plans kept per process (least recently used dropped)."""
+GIVEN_PILOT = 4
+"""Blocks a given order's plan tries at each step (blocks.build's pilot: each placed on a copy, the truck
+finished without a pilot, the block after which it holds the most kept), where the plan is for at most
+GIVEN_PILOT_BOXES boxes. A given order knows what is still to come and is one request, so its plans may
+cost more than an online decision's. BR-like trucks of the tuning seeds (20 each), given orders through
+planners.plan_given (`training.evaluate --mode order-given --dataset br-like`), fill %, without -> with:
+74.8 -> 76.7 (seed 1000), 75.6 -> 76.0 (2000), 75.5 -> 75.6 (3000); 36 trucks better, 24 worse (sign test
+p = 0.16); an order's median time 1.07 -> 2.17 s (seed 1000, two at a time on two cores). A pilot of 8:
+75.5 at seed 1000, its slowest orders near the 8 s budget (3.4 s median). Measured first without the
+look-ahead (each decision the plan's slot or the base's): 8 blocks, +1.47 / +1.37 / +1.74 at the three
+seeds (38 better, 22 worse). Online plans (forecasts, not given) stay unpiloted: 8 blocks there gained
++0.36 / +0.21 / +0.73 (34 better, 25 worse, p = 0.30) for a decision p99 of about 280 against 70 ms."""
+GIVEN_PILOT_BOXES = 300
+"""The most boxes a given order's plan is piloted for (GIVEN_PILOT): a larger plan costs more than the
+order's budget allows. Three kinds of small cartons in a truck, piloted over 8 blocks, a given order of
+300 took 1.3 s, of 400 2.4 s, of 600 4.9 s (1.0 s unpiloted). BR's problems hold up to 476 boxes (BR1):
+while more than 300 are still to come, their plans are not piloted."""
 
 
 class Ranking(Policy, Protocol):
@@ -107,6 +126,9 @@ class Forecast:
     order: tuple[Box, ...] | None = None
     """A given order's boxes, in their listed sequence, where this copy serves that order alone (`given`):
     its plans are for the boxes of the order still to come, not for a forecast of them."""
+    deadline: float | None = None
+    """A given order's time budget, as a time.perf_counter() value (`given`): from then on this copy plans
+    no more and its base decides, as the order's look-ahead stops (planners.ORDER_GIVEN_SECONDS)."""
 
     @property
     def comparable_scores(self) -> bool:
@@ -131,17 +153,19 @@ class Forecast:
                 self._kinds_from.append(len(seen))
             self._kinds_from.reverse()
 
-    def given(self, order: Sequence[Box]) -> Forecast:
+    def given(self, order: Sequence[Box], deadline: float | None = None) -> Forecast:
         """A copy for one order whose boxes arrive in the listed sequence (planners.plan_given), with a
         memo of its own: where it plans, the plan is for the rest of `order` (the box in hand, `offer`,
-        and every box after it) instead of the kinds seen so far in their proportions. The gate also opens
-        where that rest repeats (REPEATED_COMING).
+        and every box after it) instead of the kinds seen so far in their proportions, piloted where it is
+        for at most GIVEN_PILOT_BOXES boxes (GIVEN_PILOT). The gate also opens where that rest repeats
+        (REPEATED_COMING). Past `deadline` (a time.perf_counter() value) it plans no more: a truck of 2000
+        small cartons took 37.6 s with a plan every EVERY placements to the end, against the order's 8 s.
 
         Why: BR-like trucks of the tuning seeds (20 each), given orders, fill %: 73.64 -> 74.79 (seed
         1000) and 73.70 -> 75.62 (seed 2000); with the gate of the boxes placed alone 74.00 / 74.88; the
         first plan after 20 placements instead of WARM (rest gate at 0.5) 74.32 / 75.50, after 1 placement
         73.44 (seed 1000; every 4: 73.60)."""
-        return dataclasses.replace(self, order=tuple(order))
+        return dataclasses.replace(self, order=tuple(order), deadline=deadline)
 
     def offer(self, index: int) -> None:
         """The box in hand is order[index] (a copy made by `given`; plan_given tells it before each
@@ -182,6 +206,8 @@ class Forecast:
         n = len(state.placements)
         if not self._forecasts(state) or n < self.warm:
             return None
+        if self.deadline is not None and time.perf_counter() >= self.deadline:
+            return None  # a given order past its budget: the base decides the rest
         at = self.warm + (n - self.warm) // self.every * self.every  # the last scheduled point
         slots = self._plan(state, at)
         taken = {_key(p) for p in state.placements[at:]}
@@ -231,8 +257,9 @@ class Forecast:
             return ()
         best: tuple[int, tuple[Slot, ...]] | None = None
         view = self.builder.planning()
+        pilot = GIVEN_PILOT if coming is not None and len(boxes) <= GIVEN_PILOT_BOXES else 0
         for order in PLAN_ORDERS:
-            steps, _, after = blocks.build(view, state, boxes, order, blocks.BLOCK_SCORES[0][1])
+            steps, _, after = blocks.build(view, state, boxes, order, blocks.BLOCK_SCORES[0][1], pilot=pilot)
             volume = int(after.packed_volume.sum())
             if best is None or volume > best[0]:
                 best = (volume, tuple((boxes[i], p) for i, p in steps))

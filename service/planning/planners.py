@@ -51,7 +51,8 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
   held (every corner of the footprint at the resting level, so no box bridges a gap and leaves a
   hollow under it) while some buffered box fits that way, and under "none" only when none does.
 - Order "given": every box in the listed order, each decision a look-ahead over the next boxes of
-  the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own.
+  the list; past its time budget (ORDER_GIVEN_SECONDS) the remaining decisions are the policy's own
+  (a policy that plans for the rest of the list, forecast's `given` copy, stops planning there too).
 - Order "free": the boxes sorted by each of FREE_ORDERINGS in turn (descending, stable), each order
   placed greedily with the policy; the best by the value below is kept. The first pass of all (a block
   build, below, where there is one, else the first ordering) runs to the end; a further pass starts only
@@ -162,7 +163,7 @@ of 6 94.6 -> 95.1 / 94.5 -> 94.3, of 7 94.4 -> 95.4 / 94.5 -> 95.2, of 10 96.0 -
 A small buffer often holds no box that fits flat, and then a box that bridges now beats one that fits
 flat only later."""
 ORDER_GIVEN_SECONDS = 8.0
-"""Budget of an order in the given sequence: past it, decisions no longer look ahead."""
+"""Budget of an order in the given sequence: past it, decisions no longer look ahead, nor plan (forecast)."""
 ORDER_FREE_SECONDS = (0.9, 9.0)
 """Budget of a free order: 0.9 s for up to 400 boxes, rising linearly to 9 s at 5000 (free_budget)."""
 
@@ -458,9 +459,9 @@ def plan_given(
     """Every box in the listed order, each decision seeing the next `depth` boxes of the list; a policy
     that plans for the rest of a flow (forecast: `given`) plans for the rest of the list."""
     deadline = time.perf_counter() + seconds
-    given: Callable[[Sequence[Box]], Policy] | None = getattr(policy, "given", None)
+    given: Callable[[Sequence[Box], float | None], Policy] | None = getattr(policy, "given", None)
     if given is not None:
-        policy = given(boxes)
+        policy = given(boxes, deadline)  # its plans stop at the order's deadline too
     offer: Callable[[int], None] | None = getattr(policy, "offer", None)
 
     def decide(trial: ShipmentState, i: int) -> Placement | None:

@@ -278,3 +278,49 @@ def test_given_orders_follow_the_rest_of_the_list_where_a_forecast_would_not() -
     forecasting = planners.plan_given(unbound, ShipmentState(TRUCK, 1, "corners"), boxes)
     assert plan.steps != forecasting.steps
     check(TRUCK, plan.state, boxes, [i for i, _ in plan.steps], "corners")
+
+
+def test_a_given_order_pilots_its_plans_and_an_online_forecast_does_not(monkeypatch: pytest.MonkeyPatch) -> None:
+    from service.planning import blocks, planners
+
+    # each block build records its pilot: a given order's plans try GIVEN_PILOT blocks at each step while
+    # at most GIVEN_PILOT_BOXES boxes are still to come, an online forecast's never
+    pilots: list[tuple[int, int]] = []
+    real_build = blocks.build
+
+    def build(*args: object, **kwargs: object) -> object:
+        pilots.append((len(args[2]), int(kwargs.get("pilot", 0))))  # type: ignore[arg-type, call-overload]
+        return real_build(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(blocks, "build", build)
+    boxes = small_truck(40, seed=3)
+    run(Forecast(), TRUCK, boxes)
+    assert pilots and all(pilot == 0 for _, pilot in pilots)
+    pilots.clear()
+    monkeypatch.setattr(forecast, "GIVEN_PILOT_BOXES", 25)
+    planners.plan_given(Forecast(), ShipmentState(TRUCK, 1, "corners"), boxes)
+    assert {pilot for n, pilot in pilots if n <= 25} == {forecast.GIVEN_PILOT}
+    assert {pilot for n, pilot in pilots if n > 25} == {0}  # a longer rest: unpiloted
+
+
+def test_a_given_order_past_its_deadline_is_decided_by_the_base() -> None:
+    from service.planning import planners
+
+    # with no time left the order's copy plans nothing: every box is the base's own decision, in turn
+    boxes = small_truck(50, seed=11)
+    late = planners.plan_given(Forecast(), ShipmentState(TRUCK, 1, "corners"), boxes, seconds=0.0)
+    base, placed, _ = run(FeatureScore(), TRUCK, boxes)
+    assert [i for i, _ in late.steps] == placed
+    assert [as_row(p) for _, p in late.steps] == [as_row(p) for p in base.placements]
+    # the same state and box in hand: a copy in time holds a slot for it, one past its deadline none
+    n = forecast.WARM + 5
+    state, _, _ = run(Forecast(), TRUCK, boxes[:n])
+    timely, late_copy = Forecast().given(boxes), Forecast().given(boxes, deadline=0.0)
+    timely.offer(n)
+    late_copy.offer(n)
+    assert timely.planned(state, boxes[n]) is not None
+    assert late_copy.planned(state, boxes[n]) is None
+    # in time, the same order is planned and packs differently
+    planned = planners.plan_given(Forecast(), ShipmentState(TRUCK, 1, "corners"), boxes)
+    assert [as_row(p) for _, p in planned.steps] != [as_row(p) for _, p in late.steps]
+    check(TRUCK, late.state, boxes, [i for i, _ in late.steps], "corners")
