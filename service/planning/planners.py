@@ -193,8 +193,14 @@ PILOT_SHARE = 0.8
 """The share of the budget by which a piloted build must be expected to end to start."""
 PATTERN_SHARE = 0.5
 """The share of a free order's budget by which the pilot of repeated patterns (patterns.py) stops."""
-COLUMN_SHARE = 0.25
-"""The share of a free order's budget column generation (columns.py) may take before the block builds."""
+COLUMN_SHARE = 0.6
+"""The share of a free order's budget column generation (columns.py) may take before the block builds.
+Its integer solution is often as few containers as the layouts allow, but its pricing rounds take a few
+tenths of a second on an order of about 100 boxes: on thpack9-like orders (imm-like and imm-tiling, 30
+problems each at tuning seeds 1000 / 2000 / 3000, forecast, the 0.9 s budget) 0.25 -> 0.6 packed two
+problems of seed 1000's imm-like set in one container fewer each (574 -> 572) and left the other 178 as
+they were; 0.45 and 0.8 packed as 0.6 (imm-like, seeds 1000 and 2000), so the middle of that plateau.
+The block builds and the patterns after it have the rest of the budget."""
 DISTINCT_WAYS: tuple[tuple[str, BlockScore], ...] = (
     ("wall", BLOCK_SCORES[0][1]),
     ("level", BLOCK_SCORES[0][1]),
