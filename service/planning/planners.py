@@ -33,7 +33,8 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
 - Pick: each buffered box's best placement by the policy; preferred: an earlier container, then the
   lowest resting level z, then the larger box, then the policy's score. The best PICK_ROLLOUTS of
   those are each followed by a roll-out of the other buffered boxes and the upcoming ones (at most
-  LOOKAHEAD_DEPTH boxes); the best roll-out wins, ties to the preferred one. A wide buffer (at least
+  LOOKAHEAD_DEPTH boxes); the best roll-out wins, ties to the preferred one. In a small container
+  (DEEP_PICK_CELLS) every buffered box is rolled out so, over all the others. A wide buffer (at least
   REGRET_BUFFER boxes; not in a flow over several containers whose boxes repeat, REPEATED_FLOW), with a
   policy whose scores compare across boxes (`comparable_scores`: feature_score, and packman ranking its
   candidates), is picked from by regret instead: each box's two best placements; preferred: an earlier container,
@@ -135,6 +136,17 @@ REPEATED_FLOW = 0.5
 containers is picked from as from a small buffer whatever its size: there the lowest level and the
 larger box build like boxes into layers, and roll-outs of the buffered boxes foretell the next ones
 (imm-like above). Cut pieces and mixed parcels do not repeat (0); imm-like problems repeat (near 1)."""
+DEEP_PICK_CELLS = 4096
+"""Containers of at most this many heightmap cells (L x W: a 64 x 64 floor) are picked from with every
+buffered box's placement rolled out (not only the best PICK_ROLLOUTS), each roll-out over all the other
+buffered boxes (at least LOOKAHEAD_DEPTH boxes, the upcoming ones after them): there a roll-out placement
+costs little. Tuning seeds, forecast, a buffer of 10, before -> after: RS fill % (100 episodes each)
+none 97.56 / 97.69 / 97.35 -> 98.01 / 97.86 / 97.93 (seeds 1000 / 2000 / 3000), corners 97.17 / 97.36 ->
+97.87 / 97.70, upright 89.76 / 89.90 -> 90.65 / 91.22; containers a problem (30 each) imm-like 21.70 /
+23.80 -> 21.60 / 23.43, imm-tiling 11.70 / 13.93 -> 11.60 / 13.90. A pick in a 10 x 10 bin then takes
+about 4 ms (p50; 1.2 before). The best 6 rolled out packed within 0.3 of all 10 either way. In a 587 x
+233 truck all 10 packed 75.25 -> 74.79 (10 BR-like trucks, seed 1000) for a pick p99 of 222 against 47
+ms, hence the size gate. A buffer of 3 rolls out as before (its 3 options, each over the other 2)."""
 PICK_NEXT = 3
 """Options of a wide pick, where another container may still open, that are judged by the best next
 pick they leave (module docstring). Cut 10 / parcels 20 episodes at seeds 1000 / 2000, feature_score, a
@@ -411,6 +423,9 @@ def pick(
         return _by_next_pick(policy, state, boxes, options)
     if rollouts <= 1 or len(boxes) + len(upcoming) <= 1:
         return Pick(options[0][1], options[0][2])
+    if max(t.cells for t in state.types) <= DEEP_PICK_CELLS:
+        # a small container: every option rolled out over every other box within reach (DEEP_PICK_CELLS)
+        rollouts, depth = max(rollouts, len(options)), max(depth, len(boxes) - 1)
     best, best_value = options[0], None
     for option in options[:rollouts]:
         _, i, p = option

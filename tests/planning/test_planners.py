@@ -10,13 +10,16 @@ import pytest
 from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, warm_up
 from service.planning import LOOKAHEAD_K, candidates, lookahead, pick, plan_free, plan_given
 from service.planning.planners import (
+    DEEP_PICK_CELLS,
     FLAT_FIRST_BUFFER,
     FREE_ORDERINGS,
     FREE_RESTARTS,
     FREE_WORK,
+    LOOKAHEAD_DEPTH,
     NEXT_WEIGHT,
     PICK_NEXT,
     PICK_REGRET,
+    PICK_ROLLOUTS,
     REGRET_BUFFER,
     REPEATED_FLOW,
     _greedy,
@@ -224,6 +227,66 @@ def test_a_wide_pick_with_scores_that_do_not_compare_is_the_small_buffers_pick(
         assert wide is not None
         state.place(wide.placement, buffer.pop(wide.index))
         buffer.extend(b for b in [next(rest, None)] if b is not None)
+
+
+def _buffered_picks(
+    spec: ContainerSpec, flow: list[Box], steps: int, monkeypatch: pytest.MonkeyPatch
+) -> tuple[list[tuple[Box, Placement]], list[list[int]]]:
+    """Picks from a buffer of 10 in one container of `spec`: (the placements made, for each pick the box
+    count of each roll-out it made)."""
+    from service.planning import planners
+
+    rollouts: list[int] = []
+
+    def spy(policy: Policy, state: ShipmentState, bs: list[Box], score: float) -> tuple[int, int, float]:
+        rollouts.append(len(bs))
+        return _rollout(policy, state, bs, score)
+
+    monkeypatch.setattr(planners, "_rollout", spy)
+    state = ShipmentState(spec, 1, "corners")
+    buffer, rest = flow[:10], iter(flow[10:])
+    placed: list[tuple[Box, Placement]] = []
+    made: list[list[int]] = []
+    for _ in range(steps):
+        rollouts.clear()
+        chosen = pick(FeatureScore(), state, buffer)
+        if chosen is None:
+            break
+        made.append(list(rollouts))
+        box = buffer.pop(chosen.index)
+        state.place(chosen.placement, box)
+        placed.append((box, chosen.placement))
+        buffer.extend(b for b in [next(rest, None)] if b is not None)
+    return placed, made
+
+
+def test_a_pick_in_a_small_container_rolls_out_every_buffered_box_over_all_the_others(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # an RS-like flow in a 10 x 10 x 10 bin (100 cells <= DEEP_PICK_CELLS), a buffer of 10: each pick rolls
+    # out every buffered box that fits somewhere, each over the 9 others (not PICK_ROLLOUTS over 5)
+    rng = np.random.default_rng(11)
+    flow = [Box(*(int(v) for v in rng.integers(1, 6, 3))) for _ in range(200)]
+    spec = ContainerSpec(10, 10, 10)
+    assert spec.cells <= DEEP_PICK_CELLS
+    placed, made = _buffered_picks(spec, flow, 40, monkeypatch)
+    assert len(placed) >= 30
+    assert all(counts == [9] * len(counts) for counts in made)
+    assert max(len(counts) for counts in made) == 10 and PICK_ROLLOUTS < 10
+    replay((10, 10, 10), [as_row(p) for _, p in placed], support="corners", max_containers=1,
+           boxes=[given(b) for b, _ in placed])
+
+
+def test_a_pick_in_a_large_container_rolls_out_as_before(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the same in a 90 x 50 floor (4500 cells > DEEP_PICK_CELLS): PICK_ROLLOUTS roll-outs of
+    # LOOKAHEAD_DEPTH boxes each
+    rng = np.random.default_rng(11)
+    flow = [Box(*(int(v) for v in rng.integers(8, 26, 3))) for _ in range(60)]
+    spec = ContainerSpec(90, 50, 40)
+    assert spec.cells > DEEP_PICK_CELLS
+    placed, made = _buffered_picks(spec, flow, 12, monkeypatch)
+    assert len(placed) == 12
+    assert all(counts == [LOOKAHEAD_DEPTH] * PICK_ROLLOUTS for counts in made)
 
 
 def test_a_pick_under_support_none_places_flat_while_some_box_fits_flat() -> None:
