@@ -17,7 +17,8 @@ Criteria, where the issue leaves them open (measured with `python -m training.ev
   (BR-like, 20 trucks, seed 1000, fill %; feature_score -> forecast): online 70.8 -> 73.2, look-ahead 5
   72.7 -> 73.6, buffer 3 72.5 -> 73.6, buffer 10 73.7 -> 74.4. What the plan does not decide is planned
   as below.
-- Look-ahead: the policy's top LOOKAHEAD_K placements of the box in hand, ranked by the policy itself
+- Look-ahead: the policy's top LOOKAHEAD_K placements of the box in hand (LOOKAHEAD_WIDE_K in the last
+  container where it is small, LOOKAHEAD_WIDE_CELLS), ranked by the policy itself
   (every cell where its own decision searches so), each followed by a roll-out of at most
   LOOKAHEAD_DEPTH upcoming boxes with the planning view. Where the view searches differently from the
   decision (`searches()`: feature_score's points against every cell, for a flow of new boxes), the
@@ -110,6 +111,19 @@ from .blocks import ANCHOR_ORDERS, BLOCK_SCORES, BlockScore
 LOOKAHEAD_K = 3
 """Candidates of the box in hand that are rolled out (3: about 4 ms p50 at depth 5 on 16 x 80x45x45,
 inside the 5 ms budget; tests/benchmarks/bench_planning.py)."""
+LOOKAHEAD_WIDE_K = 10
+"""Candidates of the box in hand that are rolled out in a small container (LOOKAHEAD_WIDE_CELLS): the
+seed's top-K."""
+LOOKAHEAD_WIDE_CELLS = 2048
+"""Where no further container may open and the container has at most this many heightmap cells (L x W),
+LOOKAHEAD_WIDE_K candidates are rolled out, not LOOKAHEAD_K: a roll-out placement costs little there
+(the 80 x 45 cut container, 3600 cells, keeps 3 for its 5 ms budget). Tuning seeds, forecast, a look-ahead
+of 5, RS fill % (100 episodes each), K = 3 -> 10: none 87.21 / 86.89 / 86.88 -> 88.47 / 88.11 / 86.79
+(seeds 1000 / 2000 / 3000), corners 82.70 / 83.11 / 82.40 -> 83.91 / 83.31 / 84.37, upright 64.74 /
+61.06 -> 66.42 / 65.72; at seed 1000, 107 episodes better and 76 worse (sign test p = 0.03); a decision
+about 3.5 against 1.1 ms (p50). Where another container may open, every rolled-out box is placed anyway
+and 10 candidates only gave the comparison more ties to break by chance: imm-like (30 problems) 21.33 /
+22.83 -> 21.53 / 22.77 containers a problem (seeds 1000 / 2000), imm-tiling 11.60 -> 11.63 (1000)."""
 LOOKAHEAD_DEPTH = 5
 """Upcoming boxes a roll-out places at most (the rest of a longer list is ignored)."""
 PICK_ROLLOUTS = 3
@@ -331,6 +345,8 @@ def lookahead(
     future = list(upcoming[:depth])
     if not future:
         return next(iter(candidates(policy, state, box, 1)), None)
+    if state.max_containers <= max(state.n_open, 1) and max(t.cells for t in state.types) <= LOOKAHEAD_WIDE_CELLS:
+        k = max(k, LOOKAHEAD_WIDE_K)  # the last small container: more candidates (LOOKAHEAD_WIDE_CELLS)
     ranked = candidates(policy, state, box, k)
     if len(ranked) <= 1:
         return ranked[0] if ranked else None

@@ -16,6 +16,8 @@ from service.planning.planners import (
     FREE_RESTARTS,
     FREE_WORK,
     LOOKAHEAD_DEPTH,
+    LOOKAHEAD_WIDE_CELLS,
+    LOOKAHEAD_WIDE_K,
     NEXT_WEIGHT,
     PICK_NEXT,
     PICK_REGRET,
@@ -287,6 +289,45 @@ def test_a_pick_in_a_large_container_rolls_out_as_before(monkeypatch: pytest.Mon
     placed, made = _buffered_picks(spec, flow, 12, monkeypatch)
     assert len(placed) == 12
     assert all(counts == [LOOKAHEAD_DEPTH] * PICK_ROLLOUTS for counts in made)
+
+
+def _lookahead_rollouts(spec: ContainerSpec, n_containers: int, monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """How many candidates each look-ahead of 5 rolls out, over a flow of sides 2..5 in `spec`."""
+    from service.planning import planners
+
+    calls = 0
+
+    def spy(policy: Policy, state: ShipmentState, bs: list[Box], score: float) -> tuple[int, int, float]:
+        nonlocal calls
+        calls += 1
+        return _rollout(policy, state, bs, score)
+
+    monkeypatch.setattr(planners, "_rollout", spy)
+    rng = np.random.default_rng(5)
+    flow = [Box(*(int(v) for v in rng.integers(2, 6, 3))) for _ in range(40)]
+    state = ShipmentState(spec, n_containers, "corners")
+    made = []
+    for n in range(20):
+        calls = 0
+        p = lookahead(FeatureScore(), state, flow[n], flow[n + 1 : n + 6])
+        assert p is not None
+        made.append(calls)
+        state.place(p, flow[n])
+    return made
+
+
+def test_a_lookahead_in_the_last_small_container_rolls_out_the_seeds_top_10(monkeypatch: pytest.MonkeyPatch) -> None:
+    made = _lookahead_rollouts(ContainerSpec(10, 10, 10), 1, monkeypatch)
+    assert max(made) == LOOKAHEAD_WIDE_K > LOOKAHEAD_K
+
+
+def test_a_lookahead_rolls_out_lookahead_k_where_another_container_may_open_or_the_floor_is_large(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    assert max(_lookahead_rollouts(ContainerSpec(10, 10, 10), 4, monkeypatch)) == LOOKAHEAD_K
+    large = ContainerSpec(50, 45, 10)
+    assert large.cells > LOOKAHEAD_WIDE_CELLS
+    assert max(_lookahead_rollouts(large, 1, monkeypatch)) == LOOKAHEAD_K
 
 
 def test_a_pick_under_support_none_places_flat_while_some_box_fits_flat() -> None:
