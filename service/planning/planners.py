@@ -226,7 +226,8 @@ tenths of a second on an order of about 100 boxes: on thpack9-like orders (imm-l
 problems each at tuning seeds 1000 / 2000 / 3000, forecast, the 0.9 s budget) 0.25 -> 0.6 packed two
 problems of seed 1000's imm-like set in one container fewer each (574 -> 572) and left the other 178 as
 they were; 0.45 and 0.8 packed as 0.6 (imm-like, seeds 1000 and 2000), so the middle of that plateau.
-The block builds and the patterns after it have the rest of the budget."""
+The block builds and the patterns keep their own share (up to half the budget): where the columns take
+longer than that, they are skipped and the sorted passes and the climb use the rest."""
 DISTINCT_WAYS: tuple[tuple[str, BlockScore], ...] = (
     ("wall", BLOCK_SCORES[0][1]),
     ("level", BLOCK_SCORES[0][1]),
