@@ -346,7 +346,7 @@ def lookahead(
     future = list(upcoming[:depth])
     if not future:
         return next(iter(candidates(policy, state, box, 1)), None)
-    if state.max_containers <= max(state.n_open, 1) and max(t.cells for t in state.types) <= LOOKAHEAD_WIDE_CELLS:
+    if not _another_may_open(state) and _floor_cells(state) <= LOOKAHEAD_WIDE_CELLS:
         k = max(k, LOOKAHEAD_WIDE_K)  # the last small container: more candidates (LOOKAHEAD_WIDE_CELLS)
     ranked = candidates(policy, state, box, k)
     if len(ranked) <= 1:
@@ -381,6 +381,17 @@ def _searches_alike(policy: Policy, view: Policy, state: ShipmentState, box: Box
     mine: Callable[[ShipmentState, Box], str | None] | None = getattr(policy, "searches", None)
     theirs: Callable[[ShipmentState, Box], str | None] | None = getattr(view, "searches", None)
     return mine is None or theirs is None or mine(state, box) == theirs(state, box)
+
+
+def _another_may_open(state: ShipmentState) -> bool:
+    """Whether a container beyond the open ones may still open (a roll-out's boxes are then all placed)."""
+    return state.max_containers > max(state.n_open, 1)
+
+
+def _floor_cells(state: ShipmentState) -> int:
+    """The largest heightmap (L x W cells) among the state's container types: what a roll-out placement
+    costs grows with it (DEEP_PICK_CELLS, LOOKAHEAD_WIDE_CELLS)."""
+    return max(t.cells for t in state.types)
 
 
 def _preference(p: Placement) -> tuple[int, int, int, float]:
@@ -422,7 +433,7 @@ def pick(
         chosen = pick(policy, flat, boxes, upcoming, rollouts, depth)
         if chosen is not None:
             return chosen
-    several = state.max_containers > max(state.n_open, 1)  # another container may still open
+    several = _another_may_open(state)
     comparable = bool(getattr(policy, "comparable_scores", False))
     wide = comparable and len(boxes) >= REGRET_BUFFER and not (several and state.repetition >= REPEATED_FLOW)
     options: list[tuple[tuple[float, ...], int, Placement]] = []
@@ -440,7 +451,7 @@ def pick(
         return _by_next_pick(policy, state, boxes, options)
     if rollouts <= 1 or len(boxes) + len(upcoming) <= 1:
         return Pick(options[0][1], options[0][2])
-    if max(t.cells for t in state.types) <= DEEP_PICK_CELLS:
+    if _floor_cells(state) <= DEEP_PICK_CELLS:
         # a small container: every option rolled out over every other box within reach (DEEP_PICK_CELLS)
         rollouts, depth = max(rollouts, len(options)), max(depth, len(boxes) - 1)
     best, best_value = options[0], None

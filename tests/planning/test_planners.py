@@ -231,20 +231,26 @@ def test_a_wide_pick_with_scores_that_do_not_compare_is_the_small_buffers_pick(
         buffer.extend(b for b in [next(rest, None)] if b is not None)
 
 
-def _buffered_picks(
-    spec: ContainerSpec, flow: list[Box], steps: int, monkeypatch: pytest.MonkeyPatch
-) -> tuple[list[tuple[Box, Placement]], list[list[int]]]:
-    """Picks from a buffer of 10 in one container of `spec`: (the placements made, for each pick the box
-    count of each roll-out it made)."""
+@pytest.fixture
+def rollouts(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The box count of each roll-out the planners make from now on (a spy on planners._rollout)."""
     from service.planning import planners
 
-    rollouts: list[int] = []
+    made: list[int] = []
 
     def spy(policy: Policy, state: ShipmentState, bs: list[Box], score: float) -> tuple[int, int, float]:
-        rollouts.append(len(bs))
+        made.append(len(bs))
         return _rollout(policy, state, bs, score)
 
     monkeypatch.setattr(planners, "_rollout", spy)
+    return made
+
+
+def _buffered_picks(
+    spec: ContainerSpec, flow: list[Box], steps: int, rollouts: list[int]
+) -> tuple[list[tuple[Box, Placement]], list[list[int]]]:
+    """Picks from a buffer of 10 in one container of `spec`: (the placements made, for each pick the box
+    count of each roll-out it made, as the `rollouts` spy saw them)."""
     state = ShipmentState(spec, 1, "corners")
     buffer, rest = flow[:10], iter(flow[10:])
     placed: list[tuple[Box, Placement]] = []
@@ -263,7 +269,7 @@ def _buffered_picks(
 
 
 def test_a_pick_in_a_small_container_rolls_out_every_buffered_box_over_all_the_others(
-    monkeypatch: pytest.MonkeyPatch,
+    rollouts: list[int],
 ) -> None:
     # an RS-like flow in a 10 x 10 x 10 bin (100 cells <= DEEP_PICK_CELLS), a buffer of 10: each pick rolls
     # out every buffered box that fits somewhere, each over the 9 others (not PICK_ROLLOUTS over 5)
@@ -271,7 +277,7 @@ def test_a_pick_in_a_small_container_rolls_out_every_buffered_box_over_all_the_o
     flow = [Box(*(int(v) for v in rng.integers(1, 6, 3))) for _ in range(200)]
     spec = ContainerSpec(10, 10, 10)
     assert spec.cells <= DEEP_PICK_CELLS
-    placed, made = _buffered_picks(spec, flow, 40, monkeypatch)
+    placed, made = _buffered_picks(spec, flow, 40, rollouts)
     assert len(placed) >= 30
     assert all(counts == [9] * len(counts) for counts in made)
     assert max(len(counts) for counts in made) == 10 and PICK_ROLLOUTS < 10
@@ -279,55 +285,46 @@ def test_a_pick_in_a_small_container_rolls_out_every_buffered_box_over_all_the_o
            boxes=[given(b) for b, _ in placed])
 
 
-def test_a_pick_in_a_large_container_rolls_out_as_before(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_pick_in_a_large_container_rolls_out_as_before(rollouts: list[int]) -> None:
     # the same in a 90 x 50 floor (4500 cells > DEEP_PICK_CELLS): PICK_ROLLOUTS roll-outs of
     # LOOKAHEAD_DEPTH boxes each
     rng = np.random.default_rng(11)
     flow = [Box(*(int(v) for v in rng.integers(8, 26, 3))) for _ in range(60)]
     spec = ContainerSpec(90, 50, 40)
     assert spec.cells > DEEP_PICK_CELLS
-    placed, made = _buffered_picks(spec, flow, 12, monkeypatch)
+    placed, made = _buffered_picks(spec, flow, 12, rollouts)
     assert len(placed) == 12
     assert all(counts == [LOOKAHEAD_DEPTH] * PICK_ROLLOUTS for counts in made)
 
 
-def _lookahead_rollouts(spec: ContainerSpec, n_containers: int, monkeypatch: pytest.MonkeyPatch) -> list[int]:
-    """How many candidates each look-ahead of 5 rolls out, over a flow of sides 2..5 in `spec`."""
-    from service.planning import planners
-
-    calls = 0
-
-    def spy(policy: Policy, state: ShipmentState, bs: list[Box], score: float) -> tuple[int, int, float]:
-        nonlocal calls
-        calls += 1
-        return _rollout(policy, state, bs, score)
-
-    monkeypatch.setattr(planners, "_rollout", spy)
+def _lookahead_rollouts(spec: ContainerSpec, n_containers: int, rollouts: list[int]) -> list[int]:
+    """How many candidates each look-ahead of 5 rolls out (the `rollouts` spy's calls), over a flow of
+    sides 2..5 in `spec`."""
     rng = np.random.default_rng(5)
     flow = [Box(*(int(v) for v in rng.integers(2, 6, 3))) for _ in range(40)]
     state = ShipmentState(spec, n_containers, "corners")
     made = []
     for n in range(20):
-        calls = 0
+        rollouts.clear()
         p = lookahead(FeatureScore(), state, flow[n], flow[n + 1 : n + 6])
         assert p is not None
-        made.append(calls)
+        made.append(len(rollouts))
         state.place(p, flow[n])
     return made
 
 
-def test_a_lookahead_in_the_last_small_container_rolls_out_the_seeds_top_10(monkeypatch: pytest.MonkeyPatch) -> None:
-    made = _lookahead_rollouts(ContainerSpec(10, 10, 10), 1, monkeypatch)
+def test_a_lookahead_in_the_last_small_container_rolls_out_the_seeds_top_10(rollouts: list[int]) -> None:
+    made = _lookahead_rollouts(ContainerSpec(10, 10, 10), 1, rollouts)
     assert max(made) == LOOKAHEAD_WIDE_K > LOOKAHEAD_K
 
 
 def test_a_lookahead_rolls_out_lookahead_k_where_another_container_may_open_or_the_floor_is_large(
-    monkeypatch: pytest.MonkeyPatch,
+    rollouts: list[int],
 ) -> None:
-    assert max(_lookahead_rollouts(ContainerSpec(10, 10, 10), 4, monkeypatch)) == LOOKAHEAD_K
+    assert max(_lookahead_rollouts(ContainerSpec(10, 10, 10), 4, rollouts)) == LOOKAHEAD_K
     large = ContainerSpec(50, 45, 10)
     assert large.cells > LOOKAHEAD_WIDE_CELLS
-    assert max(_lookahead_rollouts(large, 1, monkeypatch)) == LOOKAHEAD_K
+    assert max(_lookahead_rollouts(large, 1, rollouts)) == LOOKAHEAD_K
 
 
 def test_a_pick_under_support_none_places_flat_while_some_box_fits_flat() -> None:
