@@ -67,7 +67,8 @@ the best of the three orders), BR-like fill % / imm-like containers:
 - net of the strips and of the space above (kept): 86.3 / 656 (88.8 %);
 - the largest box first, then volume: 83.2 / 667; then volume net of strips and space above (kept):
   83.9 / 640 (85.9 %).
-Scoring by the share of the flat region covered packed 10-20 points less."""
+Scoring by the share of the flat region covered packed 10-20 points less. A pilot's finish
+(_finish_volume, through _block_pass) computes these two keys itself: a new score needs its line there."""
 
 RANDOM_TOP = 3
 """Blocks a randomised restart chooses among at each step, the i-th best with probability about
@@ -124,14 +125,6 @@ class _TopView:
         for x, y, z in _corners(hm, x0, y0, x1, y1).tolist():
             self.corners[x, y] = z
 
-    def copy(self) -> _TopView:
-        """An independent copy (a pilot's trial): the corners and the cached runs, whose arrays are
-        never changed, only replaced."""
-        other = _TopView.__new__(_TopView)
-        other.corners = dict(self.corners)
-        other._runs = dict(self._runs)
-        return other
-
     def runs(self, hm: np.ndarray, x: int, y: int, z: int) -> np.ndarray:
         """_runs_x(hm, x, y, z) (the caller does not change the array)."""
         found = self._runs.get((x, y, z))
@@ -179,12 +172,9 @@ class _Table(list[Row]):
     lefts: list[list[int]]
     """Each row's list of copies left (the same lists: a build pops them)."""
 
-    def __init__(self, rows: Sequence[Row], like: _Table | None = None):
+    def __init__(self, rows: Sequence[Row]):
         super().__init__(rows)
         self.lefts = [left for _, left, _ in self]
-        if like is not None and len(like) == len(self):
-            self.narrowest, self.lowest, self.orientations = like.narrowest, like.lowest, like.orientations
-            return
         self.narrowest = np.array([shape.narrowest for _, _, shape in self], dtype=np.int64)
         self.lowest = np.array([shape.lowest for _, _, shape in self], dtype=np.int64)
         parts = [
@@ -198,9 +188,6 @@ class _Table(list[Row]):
         """The copies left of each kind."""
         return np.array(list(map(len, self.lefts)), dtype=np.int64)
 
-    def copy_lefts(self) -> _Table:
-        """The same kinds with copies of the lists of copies left (a pilot's trial)."""
-        return _Table([(kind, list(left), shape) for kind, left, shape in self], self)
 
 
 def _shapes(state: ShipmentState, kinds: dict[Box, list[int]]) -> _Table:
@@ -319,10 +306,14 @@ def _block_pass(
     lowest: int,
     out: np.ndarray,
     write: bool,
+    best_by: int = -1,
 ) -> int:
-    """block_counts' enumeration: how many blocks fit, and with `write` each one's row into `out`."""
+    """block_counts' enumeration: how many blocks fit, and with `write` each one's row into `out`. With
+    best_by >= 0 only the best of them by BLOCK_SCORES[best_by] goes into out[0] (the first enumerated of
+    equal keys, as _options breaks ties), and the count is 1 or 0 (_finish_volume)."""
     n_runs = len(runs)
     n = 0
+    best0 = best1 = 0
     for r in range(orientations.shape[0]):
         dx, dy, dz = orientations[r, 0], orientations[r, 1], orientations[r, 2]
         copies = counts[orientations[r, 4]]
@@ -353,6 +344,12 @@ def _block_pass(
                 stranded = strip * nz_dz
                 if 0 < above < lowest:
                     stranded += above * nx_dx * ny_dy
+                if best_by >= 0:
+                    vol = nx * ny * nz * dx * dy * dz
+                    k0, k1 = (vol - stranded, vol) if best_by == 0 else (dx * dy * dz, vol - stranded)
+                    if n and (k0 < best0 or (k0 == best0 and k1 <= best1)):
+                        continue
+                    best0, best1, n = k0, k1, 0
                 out[n, 0] = r
                 out[n, 1] = ny
                 out[n, 2] = nx
@@ -426,6 +423,131 @@ def _runs_x(hm: np.ndarray, x: int, y: int, z: int) -> np.ndarray:
     return runs
 
 
+@njit(cache=True, nogil=True)
+def _corner_at(hm: np.ndarray, x: int, y: int) -> bool:
+    """Whether (x, y) is a back-left corner of a flat region (as _corners reads them)."""
+    z = hm[x, y]
+    return (x == 0 or hm[x - 1, y] != z) and (y == 0 or hm[x, y - 1] != z)
+
+
+@njit(cache=True, nogil=True)
+def _finish_volume(
+    hm: np.ndarray,
+    dead_z: np.ndarray,
+    height: int,
+    orientations: np.ndarray,
+    counts: np.ndarray,
+    narrowest: np.ndarray,
+    lowest: np.ndarray,
+    by_wall: bool,
+    score_code: int,
+    x: int,
+    y: int,
+    z: int,
+    row: int,
+    nx: int,
+    ny: int,
+    nz: int,
+) -> int:
+    """_finish on arrays: the volume that the block (orientation row `row`, nx x ny x nz) at (x, y, z)
+    and then the plain build add to the top view `hm`. Changes hm, counts (copies left per kind) and
+    dead_z (the level at which each cell's anchor is dead, -1 for none)."""
+    length, width = hm.shape
+    # the anchors (back-left corners of flat regions) as a list with each cell's index in it (-1: none)
+    at = np.full((length, width), -1, np.int64)
+    # room for an anchor in every cell (arrays grown on demand made these loops 40 times slower)
+    cx = np.empty(length * width, np.int64)
+    cy = np.empty(length * width, np.int64)
+    keys = np.empty(length * width, np.int64)
+    n = 0
+    for i in range(length):
+        for j in range(width):
+            if _corner_at(hm, i, j):  # stores one by one: a helper or a tuple writing them cost 70x here
+                cx[n] = i
+                cy[n] = j
+                at[i, j] = n
+                n += 1
+    # the cells whose anchors a block changes (_TopView.changed): its first cell and those just past it
+    ci = np.empty(length + width + 1, np.int64)
+    cj = np.empty(length + width + 1, np.int64)
+    volume = 0
+    best = np.empty((1, 5), np.int64)
+    while True:
+        dx, dy, dz = orientations[row, 0], orientations[row, 1], orientations[row, 2]
+        kind = orientations[row, 4]
+        counts[kind] -= min(counts[kind], nx * ny * nz)
+        volume += nx * ny * nz * dx * dy * dz
+        x1, y1 = x + nx * dx, y + ny * dy
+        hm[x:x1, y:y1] = z + nz * dz
+        # the anchors there and just past it (_TopView.changed, a level rectangle)
+        xb, yb = min(x1 + 1, length), min(y1 + 1, width)
+        k = 0
+        while k < n:  # the anchors are few, the rectangle's cells many
+            i, j = cx[k], cy[k]
+            if x <= i < xb and y <= j < yb:
+                n -= 1
+                cx[k] = cx[n]
+                cy[k] = cy[n]
+                at[cx[k], cy[k]] = k
+                at[i, j] = -1
+            else:
+                k += 1
+        # of the rectangle only its first cell can be one now, and the cells just past it
+        ci[0] = x
+        cj[0] = y
+        m = 1
+        if x1 < length:
+            for j in range(y, yb):
+                ci[m] = x1
+                cj[m] = j
+                m += 1
+        if y1 < width:
+            for i in range(x, xb):
+                ci[m] = i
+                cj[m] = y1
+                m += 1
+        for t in range(m):
+            i, j = ci[t], cj[t]
+            if at[i, j] < 0 and _corner_at(hm, i, j):
+                cx[n] = i
+                cy[n] = j
+                at[i, j] = n
+                n += 1
+        alive = counts > 0
+        if not alive.any():
+            return volume
+        narrow, low = narrowest[alive].min(), lowest[alive].min()
+        # the live anchors in the build's order ("wall": x, z, y; else z, x, y), as one integer key each
+        m = 0
+        for k in range(n):
+            i, j = cx[k], cy[k]
+            level = hm[i, j]
+            if dead_z[i, j] == level:
+                continue
+            if by_wall:
+                keys[m] = (i * (height + 1) + level) * width + j
+            else:
+                keys[m] = (level * length + i) * width + j
+            m += 1
+        order = np.argsort(keys[:m])
+        found = False
+        for t in range(m):
+            key = keys[order[t]]
+            j = key % width
+            i = key // width // (height + 1) if by_wall else key // width % length
+            level = hm[i, j]
+            if not _block_pass(_runs_x(hm, i, j, level), height - level, orientations, counts, narrow, low,
+                               best, True, score_code):
+                dead_z[i, j] = level
+                continue
+            row, ny, nx, nz = best[0, 0], best[0, 1], best[0, 2], best[0, 3]
+            x, y, z = i, j, level
+            found = True
+            break
+        if not found:
+            return volume
+
+
 def warm_up() -> None:
     """Compile (or load from cache) the block kernels with the argument types used at run time (the
     app's start-up and the image build call it, so that a first plan does not wait for a compile)."""
@@ -433,7 +555,10 @@ def warm_up() -> None:
     runs = _runs_x(hm, 0, 0, 0)
     _corners(hm, 0, 0, 3, 2)
     one = np.ones(1, dtype=np.int64)
-    block_counts(runs, 2, np.array([[1, 1, 1, 0, 0]], dtype=np.int64), one, one, one)
+    rows = np.array([[1, 1, 1, 0, 0]], dtype=np.int64)
+    block_counts(runs, 2, rows, one, one, one)
+    _finish_volume(hm, np.full((3, 2), -1, dtype=np.int64), 2, rows, np.full(1, 2, dtype=np.int64), one, one,
+                   False, 0, 0, 0, 0, 0, 1, 1, 1)
 
 
 def orientation_name(box: Box, ext: np.ndarray) -> str:
@@ -608,7 +733,7 @@ def _fill_container(
             options = _best_blocks(trial, runs, anchor[2], table, score, pilot)
             if not options:
                 return None
-            return _piloted(trial, c, view, dead, table, anchor_order, score, anchor, options, known)
+            return _piloted(trial, c, dead, table, anchor_order, score, anchor, options, known)
         block = _best_block(trial, runs, anchor[2], table, score, rng)
         return None if block is None else (block, None)
 
@@ -645,7 +770,6 @@ def _first_taker(
 def _piloted(
     trial: ShipmentState,
     c: int,
-    view: _TopView,
     dead: set[tuple[int, int, int]],
     table: _Table,
     anchor_order: str,
@@ -665,10 +789,8 @@ def _piloted(
         if n == 0 and known is not None:
             value = known
         else:
-            hm, v2 = _heights(trial, c).copy(), view.copy()
-            tab2 = table.copy_lefts()
-            value = int(trial.packed_volume[c]) + _finish(trial, hm, v2, set(dead), tab2, anchor_order, score,
-                                                          anchor, block)
+            value = int(trial.packed_volume[c]) + _finish(trial, _heights(trial, c).copy(), dead, table,
+                                                          anchor_order, score, anchor, block)
         if best is None or value > best[0]:
             best = (value, block)
     assert best is not None  # two blocks or more, each valued
@@ -678,7 +800,6 @@ def _piloted(
 def _finish(
     state: ShipmentState,
     hm: np.ndarray,
-    view: _TopView,
     dead: set[tuple[int, int, int]],
     table: _Table,
     anchor_order: str,
@@ -687,29 +808,30 @@ def _finish(
     block: Block,
 ) -> int:
     """The volume `block` at `anchor` and then the plain build (_fill_container without a pilot) add to
-    the container whose top view is `hm`, changing `hm`, `view`, `dead` and the lists of `table`
-    (copies). A pilot's estimate on the top view alone: a block on a flat region is supported
-    everywhere and below the roof, so without weights it is what the engine would place; with payload
-    or max_load limits the engine may refuse part of a block, which only the real placement sees."""
-    volume = 0
-    lefts = {kind: left for kind, left, _ in table}
-    while True:
-        kind, ext, nx, ny, nz = block
-        x, y, z = anchor
-        dx, dy, dz = int(ext[0]), int(ext[1]), int(ext[2])
-        left = lefts[kind]
-        count = min(len(left), nx * ny * nz)
-        del left[len(left) - count :]
-        volume += nx * ny * nz * dx * dy * dz
-        hm[x : x + nx * dx, y : y + ny * dy] = z + nz * dz
-        view.changed(hm, x, y, x + nx * dx, y + ny * dy, True)
-        if not any(lefts.values()):
-            return volume
-        found = _first_taker(view, hm, dead, anchor_order,
-                             lambda runs, at: _best_block(state, runs, at[2], table, score))
-        if found is None:
-            return volume
-        anchor, block = found
+    the container whose top view is `hm` (changed), its dead anchors `dead` and the copies left in
+    `table` (neither changed), block by block on the top view (_finish_volume). A pilot's estimate on the
+    top view alone: a block on a flat region is supported everywhere and below the roof, so without
+    weights it is what the engine would place; with payload or max_load limits the engine may refuse
+    part of a block, which only the real placement sees."""
+    kind, ext, nx, ny, nz = block
+    k = next(i for i, (b, _, _) in enumerate(table) if b is kind)
+    o = table.orientations
+    row = int(np.flatnonzero((o[:, 4] == k) & (o[:, 0] == ext[0]) & (o[:, 1] == ext[1]) & (o[:, 2] == ext[2]))[0])
+    dead_z = np.full(hm.shape, -1, dtype=np.int64)
+    for x, y, z in dead:
+        if hm[x, y] == z:  # levels only rise: an anchor dead at a lower level never comes back
+            dead_z[x, y] = z
+    x, y, z = anchor
+    return int(_finish_volume(hm, dead_z, state.container.height, o, table.counts(), table.narrowest,
+                              table.lowest, anchor_order == "wall", _score_code(score), x, y, z, row, nx, ny, nz))
+
+
+def _score_code(score: BlockScore) -> int:
+    """The index of `score` in BLOCK_SCORES, which _finish_volume computes itself."""
+    for i, (_, known) in enumerate(BLOCK_SCORES):
+        if score is known:
+            return i
+    raise ValueError("a piloted build scores its blocks by one of BLOCK_SCORES")
 
 
 def _by_kind(

@@ -317,10 +317,78 @@ def test_the_warm_up_compiles_the_kernels_a_build_uses() -> None:
     from service import planning
 
     planning.warm_up()
-    kernels_ = (blocks._runs_x, blocks._corners, blocks.block_counts)
+    kernels_ = (blocks._runs_x, blocks._corners, blocks.block_counts, blocks._finish_volume)
     compiled = [len(k.signatures) for k in kernels_]
     assert all(compiled)
     ep = next(iter(episodes("br-like", 1, 1000)))
     state = ShipmentState(ep.container, ep.max_containers, "corners")
     blocks.build(FeatureScore(), state, list(ep.boxes), "level", blocks.BLOCK_SCORES[0][1], pilot=3)
     assert [len(k.signatures) for k in kernels_] == compiled
+
+
+def _finish_by_hand(
+    state: ShipmentState, hm: np.ndarray, dead: set[tuple[int, int, int]], table: blocks._Table, order: str,
+    score: blocks.BlockScore, anchor: tuple[int, int, int], block: blocks.Block,
+) -> int:
+    """A pilot's finish as the plain build makes it, with the top view read afresh at every step: the
+    block, then at the first live anchor (in the build's order) that takes one the best block there,
+    until none does or no box is left."""
+    lefts = {kind: left for kind, left, _ in table}
+    volume = 0
+    while True:
+        kind, ext, nx, ny, nz = block
+        (x, y, z), (dx, dy, dz) = anchor, (int(e) for e in ext)
+        del lefts[kind][len(lefts[kind]) - nx * ny * nz:]
+        volume += nx * ny * nz * dx * dy * dz
+        hm[x: x + nx * dx, y: y + ny * dy] = z + nz * dz
+        if not any(lefts.values()):
+            return volume
+        for at in blocks._TopView(hm).anchors(dead, order):
+            found = blocks._best_block(state, blocks._runs_x(hm, *at), at[2], table, score)
+            if found is not None:
+                anchor, block = at, found
+                break
+            dead.add(at)
+        else:
+            return volume
+
+
+@pytest.mark.parametrize("order", ["level", "wall"])
+def test_a_pilots_finish_is_the_plain_build_on_the_top_view(order: str) -> None:
+    # random top views (stacks dropped at random), random dead anchors (also some at levels since built
+    # over), the first block one of the best three at the first anchor taking one: the kernel's volume
+    # equals the plain build's, step for step, under both scores
+    rng = random.Random(11)
+    compared = 0
+    for case in range(60):
+        spec = ContainerSpec(rng.randint(12, 40), rng.randint(8, 30), rng.randint(10, 30))
+        state = ShipmentState(spec, 1, "corners")
+        hm = np.zeros((spec.length, spec.width), dtype=np.int32)
+        dead: set[tuple[int, int, int]] = set()
+        for _ in range(rng.randint(0, 12)):
+            x, y = rng.randrange(spec.length), rng.randrange(spec.width)
+            dx, dy = rng.randint(1, spec.length - x), rng.randint(1, spec.width - y)
+            dead.add((x, y, int(hm[x, y])))
+            hm[x: x + dx, y: y + dy] = min(spec.height, int(hm[x: x + dx, y: y + dy].max()) + rng.randint(1, 6))
+        view = blocks._TopView(hm)
+        dead |= set(rng.sample(view.anchors(set(), "level"), min(3, len(view.corners) // 3)))
+        kinds = [Box(rng.randint(2, 12), rng.randint(2, 12), rng.randint(1, 9),
+                     vertical=("height",) if rng.random() < 0.3 else ("length", "width", "height"))
+                 for _ in range(rng.randint(1, 8))]
+        boxes = [k for k in kinds for _ in range(rng.randint(1, 9))]
+        for _, score in blocks.BLOCK_SCORES:
+            table = blocks._shapes(state, blocks.copies_by_kind(boxes))
+            for at in view.anchors(dead, order):
+                options = blocks._best_blocks(state, view.runs(hm, *at), at[2], table, score, 3)
+                if options:
+                    break
+            else:
+                continue
+            first = options[case % len(options)]
+            mine = blocks._shapes(state, blocks.copies_by_kind(boxes))  # the same kinds, lists of its own
+            expected = _finish_by_hand(state, hm.copy(), set(dead), mine, order, score, at, first)
+            before = (hm.copy(), set(dead), table.counts())
+            assert blocks._finish(state, hm.copy(), dead, table, order, score, at, first) == expected
+            assert (hm == before[0]).all() and dead == before[1] and (table.counts() == before[2]).all()
+            compared += 1
+    assert compared > 80
