@@ -115,3 +115,19 @@ def test_every_policy_follows_the_type_rules(policy_name: str, support: str, ins
         boxes=[GivenBox(*b.sides, b.vertical, b.weight, b.max_load) for b in placed], kinds=sizes,
     )
     assert state.cost == sum(inst.types[k].cost for k in kinds)
+
+
+def test_a_kind_another_type_holds_does_not_break_the_capacity_ranking() -> None:
+    # found by the property test above: a 4 x 1 x 1 box standing on its length fits the 5^3 type only;
+    # once the flow repeats, the next 1^3 box's candidates in the 3^3 container are re-ordered by what
+    # that container still takes, counting every kind seen so far, and asking it for the tall box was
+    # refused (InvalidInput, an HTTP 422 for a box that fits). forecast and packman rank with it.
+    types = (ContainerSpec(3, 3, 3, None, "T0", 1.0), ContainerSpec(5, 5, 5, None, "T1", 2.0))
+    state = ShipmentState(types[0], 4, "none", types=types)
+    policy = make_policy("feature_score")
+    tall, cube = Box(4, 1, 1, vertical=("length",)), Box(1, 1, 1)
+    for box, container in ((cube, 0), (tall, 1), (tall, 1), (tall, 1), (cube, 0), (cube, 0)):
+        choice = policy.choose(state, box)
+        assert choice is not None and choice.container == container
+        state.place(choice, box)
+    assert state.kinds == [0, 1]
