@@ -29,7 +29,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from service.engine import Box, ContainerSpec, InvalidInput, Placement, ShipmentState, kernels
+from service.engine import Box, ContainerSpec, Placement, ShipmentState, kernels
 
 from .base import rank_candidates
 
@@ -223,7 +223,7 @@ class FeatureScore:
         alone = state.alone(c, box)
         # a kind seen in a container of another type may not fit this one's (too tall, too heavy): it
         # takes no room here, and asking the policy to place it would be refused
-        kinds = [kind for kind in kinds if _holds(alone.container, kind)]
+        kinds = [kind for kind in kinds if alone.container.holds(kind)]
         most = max(state.box_counts.values(), default=1)
         shares = [state.box_counts.get(kind, 1) / most for kind in kinds]
         takes = [_takes(plain, alone.copy(), p, box, kinds, shares) for p in same]
@@ -260,15 +260,6 @@ class FeatureScore:
             state, box, max(k, self.rerank), scorer=kernels.SCORE_FEATURES, weights=weights,
             in_order=self.in_order, search=search, enough=k, dead_gaps=gaps,
         )
-
-
-def _holds(spec: ContainerSpec, kind: Box) -> bool:
-    """Whether an empty container of `spec` holds `kind` in some allowed orientation, within its payload."""
-    try:
-        kind.fitting_extents(spec)
-    except InvalidInput:
-        return False
-    return True
 
 
 def _takes(
