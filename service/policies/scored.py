@@ -57,7 +57,7 @@ lying rather than standing on end. (g_var weighs positive: with contact in the s
 a pit scores well.) The search started from the previous weights (those without the two orientation
 terms); a second search from these found nothing better in 14 generations. dead_top and dead_side
 (RERANK_TERMS) came later, by a grid over both with the other weights fixed (training/tuned/
-feature_score_dead.json and feature_score_dead_1000.json, two tuning seeds): see the README."""
+feature_score_dead.json and feature_score_dead_1000.json, two tuning seeds): see docs/history.md."""
 
 
 NEW_FLOW = 0.5
@@ -73,7 +73,7 @@ its own kind will continue). RS's 125 box kinds (repetition about 0.3 mid-episod
 new flows keep the weights as they were, and so do boxes a few of which fill a container, where whole
 multiples of the box tile it. Chosen on tuning seeds 1000 / 2000 / 3000 only (generated BR-like, RS,
 imm-like and imm-tiling instances; records training/tuned/feature_score_repeated_1000.json and _2000;
-the README's stop-29 table): BR-like with 3 and 5 types +1.1 to +2.5 points at every seed, the BR-like
+docs/history.md, stop 29): BR-like with 3 and 5 types +1.1 to +2.5 points at every seed, the BR-like
 mix +0.1 to +0.9, RS, imm-like and imm-tiling within their noise. With across -0.3 as well (the first
 choice, from the 3- and 5-type sets alone) the tuning objective was 0.05 lower over the two seeds.
 Applied linearly (power 1) and ungated, such offsets cost RS corners up to 3.7 points and imm-like up to

@@ -70,7 +70,7 @@ def test_a_flow_of_new_boxes_ranks_as_without_the_offsets() -> None:
 
 def test_a_few_sku_flow_packs_differently() -> None:
     """The offsets are not inert where the boxes repeat: over a generated 3-type BR-like truck, some decision
-    differs from the plain weights' (which way it packs better is the README's table, on tuning seeds)."""
+    differs from the plain weights' (which way it packs better: stop 29 in docs/history.md, tuning seeds)."""
     episode = next(iter(br_like_episodes(1, seed=1000, n_types=3)))
     placed = {}
     for name, policy in (("offsets", FeatureScore()), ("plain", FeatureScore(repeated={}))):
