@@ -385,18 +385,24 @@ def block_counts(
     return out
 
 
+@njit(cache=True, nogil=True, inline="always")  # into both scans (numba IR), where it runs once per cell
+def _corner_at(hm: np.ndarray, x: int, y: int) -> bool:
+    """Whether (x, y) is a back-left corner of a flat region (a cell whose level differs from its
+    neighbour at x - 1, or that touches the wall there, and from its neighbour at y - 1, or the wall)."""
+    z = hm[x, y]
+    return (x == 0 or hm[x - 1, y] != z) and (y == 0 or hm[x, y - 1] != z)
+
+
 @njit(cache=True, nogil=True)
 def _corners(hm: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
-    """(x, y, z) of each back-left corner of a flat region in [x0, x1) x [y0, y1) of the top view, in
-    row-major order: a cell whose level differs from its neighbour at x - 1 (or that touches the wall
-    there) and from its neighbour at y - 1 (or the wall), int64."""
+    """(x, y, z) of each back-left corner of a flat region (_corner_at) in [x0, x1) x [y0, y1) of the top
+    view, in row-major order, int64."""
     out = np.empty(((x1 - x0) * (y1 - y0), 3), np.int64)
     n = 0
     for x in range(x0, x1):
         for y in range(y0, y1):
-            z = hm[x, y]
-            if (x == 0 or hm[x - 1, y] != z) and (y == 0 or hm[x, y - 1] != z):
-                out[n, 0], out[n, 1], out[n, 2] = x, y, z
+            if _corner_at(hm, x, y):
+                out[n, 0], out[n, 1], out[n, 2] = x, y, hm[x, y]
                 n += 1
     return out[:n]
 
@@ -420,13 +426,6 @@ def _runs_x(hm: np.ndarray, x: int, y: int, z: int) -> np.ndarray:
         runs[w] = i
         reach = i  # the staircase never widens: the next row need not be read past it
     return runs
-
-
-@njit(cache=True, nogil=True)
-def _corner_at(hm: np.ndarray, x: int, y: int) -> bool:
-    """Whether (x, y) is a back-left corner of a flat region (as _corners reads them)."""
-    z = hm[x, y]
-    return (x == 0 or hm[x - 1, y] != z) and (y == 0 or hm[x, y - 1] != z)
 
 
 @njit(cache=True, nogil=True)
