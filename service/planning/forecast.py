@@ -43,7 +43,7 @@ from typing import Protocol
 from service.engine import Box, Placement, ShipmentState
 from service.policies import FeatureScore, Policy
 
-from . import blocks
+from . import blocks, towers
 
 WARM = 10
 """Placements before the first plan: enough to have seen most kinds of a few-SKU flow."""
@@ -70,6 +70,9 @@ A plan costs about its box count. A truck of three kinds of small cartons (30 x 
 at 600, 87.6 % at 300 (whose short plans run out and are remade from the present state: p99 1040 ms),
 feature_score 86.1 %. Every BR problem's first plan holds at most 437 boxes (BR1), so BR is planned as
 before."""
+TOWER_RANK = -1
+"""The place in the loading order a tower's placement (towers.py) takes where a planner compares the
+plan's ready slots across boxes (planners.pick): before every slot of the plan."""
 MEMO = 256
 """Plans kept per process (least recently used dropped)."""
 GIVEN_PILOT = 4
@@ -203,10 +206,14 @@ class Forecast:
         ready slot of its kind. `one_off`: where the scheduled plan holds no untaken slot of the kind, a
         plan from the present state is made for this decision (follows); without it only the scheduled
         plan's slots count (a planner asking for each box of a buffer: its positions compare across boxes)."""
+        if self.order is None and towers.applies(state):
+            stacked = towers.choose(state, box)
+            if stacked is not None:
+                return TOWER_RANK, stacked  # towers come before the plan (towers.py)
         n = len(state.placements)
         if not self._forecasts(state) or n < self.warm:
             return None
-        if self.deadline is not None and time.perf_counter() >= self.deadline:
+        if self._past_deadline():
             return None  # a given order past its budget: the base decides the rest
         at = self.warm + (n - self.warm) // self.every * self.every  # the last scheduled point
         slots = self._plan(state, at)
@@ -219,6 +226,9 @@ class Forecast:
                 # the plan chose it, no score did (a gap fill's score was feature_score's in the plan's state)
                 return i, (p if p.score is None else dataclasses.replace(p, score=None))
         return None
+
+    def _past_deadline(self) -> bool:
+        return self.deadline is not None and time.perf_counter() >= self.deadline
 
     def _forecasts(self, state: ShipmentState) -> bool:
         """Whether the state's flow is one this policy forecasts: one container of one type, every box of

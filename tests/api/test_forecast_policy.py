@@ -40,8 +40,7 @@ def test_a_truck_over_http_answers_as_in_process_across_apps(client_for: Any, db
         expected.append(None if p is None else (p.x, p.y, p.z, p.dx, p.dy, p.dz))
         if p is not None:
             state.place(p, b)
-    # the plan decides a fair share of the 21 boxes placed (10 with feature_score's capacity re-ordering off,
-    # 9 with it: one early decision moves)
+    # the towers and the plan decide most of the 20 boxes placed (towers.py, forecast.py)
     assert followed >= 8
     # the committed models (the in-process factory loads the registry's default, as the app does)
     models = {} if name is None else {"models_dir": DEFAULT_MODELS_DIR}
@@ -64,6 +63,6 @@ def test_a_truck_over_http_answers_as_in_process_across_apps(client_for: Any, db
         assert (got["position"]["x"], got["position"]["y"], got["position"]["z"],
                 got["extent"]["x"], got["extent"]["y"], got["extent"]["z"]) == expected[n]
         placed.append(GivenBox(b.length, b.width, b.height, frozenset(b.vertical)))
-    assert second is not None and len(placed) > 20
+    assert second is not None and len(placed) >= 20
     body = replay_log(second, sid, placed)
     assert body["policy"] == (name or DEFAULT_POLICY) and DEFAULT_POLICY == "forecast"

@@ -5,12 +5,13 @@ as the one that planned), and are feature_score's wherever the flow is not forec
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 import pytest
 
 from service.engine import Box, ContainerSpec, Placement, ShipmentState, warm_up
-from service.planning import forecast
+from service.planning import forecast, towers
 from service.planning.forecast import Forecast, forecast_boxes
 from service.policies import FeatureScore
 from tests.checker import GivenBox, replay
@@ -24,6 +25,12 @@ KINDS = (Box(40, 30, 20), Box(30, 20, 20, vertical=frozenset({"height"})), Box(6
 @pytest.fixture(scope="module", autouse=True)
 def _warm() -> None:
     warm_up()
+
+
+@pytest.fixture
+def no_towers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Towers (towers.py) off: these small trucks are a flow they serve, and the test is about the plan."""
+    monkeypatch.setattr(towers, "COPIES", math.inf)
 
 
 def small_truck(n: int = 60, seed: int = 5) -> list[Box]:
@@ -235,7 +242,7 @@ def test_a_flow_of_many_small_boxes_is_planned_a_horizon_ahead(monkeypatch: pyte
     assert counts[a] == pytest.approx(3 * counts[b], abs=1)  # the same proportions
 
 
-def test_a_given_order_is_planned_for_the_rest_of_its_list(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_given_order_is_planned_for_the_rest_of_its_list(monkeypatch: pytest.MonkeyPatch, no_towers: None) -> None:
     from service.planning import planners
 
     # WARM boxes of one kind, then a kind not seen yet: a forecast from the kinds seen plans none of the
@@ -266,7 +273,7 @@ def test_a_given_order_is_planned_for_the_rest_of_its_list(monkeypatch: pytest.M
     check(TRUCK, plan.state, order, placed, "corners")
 
 
-def test_given_orders_follow_the_rest_of_the_list_where_a_forecast_would_not() -> None:
+def test_given_orders_follow_the_rest_of_the_list_where_a_forecast_would_not(no_towers: None) -> None:
     from service.planning import planners
 
     # the same trucks, the order given: a plan for the boxes still to come changes the decisions of a
@@ -280,7 +287,9 @@ def test_given_orders_follow_the_rest_of_the_list_where_a_forecast_would_not() -
     check(TRUCK, plan.state, boxes, [i for i, _ in plan.steps], "corners")
 
 
-def test_a_given_order_pilots_its_plans_and_an_online_forecast_does_not(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_given_order_pilots_its_plans_and_an_online_forecast_does_not(
+    monkeypatch: pytest.MonkeyPatch, no_towers: None
+) -> None:
     from service.planning import blocks, planners
 
     # each block build records its pilot: a given order's plans try GIVEN_PILOT blocks at each step while

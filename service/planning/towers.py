@@ -1,0 +1,151 @@
+"""Towers: kind-pure stacks for a flow of a few kinds of box into one container, whatever their order.
+
+Why. A truck loaded online from a random sequence of a few SKUs (BR's 3 to 20 box types) cannot follow
+a plan whose blocks stand on blocks of other kinds: the kind underneath may come last. forecast's block
+plan (forecast.py) therefore ends far below the same plan given the whole order in any sequence (BR-like
+trucks of the tuning seeds: online 73.9 %, free orders about 90). A tower holds one kind in one
+orientation, stacked from the floor, so whichever box comes next has a place ready on its own kind: a
+stack's next level is always supported, every corner on the box below it, under every support rule.
+
+How (`choose`):
+- a stack: the top of a box of the same kind whose top nothing covers (its footprint all at its top
+  level), where one more fits under the roof, the lowest such top first, then the earliest placed;
+- else a new tower on free floor: each orientation that fits, at the back-left corners of the floor
+  (x = 0 or the far end of a box on the floor; y = 0, the far side of a box on the floor, or against
+  the far wall); the footprint whose edges touch the most walls and occupied floor, as a share of its
+  perimeter (the touching-perimeter rule of 2D bin packing, Lodi, Martello & Vigo 1999), then the
+  lowest x, then the orientation whose whole stack fills the most of the container's height, then the
+  lowest y;
+- else nothing: the caller decides (forecast's plan, then its base).
+Each is checked by ShipmentState.check, so every rule (payload, max_load) is the engine's.
+
+When (`applies`): one container of one type, every box of known kind, and a flow that repeats: after
+at least FIRST_DECISIONS placements and MIN_REPEATS repeated kinds, the number of kinds K estimated from
+those seen (the distinct count of n draws from K equally likely kinds, K (1 - exp(-n / K))), against how
+many boxes of their mean volume the container holds, must leave COPIES boxes a kind. PCT's RS flow
+(about 37 boxes to a 10^3 bin, of 125 kinds) stays out; BR's trucks (100 to 500 boxes of 3 to 20
+kinds) come in after a few boxes. Before that the caller decides, so the first boxes stand where its
+ranking puts them, and a tower grows on any of them that has a free top. Given orders (the whole list
+known in its sequence) keep forecast's plan for the rest of the list: it knows what comes when.
+
+Deterministic: a function of the state's placements and their boxes alone, like every policy here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from service.engine import Box, Placement, ShipmentState
+
+FIRST_DECISIONS = 5
+"""Placements before the flow is judged (`applies`)."""
+MIN_REPEATS = 2
+"""Boxes of a kind seen before, at least, before the flow is judged: one early repeat in PCT's RS flow
+(125 kinds) would estimate a few kinds."""
+COPIES = 3.0
+"""The least boxes a kind the container must hold for towers (`applies`)."""
+
+
+def estimated_kinds(seen: int, distinct: int) -> float:
+    """K with K (1 - exp(-seen / K)) = distinct: how many equally likely kinds a flow of `seen` boxes
+    showing `distinct` kinds draws from (math.inf where no box repeated)."""
+    if distinct >= seen:
+        return math.inf
+    lo, hi = float(distinct), float(distinct) * 2.0
+    while hi * (1.0 - math.exp(-seen / hi)) < distinct:
+        lo, hi = hi, hi * 2.0
+    for _ in range(50):  # the left side grows with K: bisect to well under one kind
+        mid = (lo + hi) / 2.0
+        if mid * (1.0 - math.exp(-seen / mid)) < distinct:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def applies(state: ShipmentState) -> bool:
+    """Whether the state's flow is one towers serve (module docstring)."""
+    n = len(state.boxes)
+    if n < FIRST_DECISIONS or not state.uniform or state.max_containers != 1:
+        return False
+    distinct = len(state.box_counts)
+    if sum(state.box_counts.values()) != n or n - distinct < MIN_REPEATS:
+        return False  # a box of unknown kind, or too few repeats to judge by
+    mean_volume = sum(b.volume for b in state.boxes if b is not None) / n
+    return state.container.volume / mean_volume >= COPIES * estimated_kinds(n, distinct)
+
+
+def choose(state: ShipmentState, box: Box) -> Placement | None:
+    """The tower placement for `box` (module docstring), or None where there is none."""
+    if state.n_open == 0:
+        return None
+    heights = state.heights[0]
+    roof = state.container.height
+    best: tuple[tuple[int, int], Placement] | None = None
+    xs, ys = {0}, {0}
+    for i, (q, b) in enumerate(zip(state.placements, state.boxes, strict=True)):
+        if q.z == 0:
+            xs.add(q.x + q.dx)
+            ys.add(q.y + q.dy)
+        top = q.z + q.dz
+        if b != box or top + q.dz > roof or (best is not None and (top, i) >= best[0]):
+            continue
+        if (heights[q.x : q.x + q.dx, q.y : q.y + q.dy] == top).all():
+            best = ((top, i), Placement(q.container, q.x, q.y, top, q.dx, q.dy, q.dz, q.orientation))
+    if best is not None and state.check(best[1], box) is None:
+        return best[1]
+    return _new_tower(state, box, heights, xs, ys)
+
+
+def _new_tower(
+    state: ShipmentState, box: Box, heights: np.ndarray, xs: set[int], ys: set[int]
+) -> Placement | None:
+    length, width, roof = state.container.length, state.container.width, state.container.height
+    # occupied floor cells, summed: a rectangle's count is four lookups (_cells)
+    occupied = np.zeros((length + 1, width + 1), dtype=np.int64)
+    occupied[1:, 1:] = np.cumsum(np.cumsum(heights > 0, axis=0), axis=1)
+    exts, indices = box.fitting_extents(state.container)
+    best: tuple[tuple[float, int, float, int], Placement] | None = None
+    for ext, o in zip(exts.tolist(), indices.tolist(), strict=True):
+        dx, dy, dz = ext
+        xs_fit = np.array(sorted(x for x in xs if x + dx <= length), dtype=np.int64)
+        ys_fit = np.array(sorted({y for y in ys if y + dy <= width} | {width - dy}), dtype=np.int64)
+        if not len(xs_fit) or not len(ys_fit):
+            continue
+        gx, gy = (g.ravel() for g in np.meshgrid(xs_fit, ys_fit, indexing="ij"))
+        free = _cells(occupied, gx, gy, gx + dx, gy + dy) == 0
+        if not free.any():
+            continue
+        x, y = gx[free], gy[free]
+        # to a hundredth, so that near-equal contacts go by x
+        touch = np.round(_contact(occupied, x, y, dx, dy, length, width) / (2 * (dx + dy)), 2)
+        j = int(np.lexsort((y, x, -touch))[0])
+        # the share of the height a full stack fills, to a hundredth
+        key = (-float(touch[j]), int(x[j]), -round(roof // dz * dz / roof, 2), int(y[j]))
+        if best is None or key < best[0]:
+            best = (key, Placement(0, int(x[j]), int(y[j]), 0, dx, dy, dz, box.orientations[o].name))
+    if best is not None and state.check(best[1], box) is None:
+        return best[1]
+    return None
+
+
+def _cells(occupied: np.ndarray, x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray) -> np.ndarray:
+    """Occupied floor cells in each [x0, x1) x [y0, y1) (0 where it is empty)."""
+    x1, y1 = np.maximum(x1, x0), np.maximum(y1, y0)
+    return occupied[x1, y1] - occupied[x0, y1] - occupied[x1, y0] + occupied[x0, y0]
+
+
+def _contact(
+    occupied: np.ndarray, x: np.ndarray, y: np.ndarray, dx: int, dy: int, length: int, width: int
+) -> np.ndarray:
+    """How much of each footprint's edge (at x, y, dx x dy) touches a wall or occupied floor: the cells
+    just outside each of its four sides."""
+    back = np.where(x == 0, dy, _cells(occupied, np.maximum(x - 1, 0), y, x, y + dy))
+    end = np.minimum(x + dx, length)
+    front = np.where(x + dx == length, dy, _cells(occupied, end, y, np.minimum(end + 1, length), y + dy))
+    left = np.where(y == 0, dx, _cells(occupied, x, np.maximum(y - 1, 0), x + dx, y))
+    side = np.minimum(y + dy, width)
+    right = np.where(y + dy == width, dx, _cells(occupied, x, side, x + dx, np.minimum(side + 1, width)))
+    return back + front + left + right
