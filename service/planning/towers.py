@@ -10,12 +10,12 @@ stack's next level is always supported, every corner on the box below it, under 
 How (`choose`):
 - a stack: the top of a box of the same kind whose top nothing covers (its footprint all at its top
   level), where one more fits under the roof, the lowest such top first, then the earliest placed;
-- else a new tower on free floor: each orientation that fits, at the back-left corners of the floor
-  (x = 0 or the far end of a box on the floor; y = 0, the far side of a box on the floor, or against
-  the far wall); the footprint whose edges touch the most walls and occupied floor, as a share of its
-  perimeter (the touching-perimeter rule of 2D bin packing, Lodi, Martello & Vigo 1999), then the
-  lowest x, then the orientation whose whole stack fills the most of the container's height, then the
-  lowest y;
+- else a new tower on free floor: each orientation that fits, at the corners of the free floor (x = 0,
+  the far end of a box on the floor or against the end wall; y = 0, the far side of a box on the floor
+  or against the far wall); the most value first, then the lowest x, then y. The value: the share of
+  the footprint's perimeter that touches walls or occupied floor (the touching-perimeter rule of 2D bin
+  packing, Lodi, Martello & Vigo 1999) plus the share of the container's height a full stack of that
+  orientation fills;
 - else nothing: the caller decides (forecast's plan, then its base).
 Each is checked by ShipmentState.check, so every rule (payload, max_load) is the engine's.
 
@@ -107,10 +107,10 @@ def _new_tower(
     occupied = np.zeros((length + 1, width + 1), dtype=np.int64)
     occupied[1:, 1:] = np.cumsum(np.cumsum(heights > 0, axis=0), axis=1)
     exts, indices = box.fitting_extents(state.container)
-    best: tuple[tuple[float, int, float, int], Placement] | None = None
+    best: tuple[tuple[float, int, int], Placement] | None = None
     for ext, o in zip(exts.tolist(), indices.tolist(), strict=True):
         dx, dy, dz = ext
-        xs_fit = np.array(sorted(x for x in xs if x + dx <= length), dtype=np.int64)
+        xs_fit = np.array(sorted({x for x in xs if x + dx <= length} | {length - dx}), dtype=np.int64)
         ys_fit = np.array(sorted({y for y in ys if y + dy <= width} | {width - dy}), dtype=np.int64)
         if not len(xs_fit) or not len(ys_fit):
             continue
@@ -119,11 +119,12 @@ def _new_tower(
         if not free.any():
             continue
         x, y = gx[free], gy[free]
-        # to a hundredth, so that near-equal contacts go by x
-        touch = np.round(_contact(occupied, x, y, dx, dy, length, width) / (2 * (dx + dy)), 2)
-        j = int(np.lexsort((y, x, -touch))[0])
-        # the share of the height a full stack fills, to a hundredth
-        key = (-float(touch[j]), int(x[j]), -round(roof // dz * dz / roof, 2), int(y[j]))
+        # the share of the perimeter touching, plus the share of the height a full stack fills (one
+        # orientation's, the same at every position), to a hundredth so that near-equal ones go by x
+        touch = _contact(occupied, x, y, dx, dy, length, width) / (2 * (dx + dy))
+        value = np.round(touch + roof // dz * dz / roof, 2)
+        j = int(np.lexsort((y, x, -value))[0])
+        key = (-float(value[j]), int(x[j]), int(y[j]))
         if best is None or key < best[0]:
             best = (key, Placement(0, int(x[j]), int(y[j]), 0, dx, dy, dz, box.orientations[o].name))
     if best is not None and state.check(best[1], box) is None:
@@ -149,3 +150,4 @@ def _contact(
     side = np.minimum(y + dy, width)
     right = np.where(y + dy == width, dx, _cells(occupied, x, side, x + dx, np.minimum(side + 1, width)))
     return back + front + left + right
+
