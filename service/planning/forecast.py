@@ -8,6 +8,13 @@ boxes cut too narrow for the large ones that come later. Knowing the whole order
 (blocks.py) packs the same boxes to about 90 %. A flow of a few kinds predicts itself: the kinds seen so
 far, in the proportions seen, are what the rest of the container will be filled with.
 
+Towers first (towers.py, since stop 39). Where the flow repeats enough for kind-pure stacks, each box
+goes on the free top of its own kind or into a new tower on free floor, ready whatever comes next; a
+block plan's slot may wait for a kind that comes last. BR-like trucks of the tuning seeds (20 each,
+online fill %), the plan alone -> towers first: 73.23 -> 78.57 (seed 1000), 73.88 -> 79.78 (2000), 73.87
+-> 79.11 (3000). What the towers do not place (no free top of the kind, no free floor for it) goes on
+as below. A given order's copy (`given`) knows what comes when and keeps the plan alone.
+
 How. At the scheduled points (after WARM placements, then every EVERY placements), a plan is built from
 the state then: the kinds placed so far, each in proportion to its count, as many as MARGIN of the
 container's free volume, block by block and then what the blocks leave by feature_score (blocks.build,

@@ -10,6 +10,8 @@ stack's next level is always supported, every corner on the box below it, under 
 How (`choose`):
 - a stack: the top of a box of the same kind whose top nothing covers (its footprint all at its top
   level), where one more fits under the roof, the lowest such top first, then the earliest placed;
+- else a new tower on the free top of a closed tower of another kind (one whose own kind has no level
+  left under the roof), the footprint within that top (`_on_closed_top`);
 - else a new tower on free floor: each orientation that fits, at the corners of the free floor (x = 0,
   the far end of a box on the floor or against the end wall; y = 0, the far side of a box on the floor
   or against the far wall); the most value first, then the lowest x, then y. The value: the share of
@@ -28,6 +30,21 @@ kinds) come in after a few boxes. Before that the caller decides, so the first b
 ranking puts them, and a tower grows on any of them that has a free top. Given orders (the whole list
 known in its sequence) keep forecast's plan for the rest of the list: it knows what comes when.
 
+Measured (BR-like trucks of the tuning seeds 1000 / 2000, 20 each, online fill %, through forecast):
+- a new tower's order: the lowest x first, then height use, then y: 75.27 / 77.05; the touching
+  perimeter first, then x, height use, y: 76.53 / 78.68; with the end wall as a corner (first form:
+  +0.37 / +0.23); perimeter share plus w times the height use, w = 0.25 / 0.5 / 1 / 2: 78.24 / 79.27,
+  78.68 / 79.69, 78.38 / 79.80, 78.49 / 79.98 (kept: 1, in its final form 78.57 / 79.78; seed 3000:
+  79.11, the plan alone 73.87);
+- the highest free top first instead of the lowest: 75.30 / 77.06 against 75.27 / 77.05.
+- a new tower on a closed tower's top before free floor: 78.57 / 79.78 -> 79.28 / 80.37 (seed 3000:
+  79.11 -> 79.01); on any free top of another kind, open or closed: 66.40 / 64.89.
+Tried and not kept: a penalty for the strip a footprint leaves beside it narrower than any kind's
+narrowest side (counted per side, 0.25: 76.09 / 78.37; by area, 0.5: 78.27 / 80.05, against 78.57 /
+79.78); no corner against the far wall (79.19 / 80.44, but 78.38 against 79.11 at seed 3000); a box of
+another kind with the same footprint on a free top (75.24 / 76.94 against 75.27 / 77.05); in a pick
+(planners.pick), stacks before new towers (buffer of 10, seed 1000: 80.59 -> 80.70).
+
 Deterministic: a function of the state's placements and their boxes alone, like every policy here.
 """
 
@@ -40,12 +57,20 @@ import numpy as np
 from service.engine import Box, Placement, ShipmentState
 
 FIRST_DECISIONS = 5
-"""Placements before the flow is judged (`applies`)."""
+"""Placements before the flow is judged (`applies`). Towers from the very first box (a prototype that
+put every first box of a kind on the floor) packed BR-like trucks best, but PCT's RS flows with corners
+fell 77.0 -> 69.6 % (30 episodes, seed 2000): the gate needs some boxes to judge by. With an earlier
+version of the value (the touching perimeter first), BR-like fill % at seeds 1000 / 2000: 3 placements
+76.90 / 78.37, 5 76.53 / 78.68, 8 77.20 / 77.60."""
 MIN_REPEATS = 2
 """Boxes of a kind seen before, at least, before the flow is judged: one early repeat in PCT's RS flow
 (125 kinds) would estimate a few kinds."""
 COPIES = 3.0
-"""The least boxes a kind the container must hold for towers (`applies`)."""
+"""The least boxes a kind the container must hold for towers (`applies`). Measured with MIN_REPEATS
+(BR-like fill % at seeds 1000 / 2000, 20 trucks each; RS 30 episodes, corners at seeds 2000 / 3000 and
+none at 2000, against 77.01 / 75.10 / 82.09 without towers): 4 copies and 1 repeat 76.53 / 78.68, RS
+77.41 / 74.93 / 82.26; 3 and 2: 77.01 / 79.28, RS 77.01 / 75.10 / 82.50; 2 and 2: 77.17 / 79.28, RS
+76.43 / 75.10 / 82.50; 3 and 3: 76.55 / 78.28 (same earlier value as FIRST_DECISIONS)."""
 
 
 def estimated_kinds(seen: int, distinct: int) -> float:
@@ -96,7 +121,34 @@ def choose(state: ShipmentState, box: Box) -> Placement | None:
             best = ((top, i), Placement(q.container, q.x, q.y, top, q.dx, q.dy, q.dz, q.orientation))
     if best is not None and state.check(best[1], box) is None:
         return best[1]
-    return _new_tower(state, box, heights, xs, ys)
+    closed = _on_closed_top(state, box, heights)
+    return closed if closed is not None else _new_tower(state, box, heights, xs, ys)
+
+
+def _on_closed_top(state: ShipmentState, box: Box, heights: np.ndarray) -> Placement | None:
+    """A new tower on the free top of a closed tower of another kind (one whose own kind has no level
+    left under the roof), at its back-left corner, the footprint within the top: the most value first
+    (the share of the container's height the column would then fill plus the share of the top the
+    footprint covers), then the lowest top, then the earliest placed; None where there is none."""
+    roof = state.container.height
+    exts, indices = box.fitting_extents(state.container)
+    best: tuple[tuple[float, int, int], Placement] | None = None
+    for i, (q, b) in enumerate(zip(state.placements, state.boxes, strict=True)):
+        top = q.z + q.dz
+        if b is None or b == box or top + q.dz <= roof:
+            continue  # its own kind may still grow there
+        if not (heights[q.x : q.x + q.dx, q.y : q.y + q.dy] == top).all():
+            continue
+        for (dx, dy, dz), o in zip(exts.tolist(), indices.tolist(), strict=True):
+            if dx > q.dx or dy > q.dy or top + dz > roof:
+                continue
+            value = (top + (roof - top) // dz * dz) / roof + dx * dy / (q.dx * q.dy)
+            key = (-round(value, 2), top, i)
+            if best is None or key < best[0]:
+                best = (key, Placement(q.container, q.x, q.y, top, dx, dy, dz, box.orientations[o].name))
+    if best is not None and state.check(best[1], box) is None:
+        return best[1]
+    return None
 
 
 def _new_tower(
