@@ -13,7 +13,8 @@ goes on the free top of its own kind or into a new tower on free floor, ready wh
 block plan's slot may wait for a kind that comes last. BR-like trucks of the tuning seeds (20 each,
 online fill %), the plan alone -> towers first: 73.23 -> 78.57 (seed 1000), 73.88 -> 79.78 (2000), 73.87
 -> 79.11 (3000). What the towers do not place (no free top of the kind, no free floor for it) goes on
-as below. A given order's copy (`given`) knows what comes when and keeps the plan alone.
+as below. Given orders too (`given`): the plan for the rest of the list, knowing what comes when, gave
+BR-like trucks 76.73 % (seed 1000) and 76.07 (2000), towers first 79.47 and 80.10.
 
 How. At the scheduled points (after WARM placements, then every EVERY placements), a plan is built from
 the state then: the kinds placed so far, each in proportion to its count, as many as MARGIN of the
@@ -213,15 +214,15 @@ class Forecast:
         ready slot of its kind. `one_off`: where the scheduled plan holds no untaken slot of the kind, a
         plan from the present state is made for this decision (follows); without it only the scheduled
         plan's slots count (a planner asking for each box of a buffer: its positions compare across boxes)."""
-        if self.order is None and towers.applies(state):
+        if self._past_deadline():
+            return None  # a given order past its budget: the base decides the rest
+        if towers.applies(state):
             stacked = towers.choose(state, box)
             if stacked is not None:
                 return TOWER_RANK, stacked  # towers come before the plan (towers.py)
         n = len(state.placements)
         if not self._forecasts(state) or n < self.warm:
             return None
-        if self._past_deadline():
-            return None  # a given order past its budget: the base decides the rest
         at = self.warm + (n - self.warm) // self.every * self.every  # the last scheduled point
         slots = self._plan(state, at)
         taken = {_key(p) for p in state.placements[at:]}

@@ -27,8 +27,8 @@ those seen (the distinct count of n draws from K equally likely kinds, K (1 - ex
 many boxes of their mean volume the container holds, must leave COPIES boxes a kind. PCT's RS flow
 (about 37 boxes to a 10^3 bin, of 125 kinds) stays out; BR's trucks (100 to 500 boxes of 3 to 20
 kinds) come in after a few boxes. Before that the caller decides, so the first boxes stand where its
-ranking puts them, and a tower grows on any of them that has a free top. Given orders (the whole list
-known in its sequence) keep forecast's plan for the rest of the list: it knows what comes when.
+ranking puts them, and a tower grows on any of them that has a free top. A given order (the whole list
+known in its sequence) is decided so too, box by box (forecast.py).
 
 Measured (BR-like trucks of the tuning seeds 1000 / 2000, 20 each, online fill %, through forecast):
 - a new tower's order: the lowest x first, then height use, then y: 75.27 / 77.05; the touching
@@ -51,6 +51,8 @@ Deterministic: a function of the state's placements and their boxes alone, like 
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 
 import numpy as np
 
@@ -90,6 +92,52 @@ def estimated_kinds(seen: int, distinct: int) -> float:
     return hi
 
 
+class _Index:
+    """What `applies` and `choose` read of a state's placements, brought up to date from the placements
+    added since (placements are only ever appended): without it each decision walked every placement,
+    4.5 ms a decision late in a truck of 3000 small cartons."""
+
+    def __init__(self) -> None:
+        self.seen = 0
+        """Placements taken in so far."""
+        self.volume = 0
+        """Their boxes' volume."""
+        self.free: list[int] = []
+        """Indices of the placements whose top nothing covers, in placement order."""
+        self.xs, self.ys = {0}, {0}
+        """The x and y ends of the boxes on the floor (and 0): the corners a new tower is tried at."""
+
+    def update(self, state: ShipmentState) -> _Index:
+        placements, boxes = state.placements, state.boxes
+        for j in range(self.seen, len(placements)):
+            p = placements[j]
+            b = boxes[j]
+            self.volume += 0 if b is None else b.volume
+            if p.z == 0:
+                self.xs.add(p.x + p.dx)
+                self.ys.add(p.y + p.dy)
+            # a box covers every top under its footprint (it rests on the highest, above the rest)
+            self.free = [i for i in self.free if not _overlap(placements[i], p)] + [j]
+        self.seen = len(placements)
+        return self
+
+
+_INDEXES: weakref.WeakKeyDictionary[ShipmentState, _Index] = weakref.WeakKeyDictionary()
+_INDEXES_LOCK = threading.Lock()
+
+
+def _index(state: ShipmentState) -> _Index:
+    with _INDEXES_LOCK:
+        index = _INDEXES.get(state)
+        if index is None or index.seen > len(state.placements):
+            index = _INDEXES[state] = _Index()
+        return index.update(state)
+
+
+def _overlap(a: Placement, b: Placement) -> bool:
+    return a.x < b.x + b.dx and b.x < a.x + a.dx and a.y < b.y + b.dy and b.y < a.y + a.dy
+
+
 def applies(state: ShipmentState) -> bool:
     """Whether the state's flow is one towers serve (module docstring)."""
     n = len(state.boxes)
@@ -98,7 +146,7 @@ def applies(state: ShipmentState) -> bool:
     distinct = len(state.box_counts)
     if sum(state.box_counts.values()) != n or n - distinct < MIN_REPEATS:
         return False  # a box of unknown kind, or too few repeats to judge by
-    mean_volume = sum(b.volume for b in state.boxes if b is not None) / n
+    mean_volume = _index(state).volume / n
     return state.container.volume / mean_volume >= COPIES * estimated_kinds(n, distinct)
 
 
@@ -106,26 +154,24 @@ def choose(state: ShipmentState, box: Box) -> Placement | None:
     """The tower placement for `box` (module docstring), or None where there is none."""
     if state.n_open == 0:
         return None
-    heights = state.heights[0]
+    index = _index(state)
     roof = state.container.height
     best: tuple[tuple[int, int], Placement] | None = None
-    xs, ys = {0}, {0}
-    for i, (q, b) in enumerate(zip(state.placements, state.boxes, strict=True)):
-        if q.z == 0:
-            xs.add(q.x + q.dx)
-            ys.add(q.y + q.dy)
+    for i in index.free:
+        q = state.placements[i]
         top = q.z + q.dz
-        if b != box or top + q.dz > roof or (best is not None and (top, i) >= best[0]):
+        if top + q.dz > roof or (best is not None and (top, i) >= best[0]) or state.boxes[i] != box:
             continue
-        if (heights[q.x : q.x + q.dx, q.y : q.y + q.dy] == top).all():
-            best = ((top, i), Placement(q.container, q.x, q.y, top, q.dx, q.dy, q.dz, q.orientation))
+        best = ((top, i), Placement(q.container, q.x, q.y, top, q.dx, q.dy, q.dz, q.orientation))
     if best is not None and state.check(best[1], box) is None:
         return best[1]
-    closed = _on_closed_top(state, box, heights)
-    return closed if closed is not None else _new_tower(state, box, heights, xs, ys)
+    closed = _on_closed_top(state, box, index.free)
+    if closed is not None:
+        return closed
+    return _new_tower(state, box, state.heights[0], index.xs, index.ys)
 
 
-def _on_closed_top(state: ShipmentState, box: Box, heights: np.ndarray) -> Placement | None:
+def _on_closed_top(state: ShipmentState, box: Box, free: list[int]) -> Placement | None:
     """A new tower on the free top of a closed tower of another kind (one whose own kind has no level
     left under the roof), at its back-left corner, the footprint within the top: the most value first
     (the share of the container's height the column would then fill plus the share of the top the
@@ -133,12 +179,11 @@ def _on_closed_top(state: ShipmentState, box: Box, heights: np.ndarray) -> Place
     roof = state.container.height
     exts, indices = box.fitting_extents(state.container)
     best: tuple[tuple[float, int, int], Placement] | None = None
-    for i, (q, b) in enumerate(zip(state.placements, state.boxes, strict=True)):
+    for i in free:
+        q, b = state.placements[i], state.boxes[i]
         top = q.z + q.dz
-        if b is None or b == box or top + q.dz <= roof:
+        if b is None or top + q.dz <= roof or b == box:
             continue  # its own kind may still grow there
-        if not (heights[q.x : q.x + q.dx, q.y : q.y + q.dy] == top).all():
-            continue
         for (dx, dy, dz), o in zip(exts.tolist(), indices.tolist(), strict=True):
             if dx > q.dx or dy > q.dy or top + dz > roof:
                 continue
