@@ -36,7 +36,7 @@ Measured (BR-like trucks of the tuning seeds 1000 / 2000, 20 each, online fill %
   +0.37 / +0.23); perimeter share plus w times the height use, w = 0.25 / 0.5 / 1 / 2: 78.24 / 79.27,
   78.68 / 79.69, 78.38 / 79.80, 78.49 / 79.98 (kept: 1, in its final form 78.57 / 79.78; seed 3000:
   79.11, the plan alone 73.87);
-- the highest free top first instead of the lowest: 75.30 / 77.06 against 75.27 / 77.05.
+- the highest free top first instead of the lowest: 75.30 / 77.06 against 75.27 / 77.05;
 - a new tower on a closed tower's top before free floor: 78.57 / 79.78 -> 79.28 / 80.37 (seed 3000:
   79.11 -> 79.01); on any free top of another kind, open or closed: 66.40 / 64.89.
 Tried and not kept: a penalty for the strip a footprint leaves beside it narrower than any kind's
@@ -199,6 +199,8 @@ def _on_closed_top(state: ShipmentState, box: Box, free: list[int]) -> Placement
 def _new_tower(
     state: ShipmentState, box: Box, heights: np.ndarray, xs: set[int], ys: set[int]
 ) -> Placement | None:
+    """A new tower on free floor (module docstring), tried at the corners xs x ys (and against the end
+    and far walls); None where no orientation's footprint is free anywhere there."""
     length, width, roof = state.container.length, state.container.width, state.container.height
     # occupied floor cells, summed: a rectangle's count is four lookups (_cells)
     occupied = np.zeros((length + 1, width + 1), dtype=np.int64)

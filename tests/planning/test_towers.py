@@ -102,13 +102,13 @@ def test_a_covered_top_takes_no_stack() -> None:
 
 
 def test_a_new_tower_touches_the_most_perimeter() -> None:
-    # one A against the back wall at y = 0: a new B tower fits beside it (touching the A and two walls)
-    # rather than in the open
+    # one 40 x 30 A in the corner at x = y = 0 of the 120 x 60 truck; a B (30 x 20, upright, 20 high: any
+    # stack of three fills the height) touches half its perimeter at (40, 0) or at (0, 30) lying along
+    # x, and 70 % at (0, 30) turned to 20 x 30: the end wall, the A and the far wall
     state = _state_after(TRUCK, [A])
     p = towers.choose(state, B)
-    assert p is not None and p.z == 0
-    a = state.placements[0]
-    assert p.x == a.x + a.dx or p.y == a.y + a.dy or p.x == 0
+    assert p is not None
+    assert (p.x, p.y, p.z, p.dx, p.dy, p.dz) == (0, 30, 0, 20, 30, 20)
 
 
 def _truck_flow(seed: int) -> tuple[ContainerSpec, list[Box]]:
