@@ -12,9 +12,9 @@ How (`choose`):
   level), where one more fits under the roof, the lowest such top first, then the earliest placed;
 - else a new tower on the free top of a closed tower of another kind (one whose own kind has no level
   left under the roof), the footprint within that top (`_on_closed_top`);
-- else a new tower on free floor: each orientation that fits, at the corners of the free floor (x = 0,
-  the far end of a box on the floor or against the end wall; y = 0, the far side of a box on the floor
-  or against the far wall); the most value first, then the lowest x, then y. The value: the share of
+- else a new tower on free floor: each orientation that fits, where the footprint's back or front meets
+  a wall or a side of a box on the floor along x, and its left or right side does so along y; the
+  most value first, then the lowest x, then y. The value: the share of
   the footprint's perimeter that touches walls or occupied floor (the touching-perimeter rule of 2D bin
   packing, Lodi, Martello & Vigo 1999) plus the share of the container's height a full stack of that
   orientation fills;
@@ -105,7 +105,10 @@ class _Index:
         self.free: list[int] = []
         """Indices of the placements whose top nothing covers, in placement order."""
         self.xs, self.ys = {0}, {0}
-        """The x and y ends of the boxes on the floor (and 0): the corners a new tower is tried at."""
+        """The x and y ends of the boxes on the floor (and 0): corners a new tower is tried at."""
+        self.starts_x: set[int] = set()
+        self.starts_y: set[int] = set()
+        """The x and y starts of the boxes on the floor: a new tower is also tried just before them."""
 
     def update(self, state: ShipmentState) -> _Index:
         placements, boxes = state.placements, state.boxes
@@ -116,6 +119,8 @@ class _Index:
             if p.z == 0:
                 self.xs.add(p.x + p.dx)
                 self.ys.add(p.y + p.dy)
+                self.starts_x.add(p.x)
+                self.starts_y.add(p.y)
             # a box covers every top under its footprint (it rests on the highest, above the rest)
             self.free = [i for i in self.free if not _overlap(placements[i], p)] + [j]
         self.seen = len(placements)
@@ -168,7 +173,7 @@ def choose(state: ShipmentState, box: Box) -> Placement | None:
     closed = _on_closed_top(state, box, index.free)
     if closed is not None:
         return closed
-    return _new_tower(state, box, state.heights[0], index.xs, index.ys)
+    return _new_tower(state, box, state.heights[0], index)
 
 
 def _on_closed_top(state: ShipmentState, box: Box, free: list[int]) -> Placement | None:
@@ -196,11 +201,10 @@ def _on_closed_top(state: ShipmentState, box: Box, free: list[int]) -> Placement
     return None
 
 
-def _new_tower(
-    state: ShipmentState, box: Box, heights: np.ndarray, xs: set[int], ys: set[int]
-) -> Placement | None:
-    """A new tower on free floor (module docstring), tried at the corners xs x ys (and against the end
-    and far walls); None where no orientation's footprint is free anywhere there."""
+def _new_tower(state: ShipmentState, box: Box, heights: np.ndarray, index: _Index) -> Placement | None:
+    """A new tower on free floor (module docstring), tried where a footprint's back or front, and its left
+    or right side, meets a wall or the side of a box on the floor; None where no orientation's footprint
+    is free anywhere there."""
     length, width, roof = state.container.length, state.container.width, state.container.height
     # occupied floor cells, summed: a rectangle's count is four lookups (_cells)
     occupied = np.zeros((length + 1, width + 1), dtype=np.int64)
@@ -209,8 +213,10 @@ def _new_tower(
     best: tuple[tuple[float, int, int], Placement] | None = None
     for ext, o in zip(exts.tolist(), indices.tolist(), strict=True):
         dx, dy, dz = ext
-        xs_fit = np.array(sorted({x for x in xs if x + dx <= length} | {length - dx}), dtype=np.int64)
-        ys_fit = np.array(sorted({y for y in ys if y + dy <= width} | {width - dy}), dtype=np.int64)
+        xs = index.xs | {length - dx} | {x - dx for x in index.starts_x}
+        ys = index.ys | {width - dy} | {y - dy for y in index.starts_y}
+        xs_fit = np.array(sorted(x for x in xs if 0 <= x <= length - dx), dtype=np.int64)
+        ys_fit = np.array(sorted(y for y in ys if 0 <= y <= width - dy), dtype=np.int64)
         if not len(xs_fit) or not len(ys_fit):
             continue
         gx, gy = (g.ravel() for g in np.meshgrid(xs_fit, ys_fit, indexing="ij"))
