@@ -38,7 +38,13 @@ Measured (BR-like trucks of the tuning seeds 1000 / 2000, 20 each, online fill %
   79.11, the plan alone 73.87);
 - the highest free top first instead of the lowest: 75.30 / 77.06 against 75.27 / 77.05;
 - a new tower on a closed tower's top before free floor: 78.57 / 79.78 -> 79.28 / 80.37 (seed 3000:
-  79.11 -> 79.01); on any free top of another kind, open or closed: 66.40 / 64.89.
+  79.11 -> 79.01); on any free top of another kind, open or closed: 66.40 / 64.89;
+- a new tower also just before the near side of each box on the floor (x - dx, y - dy): 79.28 / 80.37
+  / 79.01 -> 79.71 / 81.08 / 80.39 (seeds 1000 / 2000 / 3000; kept). With it, the height use weighed
+  0.5 or 2 against the perimeter share: 79.19 / 81.23, 79.53 / 81.35; FIRST_DECISIONS 3: 79.80 / 81.34
+  / 80.39 (RS unchanged; not kept, within noise). RS (30 episodes, seeds 2000 / 3000) with all of it:
+  corners 77.01 / 75.10, none 82.50 / 82.71, upright (seed 2000) 55.29, each as without towers or
+  better (none at seed 2000: 82.09 without).
 Tried and not kept: a penalty for the strip a footprint leaves beside it narrower than any kind's
 narrowest side (counted per side, 0.25: 76.09 / 78.37; by area, 0.5: 78.27 / 80.05, against 78.57 /
 79.78); no corner against the far wall (79.19 / 80.44, but 78.38 against 79.11 at seed 3000); a box of
