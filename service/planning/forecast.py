@@ -242,11 +242,9 @@ class Forecast:
     def _forecasts(self, state: ShipmentState) -> bool:
         """Whether the state's flow is one this policy forecasts: one container of one type, every box of
         known kind, and at least REPEATED of them repeats."""
-        if not state.uniform or state.max_containers != 1 or not state.box_counts:
+        if not towers.one_known_flow(state):
             return False
         n = len(state.boxes)
-        if sum(state.box_counts.values()) != n:
-            return False  # a box of unknown kind
         i, order = self._offered, self.order
         if order is not None and i < len(order) and 1.0 - self._kinds_from[i] / (len(order) - i) >= REPEATED_COMING:
             return True  # a given order whose rest repeats: known, not forecast

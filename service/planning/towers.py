@@ -153,14 +153,22 @@ def _overlap(a: Placement, b: Placement) -> bool:
     return a.x < b.x + b.dx and b.x < a.x + a.dx and a.y < b.y + b.dy and b.y < a.y + a.dy
 
 
+def one_known_flow(state: ShipmentState) -> bool:
+    """One container of one type, some boxes placed, every one of known kind: the flows towers and
+    forecast's plan judge by the kinds seen."""
+    if not state.uniform or state.max_containers != 1 or not state.box_counts:
+        return False
+    return sum(state.box_counts.values()) == len(state.boxes)  # else a box of unknown kind
+
+
 def applies(state: ShipmentState) -> bool:
     """Whether the state's flow is one towers serve (module docstring)."""
     n = len(state.boxes)
-    if n < FIRST_DECISIONS or not state.uniform or state.max_containers != 1:
+    if n < FIRST_DECISIONS or not one_known_flow(state):
         return False
     distinct = len(state.box_counts)
-    if sum(state.box_counts.values()) != n or n - distinct < MIN_REPEATS:
-        return False  # a box of unknown kind, or too few repeats to judge by
+    if n - distinct < MIN_REPEATS:
+        return False  # too few repeats to judge by
     mean_volume = _index(state).volume / n
     # one kind more than seen: the first boxes of a flow of many kinds repeat by chance now and then
     return state.container.volume / mean_volume >= COPIES * estimated_kinds(n, distinct + 1)
