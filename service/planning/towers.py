@@ -12,6 +12,9 @@ How (`choose`):
   level), where one more fits under the roof, the lowest such top first, then the earliest placed;
 - else a new tower on the free top of a closed tower of another kind (one whose own kind has no level
   left under the roof), the footprint within that top (`_on_closed_top`);
+- else one at a closed tower's top level reaching beyond that top, over tops no higher and covering no
+  open tower's top (`_across_closed_tops`): two closed towers side by side at one level take a box
+  wider than either;
 - else a new tower on free floor: each orientation that fits, where the footprint's back or front meets
   a wall or a side of a box on the floor along x, and its left or right side does so along y; the
   most value first, then the lowest x, then y. The value: the share of
@@ -21,18 +24,25 @@ How (`choose`):
 - else nothing: the caller decides (forecast's plan, then its base).
 Each is checked by ShipmentState.check, so every rule (payload, max_load) is the engine's.
 
-When (`applies`): one container of one type, every box of known kind, and a flow that repeats: after
-at least FIRST_DECISIONS placements and MIN_REPEATS repeated kinds, the number of kinds K estimated from
-those seen (the distinct count of n draws from K equally likely kinds, K (1 - exp(-n / K)), solved for
-one kind more than seen), against how many boxes of their mean volume the container holds, must leave
-COPIES boxes a kind. Solved for the kinds seen alone, chance repeats among a flow's first boxes let RS
-flows in: 3 of 100 upright episodes of seed 3000 (70 points lost between them); with one kind more,
-none of 600 RS episodes at seeds 2000 and 3000 (none, corners, upright) lost, and BR-like trucks
-packed 79.31 / 80.99 / 80.67 against 79.71 / 81.08 / 80.39 (seeds 1000 / 2000 / 3000). PCT's RS flow
-(about 37 boxes to a 10^3 bin, of 125 kinds) stays out; BR's trucks (100 to 500 boxes of 3 to 20
-kinds) come in after a few boxes. Before that the caller decides, so the first boxes stand where its
-ranking puts them, and a tower grows on any of them that has a free top. A given order (the whole list
-known in its sequence) is decided so too, box by box (forecast.py).
+When (`applies`): one container of one type, every box of known kind, at least FIRST_DECISIONS
+placements, and a flow that repeats, judged in one of two ways:
+- the kinds estimate: after MIN_REPEATS repeated kinds, the number of kinds K estimated from those seen
+  (the distinct count of n draws from K equally likely kinds, K (1 - exp(-n / K)), solved for one kind
+  more than seen), against how many boxes of their mean volume the container holds, must leave COPIES
+  boxes a kind. Once it has admitted a flow, it stays admitted: new kinds arriving later made the
+  estimate shut and open again (a 20-kind BR-like truck: four times over its first 27 boxes), the
+  boxes in between standing where the caller put them. Solved for the kinds seen alone, chance repeats
+  among a flow's first boxes let RS flows in: 3 of 100 upright episodes of seed 3000 (70 points lost
+  between them); with one kind more, none of 600 RS episodes at seeds 2000 and 3000 (none, corners,
+  upright) lost;
+- in a container that holds MANY_BOXES boxes or more (`_many_boxes`), from the first repeat, unless the
+  distinct count is implausibly high for a flow of as many kinds as leave COPIES boxes a kind
+  (`_plausible_distinct`): many-kind trucks, whose estimate opens late, come in from their first
+  boxes, a flow of parcels of random sizes (which repeat by chance) does not.
+PCT's RS flow (about 37 boxes to a 10^3 bin, of 125 kinds) stays out; BR's trucks (100 to 500 boxes of
+3 to 20 kinds) come in after a few boxes. Before that the caller decides, so the first boxes stand where
+its ranking puts them, and a tower grows on any of them that has a free top. A given order (the whole
+list known in its sequence) is decided so too, box by box (forecast.py).
 
 Measured (BR-like trucks of the tuning seeds 1000 / 2000, 20 each, online fill %, through forecast):
 - a new tower's order: the lowest x first, then height use, then y: 75.27 / 77.05; the touching
@@ -49,7 +59,23 @@ Measured (BR-like trucks of the tuning seeds 1000 / 2000, 20 each, online fill %
   / 80.39 (RS unchanged; not kept, within noise). RS (30 episodes, seeds 2000 / 3000) with all of it:
   corners 77.01 / 75.10, none 82.50 / 82.71, upright (seed 2000) 55.29, each as without towers or
   better (none at seed 2000: 82.09 without).
-Tried and not kept: a penalty for the strip a footprint leaves beside it narrower than any kind's
+Stop 40 (BR-like fill % at seeds 1000 / 2000 / 3000 / 4000 / 5000, 20 trucks each; stop 39's towers
+79.31 / 80.99 / 80.67 / 80.41 / 79.25):
+- across closed tops before free floor: 79.55 / 81.17 / 80.24 (after free floor instead: no change);
+- with it, the kinds estimate kept once it admits: 79.91 / 81.17 / 80.31;
+- with both, MANY_BOXES' route: 80.61 / 81.48 / 80.36 / 80.88 / 79.81 (kept: +0.50 on the mean of the
+  five seeds). RS (30 episodes) at seed 2000 as before (corners 77.01, none 82.09, upright 55.29), at
+  seed 3000 corners 74.93 (75.10 before), none 82.90 (82.71), upright 57.00 (57.00). Parcels of random
+  sizes into one pallet or one truck (30 episodes, seed 5000): 65.03 / 63.95, as with the first step.
+- the route's forms tried: from the first box (ratio to the mean volume seen, no repeat needed): 81.24
+  / 82.43 / 80.24, but parcels on one pallet 65.03 -> 63.72 and RS corners 77.01 -> 74.19 (seed 2000);
+  from the first repeat, the ratio to the plain mean: RS corners 74.19; to the mean plus two standard
+  errors (kept), but from the third box: one RS episode in, corners 75.55; 1 or 3 deviations, 2 or 6
+  copies in `_plausible_distinct`: BR-like the same to the hundredth;
+- a penalty for the strips a footprint leaves beside it that no sum of the kinds' sides fills (0.25 /
+  0.5 / 1 / 2 times the waste's area per footprint area): 79.19 / 80.77, 78.71 / 80.75, 78.53 / 80.61,
+  77.54 / 79.63 against 79.31 / 80.99 (not kept).
+Tried and not kept (stop 39): a penalty for the strip a footprint leaves beside it narrower than any kind's
 narrowest side (counted per side, 0.25: 76.09 / 78.37; by area, 0.5: 78.27 / 80.05, against 78.57 /
 79.78); no corner against the far wall (79.19 / 80.44, but 78.38 against 79.11 at seed 3000); a box of
 another kind with the same footprint on a free top (75.24 / 76.94 against 75.27 / 77.05); in a pick
@@ -77,6 +103,17 @@ version of the value (the touching perimeter first), BR-like fill % at seeds 100
 MIN_REPEATS = 2
 """Boxes of a kind seen before, at least, before the flow is judged: one early repeat in PCT's RS flow
 (125 kinds) would estimate a few kinds."""
+MANY_BOXES = 64.0
+"""A container this many boxes large (of the boxes' mean volume, taken from above: `_many_boxes`) lets
+towers in from the first repeat after FIRST_DECISIONS placements, before the kinds can be estimated
+(`applies`). Many-kind trucks waited for the estimate, which opens late and shut again while new kinds
+kept coming (a 20-kind BR-like truck: open and shut four times over its first 27 boxes); their first
+boxes stood where feature_score put them. PCT's RS bin holds about 37 of its boxes, a BR truck 100 to
+200."""
+PLAUSIBLE_SIGMAS = 2.0
+"""How far (in standard deviations) the distinct count may lie above what MANY_BOXES' route expects of
+a flow of container / mean volume / COPIES kinds (`_plausible_distinct`) before it shuts: a flow of
+parcels of random sizes, which repeat now and then by chance, never has so few kinds."""
 COPIES = 3.0
 """The least boxes a kind the container must hold for towers (`applies`). Measured with MIN_REPEATS
 (BR-like fill % at seeds 1000 / 2000, 20 trucks each; RS 30 episodes, corners at seeds 2000 / 3000 and
@@ -119,6 +156,10 @@ class _Index:
         self.starts_x: set[int] = set()
         self.starts_y: set[int] = set()
         """The x and y starts of the boxes on the floor: a new tower is also tried just before them."""
+        self.counts: dict[Box, int] = {}
+        """The placed boxes by kind, as ShipmentState.box_counts of the placements taken in."""
+        self.estimated = False
+        """Whether the kinds estimate admitted the flow after some placement so far (`applies`)."""
 
     def update(self, state: ShipmentState) -> _Index:
         placements, boxes = state.placements, state.boxes
@@ -126,6 +167,11 @@ class _Index:
             p = placements[j]
             b = boxes[j]
             self.volume += 0 if b is None else b.volume
+            if b is not None:
+                self.counts[b] = self.counts.get(b, 0) + 1
+                n = j + 1
+                # kept from the placements alone, so that a copy of the state decides the same
+                self.estimated = self.estimated or _estimate_admits(state.container.volume, n, self.volume, self.counts)
             if p.z == 0:
                 self.xs.add(p.x + p.dx)
                 self.ys.add(p.y + p.dy)
@@ -166,12 +212,47 @@ def applies(state: ShipmentState) -> bool:
     n = len(state.boxes)
     if n < FIRST_DECISIONS or not one_known_flow(state):
         return False
+    index = _index(state)
+    if index.estimated:
+        return True  # once admitted, new kinds arriving later do not shut the towers again
     distinct = len(state.box_counts)
-    if n - distinct < MIN_REPEATS:
-        return False  # too few repeats to judge by
-    mean_volume = _index(state).volume / n
+    if n - distinct < 1 or _many_boxes(state.container.volume, n, index.counts) < MANY_BOXES:
+        return False
+    kinds = state.container.volume / (index.volume / n) / COPIES  # the most kinds COPIES boxes each fill
+    return distinct <= _plausible_distinct(n, kinds, PLAUSIBLE_SIGMAS)
+
+
+def _estimate_admits(volume: int, n: int, box_volume: int, counts: dict[Box, int]) -> bool:
+    """The kinds estimate's test (module docstring): after FIRST_DECISIONS placements and MIN_REPEATS
+    repeats, room for COPIES boxes of the mean volume for each kind of the estimate."""
+    distinct = len(counts)
+    if n < FIRST_DECISIONS or n - distinct < MIN_REPEATS:
+        return False
     # one kind more than seen: the first boxes of a flow of many kinds repeat by chance now and then
-    return state.container.volume / mean_volume >= COPIES * estimated_kinds(n, distinct + 1)
+    return volume / (box_volume / n) >= COPIES * estimated_kinds(n, distinct + 1)
+
+
+def _many_boxes(volume: int, n: int, counts: dict[Box, int]) -> float:
+    """How many boxes the container holds, of the mean volume seen plus two standard errors: the first
+    few boxes of a flow of 1..5-sided cubes (PCT's RS) can be small by chance."""
+    total = sum(c * b.volume for b, c in counts.items())
+    squares = sum(c * b.volume * b.volume for b, c in counts.items())
+    mean = total / n
+    variance = max(0.0, (squares - n * mean * mean) / (n - 1)) if n > 1 else 0.0
+    return volume / (mean + 2.0 * math.sqrt(variance / n))
+
+
+def _plausible_distinct(n: int, kinds: float, sigmas: float) -> float:
+    """The most distinct kinds n draws from `kinds` equally likely ones plausibly show: the expected
+    count plus `sigmas` standard deviations (occupancy: with q_m = (1 - m / K)^n, E = K (1 - q_1),
+    Var = K (K - 1) q_2 + K q_1 - K^2 q_1^2); 0 where no kind is allowed."""
+    if kinds < 1.0:
+        return 0.0
+    q1 = (1.0 - 1.0 / kinds) ** n
+    q2 = (1.0 - 2.0 / kinds) ** n if kinds > 2.0 else 0.0
+    expected = kinds * (1.0 - q1)
+    variance = max(0.0, kinds * (kinds - 1.0) * q2 + kinds * q1 - kinds * kinds * q1 * q1)
+    return expected + sigmas * math.sqrt(variance)
 
 
 def choose(state: ShipmentState, box: Box) -> Placement | None:
@@ -190,6 +271,8 @@ def choose(state: ShipmentState, box: Box) -> Placement | None:
     if best is not None and state.check(best[1], box) is None:
         return best[1]
     closed = _on_closed_top(state, box, index.free)
+    if closed is None:
+        closed = _across_closed_tops(state, box, index.free)
     if closed is not None:
         return closed
     return _new_tower(state, box, state.heights[0], index)
@@ -218,6 +301,45 @@ def _on_closed_top(state: ShipmentState, box: Box, free: list[int]) -> Placement
     if best is not None and state.check(best[1], box) is None:
         return best[1]
     return None
+
+
+def _across_closed_tops(state: ShipmentState, box: Box, free: list[int]) -> Placement | None:
+    """A new tower at the level of a closed tower's free top, its footprint at a corner of that top and
+    reaching beyond it over tops no higher (level neighbours, or lower ones it bridges): nothing in its
+    footprint above that level and no open tower's free top under it. The most value first (the share
+    of the container's height the column would then fill plus the share of the footprint resting at
+    that level), then the lowest level, the earliest placed, x, y; None where there is none. The engine's
+    support rule (corners, full) decides in `check` whether the footprint rests well enough."""
+    roof = state.container.height
+    heights = state.heights[0]
+    placements = state.placements
+    open_tops = [placements[i] for i in free if placements[i].z + 2 * placements[i].dz <= roof]
+    exts, indices = box.fitting_extents(state.container)
+    length, width = state.container.length, state.container.width
+    best: tuple[tuple[float, int, int, int, int], Placement] | None = None
+    for i in free:
+        q = placements[i]
+        top = q.z + q.dz
+        if top + q.dz <= roof:
+            continue  # open: its own kind may still grow there
+        for (dx, dy, dz), o in zip(exts.tolist(), indices.tolist(), strict=True):
+            if top + dz > roof or (dx <= q.dx and dy <= q.dy):
+                continue  # no room, or within the top (_on_closed_top's)
+            for x in {q.x, q.x + q.dx - dx}:
+                for y in {q.y, q.y + q.dy - dy}:
+                    if x < 0 or y < 0 or x + dx > length or y + dy > width:
+                        continue
+                    under = heights[x : x + dx, y : y + dy]
+                    if int(under.max()) != top:
+                        continue
+                    p = Placement(q.container, x, y, top, dx, dy, dz, box.orientations[o].name)
+                    if any(_overlap(r, p) for r in open_tops):
+                        continue
+                    value = (top + (roof - top) // dz * dz) / roof + float((under == top).mean())
+                    key = (-round(value, 2), top, i, x, y)
+                    if (best is None or key < best[0]) and state.check(p, box) is None:
+                        best = (key, p)
+    return None if best is None else best[1]
 
 
 def _new_tower(state: ShipmentState, box: Box, heights: np.ndarray, index: _Index) -> Placement | None:

@@ -1,7 +1,9 @@
 """towers (service.planning.towers): kind-pure stacks for a few-kind flow into one container. Which flows
-it serves (the kinds estimated from the boxes seen), a stack on the free top of the same kind, a new
-tower on free floor by touching perimeter, every decision checked by the engine and the whole flow
-replayed under the independent checker, and the same answer from the state alone."""
+it serves (the kinds estimated from the boxes seen, kept once it admits; a container of many boxes from
+the first repeat, unless the distinct count is implausible), a stack on the free top of the same kind, a
+box across two closed tops of one level, a new tower on free floor by touching perimeter, every decision
+checked by the engine and the whole flow replayed under the independent checker, and the same answer
+from the state alone."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import pytest
 from service.engine import Box, ContainerSpec, Placement, ShipmentState, warm_up
 from service.planning import towers
 from service.planning.forecast import Forecast
+from service.policies import make_policy
 from tests.checker import GivenBox, replay
 from tests.engine.helpers import as_row
 from training.datasets import br_like_episodes, rs_episodes
@@ -55,10 +58,68 @@ def test_applies_to_a_repeating_flow_in_one_container_only() -> None:
     truck = ContainerSpec(587, 233, 220)
     few = [A, B, A, B, A, B]
     assert towers.applies(_state_after(truck, few))
-    # too few boxes to judge, too few repeats, several containers: not served
+    # too few boxes to judge, no repeat, several containers: not served
     assert not towers.applies(_state_after(truck, few[: towers.FIRST_DECISIONS - 1]))
-    assert not towers.applies(_state_after(truck, [A, B, Box(20, 20, 20), Box(21, 20, 20), A]))
+    assert not towers.applies(_state_after(truck, [A, B, Box(20, 20, 20), Box(21, 20, 20), Box(22, 20, 20)]))
     assert not towers.applies(_state_after(truck, few, max_containers=2))
+
+
+def test_one_repeat_admits_a_flow_only_where_the_container_holds_many_boxes() -> None:
+    # five boxes, one repeat: too few repeats for the kinds estimate; the truck holds hundreds of them
+    # (MANY_BOXES' route), a 160 x 80 x 60 container a few dozen (no route)
+    flow = [A, B, Box(20, 20, 20), Box(21, 20, 20), A]
+    big = _state_after(ContainerSpec(587, 233, 220), flow)
+    assert towers._many_boxes(big.container.volume, 5, dict(big.box_counts)) >= towers.MANY_BOXES
+    assert towers.applies(big)
+    small = _state_after(ContainerSpec(160, 80, 60), flow)
+    assert towers._many_boxes(small.container.volume, 5, dict(small.box_counts)) < towers.MANY_BOXES
+    assert not towers.applies(small)
+
+
+def test_the_many_boxes_route_shuts_on_too_many_distinct_kinds() -> None:
+    # 120 kinds in 121 boxes, one repeat: far more kinds than the truck holds three boxes of each
+    # (about 100 kinds' worth), so the distinct count is implausible for the route
+    kinds = [Box(40 + i % 40, 30 + i // 40, 20) for i in range(120)]
+    state = ShipmentState(ContainerSpec(587, 233, 220), 1, "corners")
+    first_fit = make_policy("first_fit")
+    for b in [*kinds, kinds[0]]:
+        p = first_fit.choose(state, b)
+        assert p is not None
+        state.place(p, b)
+    n, distinct = len(state.boxes), len(state.box_counts)
+    assert n - distinct == 1
+    kinds_room = state.container.volume / (sum(b.volume for b in state.boxes) / n) / towers.COPIES
+    assert distinct > towers._plausible_distinct(n, kinds_room, towers.PLAUSIBLE_SIGMAS)
+    assert not towers.applies(state)
+
+
+@pytest.mark.parametrize(("n", "kinds"), [(10, 20.0), (30, 36.7), (100, 433.0), (8, 1.5)])
+def test_plausible_distinct_is_the_occupancy_mean_plus_two_deviations(n: int, kinds: float) -> None:
+    # against a simulation of n draws from `kinds` equally likely kinds (an integer count, rounded)
+    rng = random.Random(3)
+    k = max(1, round(kinds))
+    counts = [len({rng.randrange(k) for _ in range(n)}) for _ in range(4000)]
+    mean = sum(counts) / len(counts)
+    sd = math.sqrt(sum((c - mean) ** 2 for c in counts) / len(counts))
+    assert towers._plausible_distinct(n, float(k), 2.0) == pytest.approx(mean + 2 * sd, abs=0.15)
+    assert towers._plausible_distinct(n, 0.5, 2.0) == 0.0
+
+
+def test_once_admitted_a_flow_stays_served_as_new_kinds_come() -> None:
+    # six boxes of two kinds admit the flow by the kinds estimate; after ten new kinds neither the
+    # estimate nor MANY_BOXES' route would admit it, but the towers standing keep being served
+    spec = ContainerSpec(300, 200, 60)
+    state = _state_after(spec, [A, B, A, B, A, B])
+    assert towers.applies(state)
+    for i in range(10):
+        b = Box(50 + i, 40, 30)
+        at = Placement(0, 60 * (i % 5), 100 + 45 * (i // 5), 0, b.length, b.width, b.height, b.orientations[0].name)
+        state.place(at, b)
+    n, counts = len(state.boxes), dict(state.box_counts)
+    assert not towers._estimate_admits(spec.volume, n, sum(b.volume for b in state.boxes), counts)
+    assert towers._many_boxes(spec.volume, n, counts) < towers.MANY_BOXES
+    assert towers.applies(state)
+    assert towers.applies(state.copy())  # kept from the placements alone
 
 
 def test_pct_rs_flows_are_not_served() -> None:
@@ -109,6 +170,33 @@ def test_a_new_tower_touches_the_most_perimeter() -> None:
     p = towers.choose(state, B)
     assert p is not None
     assert (p.x, p.y, p.z, p.dx, p.dy, p.dz) == (0, 30, 0, 20, 30, 20)
+
+
+def test_a_box_bridges_two_closed_tops_of_one_level() -> None:
+    # two towers of a 35-high kind C side by side, each closed (35 + 35 > 60, the roof): a 40 x 50 top
+    # at level 35 that a flat 45 x 35 x 20 D spans, though it fits within neither 40 x 25 top
+    c = Box(40, 25, 35, vertical=frozenset({"height"}))
+    d = Box(45, 35, 20, vertical=frozenset({"height"}))
+    state = ShipmentState(TRUCK, 1, "corners")
+    for y in (0, 25):
+        state.place(Placement(0, 0, y, 0, 40, 25, 35, c.orientations[0].name), c)
+    assert towers._on_closed_top(state, d, [0, 1]) is None
+    p = towers._across_closed_tops(state, d, [0, 1])
+    assert p is not None and p.z == 35 and p.x == 0 and p.y < 25 < p.y + p.dy
+    assert state.check(p, d) is None
+
+
+def test_a_bridge_covers_no_open_tower() -> None:
+    # a closed C tower beside five levels of a 7-high kind G, also at 35 but open (35 + 7 <= 60): D
+    # would cover the G's free top, so it does not go there
+    c = Box(40, 25, 35, vertical=frozenset({"height"}))
+    g = Box(40, 25, 7, vertical=frozenset({"height"}))
+    d = Box(45, 35, 20, vertical=frozenset({"height"}))
+    state = ShipmentState(TRUCK, 1, "corners")
+    state.place(Placement(0, 0, 0, 0, 40, 25, 35, c.orientations[0].name), c)
+    for level in range(5):
+        state.place(Placement(0, 0, 25, 7 * level, 40, 25, 7, g.orientations[0].name), g)
+    assert towers._across_closed_tops(state, d, [0, 5]) is None
 
 
 def _truck_flow(seed: int) -> tuple[ContainerSpec, list[Box]]:
