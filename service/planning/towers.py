@@ -63,15 +63,17 @@ Stop 40 (BR-like fill % at seeds 1000 / 2000 / 3000 / 4000 / 5000, 20 trucks eac
 79.31 / 80.99 / 80.67 / 80.41 / 79.25):
 - across closed tops before free floor: 79.55 / 81.17 / 80.24 (after free floor instead: no change);
 - with it, the kinds estimate kept once it admits: 79.91 / 81.17 / 80.31;
-- with both, MANY_BOXES' route: 80.61 / 81.48 / 80.36 / 80.88 / 79.81 (kept: +0.50 on the mean of the
-  five seeds). RS (30 episodes) at seed 2000 as before (corners 77.01, none 82.09, upright 55.29), at
-  seed 3000 corners 74.93 (75.10 before), none 82.90 (82.71), upright 57.00 (57.00). Parcels of random
-  sizes into one pallet or one truck (30 episodes, seed 5000): 65.03 / 63.95, as with the first step.
-- the route's forms tried: from the first box (ratio to the mean volume seen, no repeat needed): 81.24
-  / 82.43 / 80.24, but parcels on one pallet 65.03 -> 63.72 and RS corners 77.01 -> 74.19 (seed 2000);
-  from the first repeat, the ratio to the plain mean: RS corners 74.19; to the mean plus two standard
-  errors (kept), but from the third box: one RS episode in, corners 75.55; 1 or 3 deviations, 2 or 6
-  copies in `_plausible_distinct`: BR-like the same to the hundredth;
+- with both, MANY_BOXES' route, the mean plus 2 standard errors: 80.61 / 81.48 / 80.36 / 80.88 / 79.81;
+  with 3 (MEAN_ERRORS, kept): 80.61 / 81.70 / 79.99 / 80.59 / 79.66, +0.38 on the mean of the five
+  seeds. RS, 100 episodes a setting: as with the route shut at seeds 2000 and 4000; at 3000 none 83.01
+  (82.95 shut), corners 75.89 (76.03), upright 54.98 (54.98). Parcels of random sizes into one pallet
+  or one truck (30 episodes, seed 5000, with 2 errors): 65.03 / 63.95, as with the first step.
+- the route's forms tried (RS: 30 episodes at seed 2000): from the first box (the ratio to the mean
+  volume seen, no repeat needed): 81.24 / 82.43 / 80.24, but parcels on one pallet 65.03 -> 63.72 and
+  RS corners 77.01 -> 74.19; from the first repeat, the ratio to the plain mean: RS corners 74.19; to
+  the mean plus two standard errors, from the third box: one RS episode in, corners 75.55 (from the
+  fifth: as shut); 1 or 3 deviations, 2 or 6 copies in `_plausible_distinct`: BR-like the same to the
+  hundredth;
 - a penalty for the strips a footprint leaves beside it that no sum of the kinds' sides fills (0.25 /
   0.5 / 1 / 2 times the waste's area per footprint area): 79.19 / 80.77, 78.71 / 80.75, 78.53 / 80.61,
   77.54 / 79.63 against 79.31 / 80.99 (not kept).
@@ -110,6 +112,13 @@ towers in from the first repeat after FIRST_DECISIONS placements, before the kin
 kept coming (a 20-kind BR-like truck: open and shut four times over its first 27 boxes); their first
 boxes stood where feature_score put them. PCT's RS bin holds about 37 of its boxes, a BR truck 100 to
 200."""
+MEAN_ERRORS = 3.0
+"""Standard errors added to the mean volume seen where MANY_BOXES is judged (`_many_boxes`). RS flows
+(100 episodes of each setting, tuning seed 3000, against the route shut: none 82.95, corners 76.03,
+upright 54.98): with 2, 82.87 / 75.52 / 54.72; with 3, 83.01 / 75.89 / 54.98 (seeds 2000 and 4000: as
+shut). BR-like fill % at seeds 1000 to 5000: 80.61 / 81.48 / 80.36 / 80.88 / 79.81 with 2, 80.61 /
+81.70 / 79.99 / 80.59 / 79.66 with 3 (kept); from the eighth placement instead of the fifth, with 2:
+79.94 / 81.19 / 80.29 / 80.50 / 79.80, RS at seed 3000 83.04 / 75.94 / 54.98."""
 PLAUSIBLE_SIGMAS = 2.0
 """How far (in standard deviations) the distinct count may lie above what MANY_BOXES' route expects of
 a flow of container / mean volume / COPIES kinds (`_plausible_distinct`) before it shuts: a flow of
@@ -233,13 +242,13 @@ def _estimate_admits(volume: int, n: int, box_volume: int, counts: dict[Box, int
 
 
 def _many_boxes(volume: int, n: int, counts: dict[Box, int]) -> float:
-    """How many boxes the container holds, of the mean volume seen plus two standard errors: the first
-    few boxes of a flow of 1..5-sided cubes (PCT's RS) can be small by chance."""
+    """How many boxes the container holds, of the mean volume seen plus MEAN_ERRORS standard errors: the
+    first few boxes of a flow of boxes with sides 1..5 (PCT's RS) can be small by chance."""
     total = sum(c * b.volume for b, c in counts.items())
     squares = sum(c * b.volume * b.volume for b, c in counts.items())
     mean = total / n
     variance = max(0.0, (squares - n * mean * mean) / (n - 1)) if n > 1 else 0.0
-    return volume / (mean + 2.0 * math.sqrt(variance / n))
+    return volume / (mean + MEAN_ERRORS * math.sqrt(variance / n))
 
 
 def _plausible_distinct(n: int, kinds: float, sigmas: float) -> float:
