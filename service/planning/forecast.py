@@ -12,10 +12,11 @@ Towers first (towers.py, since stop 39). Where the flow repeats enough for kind-
 goes on the free top of its own kind or into a new tower on free floor, ready whatever comes next; a
 block plan's slot may wait for a kind that comes last. BR-like trucks of the tuning seeds (20 each,
 online fill %), the plan alone -> towers first: 73.23 -> 79.31 (seed 1000), 73.88 -> 80.99 (2000), 73.87
--> 80.67 (3000). What the towers do not place (no free top of the kind, no free floor for it) goes on
-as below. Given orders too (`given`): the plan for the rest of the list, knowing what comes when, gave
-BR-like trucks 76.73 % (seed 1000) and 76.07 (2000), towers first 79.48 and 80.71 (79.47 and 80.10 with
-the first form of towers, which already beat the plan).
+-> 80.67 (3000); with stop 40's gate and spans over closed tops 80.61 / 81.70 / 79.99. What the towers
+do not place (no free top of the kind, no free floor for it) goes on as below. Given orders too
+(`given`): the plan for the rest of the list, knowing what comes when, gave BR-like trucks 76.73 % (seed
+1000) and 76.07 (2000), towers first 79.48 and 80.71 (79.47 and 80.10 with the first form of towers,
+which already beat the plan).
 
 How. At the scheduled points (after WARM placements, then every EVERY placements), a plan is built from
 the state then: the kinds placed so far, each in proportion to its count, as many as MARGIN of the
