@@ -77,8 +77,8 @@ def test_one_repeat_admits_a_flow_only_where_the_container_holds_many_boxes() ->
 
 
 def test_the_many_boxes_route_shuts_on_too_many_distinct_kinds() -> None:
-    # 120 kinds in 121 boxes, one repeat: far more kinds than the truck holds three boxes of each
-    # (about 100 kinds' worth), so the distinct count is implausible for the route
+    # 120 kinds in 121 boxes, one repeat: the truck holds three boxes each of about 270 kinds of this
+    # mean volume, and 121 draws from 270 kinds show about 98 (a few more at 2 deviations), not 120
     kinds = [Box(40 + i % 40, 30 + i // 40, 20) for i in range(120)]
     state = ShipmentState(ContainerSpec(587, 233, 220), 1, "corners")
     first_fit = make_policy("first_fit")
