@@ -76,7 +76,11 @@ Stop 40 (BR-like fill % at seeds 1000 / 2000 / 3000 / 4000 / 5000, 20 trucks eac
   hundredth;
 - a penalty for the strips a footprint leaves beside it that no sum of the kinds' sides fills (0.25 /
   0.5 / 1 / 2 times the waste's area per footprint area): 79.19 / 80.77, 78.71 / 80.75, 78.53 / 80.61,
-  77.54 / 79.63 against 79.31 / 80.99 (not kept).
+  77.54 / 79.63 against 79.31 / 80.99 (not kept);
+- a new tower by the lowest y first, then x: 80.36 / 81.33 / 80.73 / 81.32 / 79.50 against the kept
+  80.61 / 81.70 / 79.99 / 80.59 / 79.66 (not kept: two seeds up, three down);
+- a closed top of another kind before the box's own stack, where the column would fill 95 % of the
+  height or more: 80.50 / 81.58 / 80.66 against 80.61 / 81.48 / 80.36 (not kept).
 Tried and not kept (stop 39): a penalty for the strip a footprint leaves beside it narrower than any kind's
 narrowest side (counted per side, 0.25: 76.09 / 78.37; by area, 0.5: 78.27 / 80.05, against 78.57 /
 79.78); no corner against the far wall (79.19 / 80.44, but 78.38 against 79.11 at seed 3000); a box of
