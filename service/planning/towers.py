@@ -208,6 +208,18 @@ def _index(state: ShipmentState) -> _Index:
         return index.update(state)
 
 
+def _open(q: Placement, roof: int) -> bool:
+    """Whether one more box of q's extents fits on q's top under the roof (a tower that may still grow;
+    else closed)."""
+    return q.z + 2 * q.dz <= roof
+
+
+def _column_share(top: int, dz: int, roof: int) -> float:
+    """The share of the container's height a column fills once boxes dz high are stacked from `top` to
+    the roof: a tower's height use, on the floor (top 0) or on another tower's top."""
+    return (top + (roof - top) // dz * dz) / roof
+
+
 def _overlap(a: Placement, b: Placement) -> bool:
     return a.x < b.x + b.dx and b.x < a.x + a.dx and a.y < b.y + b.dy and b.y < a.y + a.dy
 
@@ -278,7 +290,7 @@ def choose(state: ShipmentState, box: Box) -> Placement | None:
     for i in index.free:
         q = state.placements[i]
         top = q.z + q.dz
-        if top + q.dz > roof or (best is not None and (top, i) >= best[0]) or state.boxes[i] != box:
+        if not _open(q, roof) or (best is not None and (top, i) >= best[0]) or state.boxes[i] != box:
             continue
         best = ((top, i), Placement(q.container, q.x, q.y, top, q.dx, q.dy, q.dz, q.orientation))
     if best is not None and state.check(best[1], box) is None:
@@ -302,12 +314,12 @@ def _on_closed_top(state: ShipmentState, box: Box, free: list[int]) -> Placement
     for i in free:
         q, b = state.placements[i], state.boxes[i]
         top = q.z + q.dz
-        if b is None or top + q.dz <= roof or b == box:
+        if b is None or _open(q, roof) or b == box:
             continue  # its own kind may still grow there
         for (dx, dy, dz), o in zip(exts.tolist(), indices.tolist(), strict=True):
             if dx > q.dx or dy > q.dy or top + dz > roof:
                 continue
-            value = (top + (roof - top) // dz * dz) / roof + dx * dy / (q.dx * q.dy)
+            value = _column_share(top, dz, roof) + dx * dy / (q.dx * q.dy)
             key = (-round(value, 2), top, i)
             if best is None or key < best[0]:
                 best = (key, Placement(q.container, q.x, q.y, top, dx, dy, dz, box.orientations[o].name))
@@ -326,15 +338,15 @@ def _across_closed_tops(state: ShipmentState, box: Box, free: list[int]) -> Plac
     roof = state.container.height
     heights = state.heights[0]
     placements = state.placements
-    open_tops = [placements[i] for i in free if placements[i].z + 2 * placements[i].dz <= roof]
+    open_tops = [placements[i] for i in free if _open(placements[i], roof)]
     exts, indices = box.fitting_extents(state.container)
     length, width = state.container.length, state.container.width
     best: tuple[tuple[float, int, int, int, int], Placement] | None = None
     for i in free:
         q = placements[i]
         top = q.z + q.dz
-        if top + q.dz <= roof:
-            continue  # open: its own kind may still grow there
+        if _open(q, roof):
+            continue  # its own kind may still grow there
         for (dx, dy, dz), o in zip(exts.tolist(), indices.tolist(), strict=True):
             if top + dz > roof or (dx <= q.dx and dy <= q.dy):
                 continue  # no room, or within the top (_on_closed_top's)
@@ -348,7 +360,7 @@ def _across_closed_tops(state: ShipmentState, box: Box, free: list[int]) -> Plac
                     p = Placement(q.container, x, y, top, dx, dy, dz, box.orientations[o].name)
                     if any(_overlap(r, p) for r in open_tops):
                         continue
-                    value = (top + (roof - top) // dz * dz) / roof + float((under == top).mean())
+                    value = _column_share(top, dz, roof) + float((under == top).mean())
                     key = (-round(value, 2), top, i, x, y)
                     if (best is None or key < best[0]) and state.check(p, box) is None:
                         best = (key, p)
@@ -381,7 +393,7 @@ def _new_tower(state: ShipmentState, box: Box, heights: np.ndarray, index: _Inde
         # the share of the perimeter touching, plus the share of the height a full stack fills (one
         # orientation's, the same at every position), to a hundredth so that near-equal ones go by x
         touch = _contact(occupied, x, y, dx, dy, length, width) / (2 * (dx + dy))
-        value = np.round(touch + roof // dz * dz / roof, 2)
+        value = np.round(touch + _column_share(0, dz, roof), 2)
         j = int(np.lexsort((y, x, -value))[0])
         key = (-float(value[j]), int(x[j]), int(y[j]))
         if best is None or key < best[0]:
