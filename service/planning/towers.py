@@ -20,7 +20,8 @@ How (`choose`):
   most value first, then the lowest x, then y. The value: the share of
   the footprint's perimeter that touches walls or occupied floor (the touching-perimeter rule of 2D bin
   packing, Lodi, Martello & Vigo 1999) plus the share of the container's height a full stack of that
-  orientation fills;
+  orientation fills, or (stop 41) the copies of the kind still to come where they fill less
+  (`_kind_share`);
 - else nothing: the caller decides (forecast's plan, then its base).
 Each is checked by ShipmentState.check, so every rule (payload, max_load) is the engine's.
 
@@ -38,7 +39,9 @@ placements, and a flow that repeats, judged in one of two ways:
 - in a container that holds MANY_BOXES boxes or more (`_many_boxes`), from the first repeat, unless the
   distinct count is implausibly high for a flow of as many kinds as leave COPIES boxes a kind
   (`_plausible_distinct`): many-kind trucks, whose estimate opens late, come in from their first
-  boxes, a flow of parcels of random sizes (which repeat by chance) does not.
+  boxes, a flow of parcels of random sizes (which repeat by chance) does not;
+- provisionally (stop 41), before either has judged: from the second box to the tenth, in a
+  container that holds LARGEST_BOXES boxes of the largest volume seen (`PROVISIONAL_DECISIONS`).
 PCT's RS flow (about 37 boxes to a 10^3 bin, of 125 kinds) stays out; BR's trucks (100 to 500 boxes of
 3 to 20 kinds) come in after a few boxes. Before that the caller decides, so the first boxes stand where
 its ranking puts them, and a tower grows on any of them that has a free top. A given order (the whole
@@ -81,6 +84,23 @@ Stop 40 (BR-like fill % at seeds 1000 / 2000 / 3000 / 4000 / 5000, 20 trucks eac
   80.61 / 81.70 / 79.99 / 80.59 / 79.66 (not kept: two seeds up, three down);
 - a closed top of another kind before the box's own stack, where the column would fill 95 % of the
   height or more: 80.50 / 81.58 / 80.66 against 80.61 / 81.48 / 80.36 (not kept).
+Stop 41 (BR-like fill % at seeds 1000 to 10000, 20 trucks each; stop 40's towers 80.61 / 81.70 /
+79.99 / 80.59 / 79.66 / 81.23 / 80.99 / 79.31 / 80.72 / 81.16, mean 80.60):
+- a new floor tower's height use counted over the copies of its kind still to come (`_kind_share`):
+  80.91 / 81.46 / 80.22 / 80.72 / 79.78 / 81.29 / 81.29 / 79.40 / 80.73 / 81.26, mean 80.71 (nine
+  seeds of ten up or level). The flow taken as 0.8 or 1.2 container volumes: 80.56 / 80.70; the kinds
+  by the estimate instead of those seen: 80.66; every column of the kind averaged, not only where
+  they fill less than one: 80.08 (five seeds); the share also on closed tops: 80.70;
+- with it, the provisional route: 80.78 / 81.52 / 80.62 / 81.39 / 80.17 / 81.09 / 81.84 / 79.41 /
+  80.69 / 81.09, mean 80.86; 20-kind trucks (seeds 1000 to 5000) 77.94 -> 77.97. Its forms (seeds
+  1000 to 5000, 80.62 without; RS corners at seed 3000, 76.01 without): the plain mean volume seen,
+  first 5 boxes, 81.43, RS corners 72.56; the mean plus 3 standard errors from the third box, 80.88,
+  75.58; the largest box, 64 of them, from the first box to the tenth, 81.62, 74.81 (upright 54.98 ->
+  53.99); 128 of them from the first box, 81.07, 76.23, but at seed 2000 corners 76.63 -> 75.33; from
+  the second (kept), 80.89, RS as without to within 0.25 at seeds 2000 and 3000. Parcels of random
+  sizes into one pallet or one truck (seed 5000, 20 episodes): 65.08 / 63.90 without, 65.16 / 63.86;
+- other kinds' boxes on the open top of a kind whose copies to come are spent (the estimate at 1 or
+  less, or the kinds estimated and none left): 20-kind trucks 77.94 -> 77.45 / 77.44 (not kept).
 Tried and not kept (stop 39): a penalty for the strip a footprint leaves beside it narrower than any kind's
 narrowest side (counted per side, 0.25: 76.09 / 78.37; by area, 0.5: 78.27 / 80.05, against 78.57 /
 79.78); no corner against the far wall (79.19 / 80.44, but 78.38 against 79.11 at seed 3000); a box of
@@ -123,6 +143,21 @@ upright 54.98): with 2, 82.87 / 75.52 / 54.72; with 3, 83.01 / 75.89 / 54.98 (se
 shut). BR-like fill % at seeds 1000 to 5000: 80.61 / 81.48 / 80.36 / 80.88 / 79.81 with 2, 80.61 /
 81.70 / 79.99 / 80.59 / 79.66 with 3 (kept); from the eighth placement instead of the fifth, with 2:
 79.94 / 81.19 / 80.29 / 80.50 / 79.80, RS at seed 3000 83.04 / 75.94 / 54.98."""
+PROVISIONAL_FIRST = 2
+PROVISIONAL_DECISIONS = 10
+"""The provisional route (`applies`): from the PROVISIONAL_FIRST-th box until the gate above judges,
+and no later than PROVISIONAL_DECISIONS placements, towers serve a flow into a container that holds
+LARGEST_BOXES boxes of the largest volume seen, repeat or not. A many-kind truck's first boxes, which
+the gate cannot judge yet, stood where feature_score put them, often on end (a 111 x 97 x 42 box 111
+high, one to a column), and the truck's floor was laid around them: towers from the very first box
+packed BR-like trucks of the tuning seeds 1000 to 5000 at 81.20 / 82.94 / 82.02 / 82.51 / 81.95 against
+80.91 / 81.46 / 80.22 / 80.72 / 79.78. Judged by the largest box, not the mean (PCT's RS bin holds 37
+of its mean box, but 1000 of a 1 x 1 x 1), and from the second box: RS, 100 episodes each at seeds 2000
+/ 3000 (none, corners, upright), as without the route to within 0.25 (the first box alone, 128 largest
+boxes: corners 76.63 -> 75.33 at seed 2000)."""
+LARGEST_BOXES = 128.0
+"""Boxes of the largest volume seen the container must hold for the provisional route: 2 MANY_BOXES.
+BR's truck holds 128 boxes of 235 000 cm^3 (a 75 x 60 x 52 box); a pallet (120 x 80 x 150) of 11 250."""
 PLAUSIBLE_SIGMAS = 2.0
 """How far (in standard deviations) the distinct count may lie above what MANY_BOXES' route expects of
 a flow of container / mean volume / COPIES kinds (`_plausible_distinct`) before it shuts: a flow of
@@ -220,6 +255,27 @@ def _column_share(top: int, dz: int, roof: int) -> float:
     return (top + (roof - top) // dz * dz) / roof
 
 
+def _copies_to_come(state: ShipmentState, box: Box, index: _Index) -> float:
+    """How many boxes of box's kind, this one included, the flow still brings, at least 1: a flow of one
+    container's volume (the boxes' mean volume seen), its kinds seen in equal shares, less those of
+    box's kind placed. BR's problems each hold 97 to 100 % of their container's volume."""
+    n = len(state.boxes)
+    if n == 0 or index.volume == 0 or not index.counts:
+        return math.inf
+    share = state.container.volume / (index.volume / n) / len(index.counts)
+    return max(1.0, share - index.counts.get(box, 0))
+
+
+def _kind_share(dz: int, roof: int, copies: float) -> float:
+    """The share of the container's height a new floor tower of boxes dz high fills with the copies still
+    to come (`_copies_to_come`): a full stack's (`_column_share` on the floor) where they fill a column,
+    else theirs alone. A kind of few copies then stands on a tall side: 6 boxes 30 high leave a column
+    180 of 220 high, whose top no other kind takes while it is open; 73 high, two columns 219 high."""
+    if copies >= roof // dz:
+        return _column_share(0, dz, roof)
+    return max(1, round(copies)) * dz / roof
+
+
 def _overlap(a: Placement, b: Placement) -> bool:
     return a.x < b.x + b.dx and b.x < a.x + a.dx and a.y < b.y + b.dy and b.y < a.y + a.dy
 
@@ -235,16 +291,28 @@ def one_known_flow(state: ShipmentState) -> bool:
 def applies(state: ShipmentState) -> bool:
     """Whether the state's flow is one towers serve (module docstring)."""
     n = len(state.boxes)
-    if n < FIRST_DECISIONS or not one_known_flow(state):
+    if not one_known_flow(state):
         return False
     index = _index(state)
-    if index.estimated:
-        return True  # once admitted, new kinds arriving later do not shut the towers again
+    if n >= FIRST_DECISIONS and (index.estimated or _many_boxes_admit(state, index)):
+        return True  # once the estimate admits, new kinds arriving later do not shut the towers again
+    return PROVISIONAL_FIRST <= n < PROVISIONAL_DECISIONS and _largest_fit(state, index) >= LARGEST_BOXES
+
+
+def _many_boxes_admit(state: ShipmentState, index: _Index) -> bool:
+    """MANY_BOXES' route (module docstring): a repeat, a container of many boxes of the mean volume
+    seen, and a plausible distinct count."""
+    n = len(state.boxes)
     distinct = len(state.box_counts)
     if n - distinct < 1 or _many_boxes(state.container.volume, n, index.counts) < MANY_BOXES:
         return False
     kinds = state.container.volume / (index.volume / n) / COPIES  # the most kinds COPIES boxes each fill
     return distinct <= _plausible_distinct(n, kinds, PLAUSIBLE_SIGMAS)
+
+
+def _largest_fit(state: ShipmentState, index: _Index) -> float:
+    """How many boxes of the largest volume seen the container holds (the provisional route)."""
+    return state.container.volume / max(b.volume for b in index.counts)
 
 
 def _estimate_admits(volume: int, n: int, box_volume: int, counts: dict[Box, int]) -> bool:
@@ -376,6 +444,7 @@ def _new_tower(state: ShipmentState, box: Box, heights: np.ndarray, index: _Inde
     occupied = np.zeros((length + 1, width + 1), dtype=np.int64)
     occupied[1:, 1:] = np.cumsum(np.cumsum(heights > 0, axis=0), axis=1)
     exts, indices = box.fitting_extents(state.container)
+    copies = _copies_to_come(state, box, index)
     best: tuple[tuple[float, int, int], Placement] | None = None
     for ext, o in zip(exts.tolist(), indices.tolist(), strict=True):
         dx, dy, dz = ext
@@ -393,7 +462,7 @@ def _new_tower(state: ShipmentState, box: Box, heights: np.ndarray, index: _Inde
         # the share of the perimeter touching, plus the share of the height a full stack fills (one
         # orientation's, the same at every position), to a hundredth so that near-equal ones go by x
         touch = _contact(occupied, x, y, dx, dy, length, width) / (2 * (dx + dy))
-        value = np.round(touch + _column_share(0, dz, roof), 2)
+        value = np.round(touch + _kind_share(dz, roof, copies), 2)
         j = int(np.lexsort((y, x, -value))[0])
         key = (-float(value[j]), int(x[j]), int(y[j]))
         if best is None or key < best[0]:

@@ -58,10 +58,12 @@ def test_applies_to_a_repeating_flow_in_one_container_only() -> None:
     truck = ContainerSpec(587, 233, 220)
     few = [A, B, A, B, A, B]
     assert towers.applies(_state_after(truck, few))
-    # too few boxes to judge, no repeat, several containers: not served
-    assert not towers.applies(_state_after(truck, few[: towers.FIRST_DECISIONS - 1]))
-    assert not towers.applies(_state_after(truck, [A, B, Box(20, 20, 20), Box(21, 20, 20), Box(22, 20, 20)]))
-    assert not towers.applies(_state_after(truck, few, max_containers=2))
+    assert not towers.applies(_state_after(truck, few, max_containers=2))  # several containers: not served
+    # too few boxes to judge, or no repeat, in a container of 60 As (too small for the provisional route)
+    pallet = ContainerSpec(200, 120, 60)
+    assert towers.applies(_state_after(pallet, few))
+    assert not towers.applies(_state_after(pallet, few[: towers.FIRST_DECISIONS - 1]))
+    assert not towers.applies(_state_after(pallet, [A, B, Box(20, 20, 20), Box(21, 20, 20), Box(22, 20, 20)]))
 
 
 def test_one_repeat_admits_a_flow_only_where_the_container_holds_many_boxes() -> None:
@@ -73,6 +75,30 @@ def test_one_repeat_admits_a_flow_only_where_the_container_holds_many_boxes() ->
     assert towers.applies(big)
     small = _state_after(ContainerSpec(160, 80, 60), flow)
     assert towers._many_boxes(small.container.volume, 5, dict(small.box_counts)) < towers.MANY_BOXES
+    assert not towers.applies(small)
+
+
+def test_the_provisional_route_serves_a_big_container_from_its_second_box_until_the_gate_judges() -> None:
+    # no repeat: the gate cannot judge, but the truck holds hundreds of the largest box seen
+    truck = ContainerSpec(587, 233, 220)
+    distinct = [Box(40 + i, 30, 20) for i in range(12)]
+    assert not towers.applies(_state_after(truck, distinct[:1]))  # one box: too little to go by
+    for n in range(towers.PROVISIONAL_FIRST, towers.PROVISIONAL_DECISIONS):
+        assert towers.applies(_state_after(truck, distinct[:n]))
+    # ten placements and still no repeat: the provisional route ends (the gate shuts on no repeat)
+    assert not towers.applies(_state_after(truck, distinct[: towers.PROVISIONAL_DECISIONS]))
+
+
+def test_the_provisional_route_goes_by_the_largest_box_seen() -> None:
+    # a 10^3 bin holds 1000 unit cubes but 8 boxes of 5 x 5 x 5: with one of them seen, no route
+    bin_ = ContainerSpec(10, 10, 10)
+    small = ShipmentState(bin_, 1, "corners")
+    small.place(Placement(0, 0, 0, 0, 1, 1, 1, Box(1, 1, 1).orientations[0].name), Box(1, 1, 1))
+    small.place(Placement(0, 1, 0, 0, 1, 2, 1, Box(1, 2, 1).orientations[0].name), Box(1, 2, 1))
+    assert towers._largest_fit(small, towers._index(small)) >= towers.LARGEST_BOXES
+    assert towers.applies(small)
+    small.place(Placement(0, 3, 0, 0, 5, 5, 5, Box(5, 5, 5).orientations[0].name), Box(5, 5, 5))
+    assert towers._largest_fit(small, towers._index(small)) == 8.0
     assert not towers.applies(small)
 
 
@@ -247,3 +273,24 @@ def test_towers_pack_a_random_few_kind_truck_better_than_the_plan_alone(monkeypa
     monkeypatch.setattr(towers, "COPIES", math.inf)
     without = fill()
     assert with_towers > without
+
+
+def test_a_kind_of_few_copies_to_come_stands_on_a_tall_side() -> None:
+    # a 29 x 28 x 10 E: flat, six fill the 60-high truck; on its 29 side, two fill 58. After one 60 x 60
+    # x 30 box, the flow's mean volume leaves four boxes a kind to come (432000 / 108000): four flat Es
+    # stand 40 high, so E stands on end; after a 10-cm cube, hundreds: flat
+    e = Box(29, 28, 10)
+    few = _state_after(TRUCK, [Box(60, 60, 30)])
+    assert towers._copies_to_come(few, e, towers._index(few)) == pytest.approx(4.0)
+    p = towers.choose(few, e)
+    assert p is not None and p.z == 0 and p.dz in (28, 29)
+    many = _state_after(TRUCK, [Box(10, 10, 10)])
+    q = towers.choose(many, e)
+    assert q is not None and q.z == 0 and q.dz == 10
+
+
+@pytest.mark.parametrize(
+    ("dz", "copies", "share"), [(10, 6.0, 1.0), (10, 4.0, 40 / 60), (29, 2.0, 58 / 60), (10, 0.4, 10 / 60)]
+)
+def test_kind_share_counts_the_copies_to_come(dz: int, copies: float, share: float) -> None:
+    assert towers._kind_share(dz, 60, copies) == pytest.approx(share)
