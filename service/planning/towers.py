@@ -40,7 +40,7 @@ placements, and a flow that repeats, judged in one of two ways:
   distinct count is implausibly high for a flow of as many kinds as leave COPIES boxes a kind
   (`_plausible_distinct`): many-kind trucks, whose estimate opens late, come in from their first
   boxes, a flow of parcels of random sizes (which repeat by chance) does not;
-- provisionally (stop 41), before either has judged: from the second box to the tenth, in a
+- provisionally (stop 41), before either has judged: from the third box to the tenth, in a
   container that holds LARGEST_BOXES boxes of the largest volume seen (`PROVISIONAL_DECISIONS`).
 PCT's RS flow (about 37 boxes to a 10^3 bin, of 125 kinds) stays out; BR's trucks (100 to 500 boxes of
 3 to 20 kinds) come in after a few boxes. Before that the caller decides, so the first boxes stand where
@@ -94,10 +94,11 @@ Stop 41 (BR-like fill % at seeds 1000 to 10000, 20 trucks each; stop 40's towers
 - with it, the provisional route: 80.78 / 81.52 / 80.62 / 81.39 / 80.17 / 81.09 / 81.84 / 79.41 /
   80.69 / 81.09, mean 80.86; 20-kind trucks (seeds 1000 to 5000) 77.94 -> 77.97. Its forms (seeds
   1000 to 5000, 80.62 without; RS corners at seed 3000, 76.01 without): the plain mean volume seen,
-  first 5 boxes, 81.43, RS corners 72.56; the mean plus 3 standard errors from the third box, 80.88,
-  75.58; the largest box, 64 of them, from the first box to the tenth, 81.62, 74.81 (upright 54.98 ->
-  53.99); 128 of them from the first box, 81.07, 76.23, but at seed 2000 corners 76.63 -> 75.33; from
-  the second (kept), 80.89, RS as without to within 0.25 at seeds 2000 and 3000. Parcels of random
+  boxes 2 to 5, 81.43, RS corners 72.56; the mean plus 3 standard errors, boxes 4 to 5, 80.88, 75.58;
+  the largest box, 64 of them, boxes 2 to 10, 81.62, 74.81 (upright 54.98 -> 53.99); 128 of them,
+  boxes 2 to 10, 81.07, 76.23, but at seed 2000 corners 76.63 -> 75.33; boxes 3 to 10 (kept), 80.89,
+  RS as without to within 0.25 at seeds 2000 and 3000. (The first box is the caller's in any form: no
+  kind seen yet, `one_known_flow`.) Parcels of random
   sizes into one pallet or one truck (seed 5000, 20 episodes): 65.08 / 63.90 without, 65.16 / 63.86;
 - other kinds' boxes on the open top of a kind whose copies to come are spent (the estimate at 1 or
   less, or the kinds estimated and none left): 20-kind trucks 77.94 -> 77.45 / 77.44 (not kept).
@@ -145,16 +146,16 @@ shut). BR-like fill % at seeds 1000 to 5000: 80.61 / 81.48 / 80.36 / 80.88 / 79.
 79.94 / 81.19 / 80.29 / 80.50 / 79.80, RS at seed 3000 83.04 / 75.94 / 54.98."""
 PROVISIONAL_FIRST = 2
 PROVISIONAL_DECISIONS = 10
-"""The provisional route (`applies`): from the PROVISIONAL_FIRST-th box until the gate above judges,
-and no later than PROVISIONAL_DECISIONS placements, towers serve a flow into a container that holds
+"""The provisional route (`applies`): after PROVISIONAL_FIRST placements and before PROVISIONAL_DECISIONS
+(boxes 3 to 10), while the gates above cannot admit, towers serve a flow into a container that holds
 LARGEST_BOXES boxes of the largest volume seen, repeat or not. A many-kind truck's first boxes, which
 the gate cannot judge yet, stood where feature_score put them, often on end (a 111 x 97 x 42 box 111
-high, one to a column), and the truck's floor was laid around them: towers from the very first box
-packed BR-like trucks of the tuning seeds 1000 to 5000 at 81.20 / 82.94 / 82.02 / 82.51 / 81.95 against
-80.91 / 81.46 / 80.22 / 80.72 / 79.78. Judged by the largest box, not the mean (PCT's RS bin holds 37
-of its mean box, but 1000 of a 1 x 1 x 1), and from the second box: RS, 100 episodes each at seeds 2000
-/ 3000 (none, corners, upright), as without the route to within 0.25 (the first box alone, 128 largest
-boxes: corners 76.63 -> 75.33 at seed 2000)."""
+high, one to a column), and the truck's floor was laid around them: towers from the second box on (the
+first is the caller's: no kind seen yet) packed BR-like trucks of the tuning seeds 1000 to 5000 at
+81.20 / 82.94 / 82.02 / 82.51 / 81.95 against 80.91 / 81.46 / 80.22 / 80.72 / 79.78. Judged by the
+largest box, not the mean (PCT's RS bin holds 37 of its mean box, but 1000 of a 1 x 1 x 1), and from
+the third box: RS, 100 episodes each at seeds 2000 / 3000 (none, corners, upright), as without the
+route to within 0.25 (from the second box, 128 largest boxes: corners 76.63 -> 75.33 at seed 2000)."""
 LARGEST_BOXES = 128.0
 """Boxes of the largest volume seen the container must hold for the provisional route: 2 MANY_BOXES.
 BR's truck holds 128 boxes of 235 000 cm^3 (a 75 x 60 x 52 box); a pallet (120 x 80 x 150) of 11 250."""

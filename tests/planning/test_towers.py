@@ -78,11 +78,11 @@ def test_one_repeat_admits_a_flow_only_where_the_container_holds_many_boxes() ->
     assert not towers.applies(small)
 
 
-def test_the_provisional_route_serves_a_big_container_from_its_second_box_until_the_gate_judges() -> None:
+def test_the_provisional_route_serves_a_big_container_from_its_third_box_until_the_gate_judges() -> None:
     # no repeat: the gate cannot judge, but the truck holds hundreds of the largest box seen
     truck = ContainerSpec(587, 233, 220)
     distinct = [Box(40 + i, 30, 20) for i in range(12)]
-    assert not towers.applies(_state_after(truck, distinct[:1]))  # one box: too little to go by
+    assert not towers.applies(_state_after(truck, distinct[:1]))  # the second box: one box is too little to go by
     for n in range(towers.PROVISIONAL_FIRST, towers.PROVISIONAL_DECISIONS):
         assert towers.applies(_state_after(truck, distinct[:n]))
     # ten placements and still no repeat: the provisional route ends (the gate shuts on no repeat)
