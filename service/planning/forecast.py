@@ -211,14 +211,17 @@ class Forecast:
         slot = self.planned(state, box)
         return None if slot is None else slot[1]
 
-    def planned(self, state: ShipmentState, box: Box, one_off: bool = True) -> tuple[int, Placement] | None:
+    def planned(
+        self, state: ShipmentState, box: Box, one_off: bool = True, provisional: bool = True
+    ) -> tuple[int, Placement] | None:
         """(its place in the plan's loading order, the slot) for `box`, or None where the plan has no
         ready slot of its kind. `one_off`: where the scheduled plan holds no untaken slot of the kind, a
         plan from the present state is made for this decision (follows); without it only the scheduled
-        plan's slots count (a planner asking for each box of a buffer: its positions compare across boxes)."""
+        plan's slots count (a planner asking for each box of a buffer: its positions compare across boxes).
+        `provisional`: whether towers' provisional route may serve (towers.applies; not for a pick)."""
         if self._past_deadline():
             return None  # a given order past its budget: the base decides the rest
-        if towers.applies(state):
+        if towers.applies(state, provisional):
             stacked = towers.choose(state, box)
             if stacked is not None:
                 return TOWER_RANK, stacked  # towers come before the plan (towers.py)

@@ -365,12 +365,14 @@ def lookahead(
     return best
 
 
-def _planned(policy: Policy, state: ShipmentState, box: Box, one_off: bool) -> tuple[int, Placement] | None:
+def _planned(
+    policy: Policy, state: ShipmentState, box: Box, one_off: bool, provisional: bool = True
+) -> tuple[int, Placement] | None:
     """(its place in the plan's loading order, the slot) where the policy follows a plan for the rest of
-    the flow and holds a ready slot for `box` (Forecast.planned), else None."""
-    planned: Callable[[ShipmentState, Box, bool], tuple[int, Placement] | None] | None = getattr(
+    the flow and holds a ready slot for `box` (Forecast.planned), else None. `provisional`: as there."""
+    planned: Callable[[ShipmentState, Box, bool, bool], tuple[int, Placement] | None] | None = getattr(
         policy, "planned", None)
-    return None if planned is None else planned(state, box, one_off)
+    return None if planned is None else planned(state, box, one_off, provisional)
 
 
 def _searches_alike(policy: Policy, view: Policy, state: ShipmentState, box: Box) -> bool:
@@ -419,8 +421,9 @@ def pick(
     Raises InvalidInput when a buffered box fits no container in any allowed orientation.
     """
     # a plan for the rest of the flow (forecast): its earliest ready slot among the buffered boxes; only
-    # the scheduled plan's slots, whose positions compare across boxes (no plan is made per box)
-    slots = [(s[0], i, s[1]) for i, box in enumerate(boxes) if (s := _planned(policy, state, box, False))]
+    # the scheduled plan's slots, whose positions compare across boxes (no plan is made per box); not
+    # towers' provisional route: the boxes a pick has placed are those it preferred, not the flow's sample
+    slots = [(s[0], i, s[1]) for i, box in enumerate(boxes) if (s := _planned(policy, state, box, False, False))]
     if slots:
         _, i, p = min(slots, key=lambda s: (s[0], s[1]))
         return Pick(i, p)
