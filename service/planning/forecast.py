@@ -222,7 +222,7 @@ class Forecast:
         if self._past_deadline():
             return None  # a given order past its budget: the base decides the rest
         if towers.applies(state, provisional):
-            stacked = towers.choose(state, box)
+            stacked = towers.choose(state, box, provisional)
             if stacked is not None:
                 return TOWER_RANK, stacked  # towers come before the plan (towers.py)
         n = len(state.placements)

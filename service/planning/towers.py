@@ -352,8 +352,11 @@ def _plausible_distinct(n: int, kinds: float, sigmas: float) -> float:
     return expected + sigmas * math.sqrt(variance)
 
 
-def choose(state: ShipmentState, box: Box) -> Placement | None:
-    """The tower placement for `box` (module docstring), or None where there is none."""
+def choose(state: ShipmentState, box: Box, sample: bool = True) -> Placement | None:
+    """The tower placement for `box` (module docstring), or None where there is none. `sample`: whether
+    the placed boxes came in the flow's order, so that `_copies_to_come` may judge by them (not in a pick
+    from a buffer, which places the boxes it prefers first: a full stack's height use there, as before
+    stop 41; buffer of 3 on BR-like trucks of seeds 1000 to 5000, 80.84 so against 80.57)."""
     if state.n_open == 0:
         return None
     index = _index(state)
@@ -372,7 +375,7 @@ def choose(state: ShipmentState, box: Box) -> Placement | None:
         closed = _across_closed_tops(state, box, index.free)
     if closed is not None:
         return closed
-    return _new_tower(state, box, state.heights[0], index)
+    return _new_tower(state, box, state.heights[0], index, sample)
 
 
 def _on_closed_top(state: ShipmentState, box: Box, free: list[int]) -> Placement | None:
@@ -439,7 +442,9 @@ def _across_closed_tops(state: ShipmentState, box: Box, free: list[int]) -> Plac
     return None if best is None else best[1]
 
 
-def _new_tower(state: ShipmentState, box: Box, heights: np.ndarray, index: _Index) -> Placement | None:
+def _new_tower(
+    state: ShipmentState, box: Box, heights: np.ndarray, index: _Index, sample: bool = True
+) -> Placement | None:
     """A new tower on free floor (module docstring), tried where a footprint's back or front, and its left
     or right side, meets a wall or the side of a box on the floor; None where no orientation's footprint
     is free anywhere there."""
@@ -448,7 +453,7 @@ def _new_tower(state: ShipmentState, box: Box, heights: np.ndarray, index: _Inde
     occupied = np.zeros((length + 1, width + 1), dtype=np.int64)
     occupied[1:, 1:] = np.cumsum(np.cumsum(heights > 0, axis=0), axis=1)
     exts, indices = box.fitting_extents(state.container)
-    copies = _copies_to_come(state, box, index)
+    copies = _copies_to_come(state, box, index) if sample else math.inf
     best: tuple[tuple[float, int, int], Placement] | None = None
     for ext, o in zip(exts.tolist(), indices.tolist(), strict=True):
         dx, dy, dz = ext

@@ -289,6 +289,9 @@ def test_a_kind_of_few_copies_to_come_stands_on_a_tall_side() -> None:
     many = _state_after(TRUCK, [Box(10, 10, 10)])
     q = towers.choose(many, e)
     assert q is not None and q.z == 0 and q.dz == 10
+    # in a pick the placed boxes are the ones it preferred, not a sample of the flow: a full stack's share
+    r = towers.choose(few, e, sample=False)
+    assert r is not None and r.z == 0 and r.dz == 10
 
 
 @pytest.mark.parametrize(
