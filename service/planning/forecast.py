@@ -212,17 +212,18 @@ class Forecast:
         return None if slot is None else slot[1]
 
     def planned(
-        self, state: ShipmentState, box: Box, one_off: bool = True, provisional: bool = True
+        self, state: ShipmentState, box: Box, one_off: bool = True, sample: bool = True
     ) -> tuple[int, Placement] | None:
         """(its place in the plan's loading order, the slot) for `box`, or None where the plan has no
         ready slot of its kind. `one_off`: where the scheduled plan holds no untaken slot of the kind, a
         plan from the present state is made for this decision (follows); without it only the scheduled
         plan's slots count (a planner asking for each box of a buffer: its positions compare across boxes).
-        `provisional`: whether towers' provisional route may serve (towers.applies; not for a pick)."""
+        `sample`: whether the placed boxes came in the flow's order (not in a pick from a buffer), so that
+        towers may judge the flow by them (towers.applies' provisional route, towers.choose's copies)."""
         if self._past_deadline():
             return None  # a given order past its budget: the base decides the rest
-        if towers.applies(state, provisional):
-            stacked = towers.choose(state, box, provisional)
+        if towers.applies(state, sample):
+            stacked = towers.choose(state, box, sample)
             if stacked is not None:
                 return TOWER_RANK, stacked  # towers come before the plan (towers.py)
         n = len(state.placements)

@@ -366,13 +366,13 @@ def lookahead(
 
 
 def _planned(
-    policy: Policy, state: ShipmentState, box: Box, one_off: bool, provisional: bool = True
+    policy: Policy, state: ShipmentState, box: Box, one_off: bool, sample: bool = True
 ) -> tuple[int, Placement] | None:
     """(its place in the plan's loading order, the slot) where the policy follows a plan for the rest of
-    the flow and holds a ready slot for `box` (Forecast.planned), else None. `provisional`: as there."""
+    the flow and holds a ready slot for `box` (Forecast.planned), else None. `sample`: as there."""
     planned: Callable[[ShipmentState, Box, bool, bool], tuple[int, Placement] | None] | None = getattr(
         policy, "planned", None)
-    return None if planned is None else planned(state, box, one_off, provisional)
+    return None if planned is None else planned(state, box, one_off, sample)
 
 
 def _searches_alike(policy: Policy, view: Policy, state: ShipmentState, box: Box) -> bool:
@@ -421,8 +421,8 @@ def pick(
     Raises InvalidInput when a buffered box fits no container in any allowed orientation.
     """
     # a plan for the rest of the flow (forecast): its earliest ready slot among the buffered boxes; only
-    # the scheduled plan's slots, whose positions compare across boxes (no plan is made per box); not
-    # towers' provisional route: the boxes a pick has placed are those it preferred, not the flow's sample
+    # the scheduled plan's slots, whose positions compare across boxes (no plan is made per box); the
+    # boxes a pick has placed are those it preferred, not a sample of the flow (sample=False)
     slots = [(s[0], i, s[1]) for i, box in enumerate(boxes) if (s := _planned(policy, state, box, False, False))]
     if slots:
         _, i, p = min(slots, key=lambda s: (s[0], s[1]))

@@ -289,10 +289,10 @@ def one_known_flow(state: ShipmentState) -> bool:
     return sum(state.box_counts.values()) == len(state.boxes)  # else a box of unknown kind
 
 
-def applies(state: ShipmentState, provisional: bool = True) -> bool:
-    """Whether the state's flow is one towers serve (module docstring). `provisional`: whether the
-    provisional route may admit it; not where the placed boxes are a sample the caller chose (a pick
-    from a buffer places the boxes it prefers first, and their largest says nothing of the flow's)."""
+def applies(state: ShipmentState, sample: bool = True) -> bool:
+    """Whether the state's flow is one towers serve (module docstring). `sample`: whether the placed
+    boxes came in the flow's order, so that the provisional route may judge by them; not in a pick from a
+    buffer, which places the boxes it prefers first (their largest says nothing of the flow's)."""
     n = len(state.boxes)
     if not one_known_flow(state):
         return False
@@ -300,7 +300,7 @@ def applies(state: ShipmentState, provisional: bool = True) -> bool:
     if n >= FIRST_DECISIONS and (index.estimated or _many_boxes_admit(state, index)):
         return True  # once the estimate admits, new kinds arriving later do not shut the towers again
     window = PROVISIONAL_FIRST <= n < PROVISIONAL_DECISIONS
-    return provisional and window and _largest_fit(state, index) >= LARGEST_BOXES
+    return sample and window and _largest_fit(state, index) >= LARGEST_BOXES
 
 
 def _many_boxes_admit(state: ShipmentState, index: _Index) -> bool:

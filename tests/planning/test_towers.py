@@ -88,7 +88,7 @@ def test_the_provisional_route_serves_a_big_container_from_its_third_box_until_t
     # ten placements and still no repeat: the provisional route ends (the gate shuts on no repeat)
     assert not towers.applies(_state_after(truck, distinct[: towers.PROVISIONAL_DECISIONS]))
     # a pick from a buffer placed the boxes it preferred: the route does not judge by them
-    assert not towers.applies(_state_after(truck, distinct[:3]), provisional=False)
+    assert not towers.applies(_state_after(truck, distinct[:3]), sample=False)
 
 
 def test_the_provisional_route_goes_by_the_largest_box_seen() -> None:
