@@ -260,11 +260,15 @@ def _copies_to_come(state: ShipmentState, box: Box, index: _Index) -> float:
     """How many boxes of box's kind, this one included, the flow still brings, at least 1: a flow of one
     container's volume (the boxes' mean volume seen), its kinds seen in equal shares, less those of
     box's kind placed. BR's problems each hold 97 to 100 % of their container's volume."""
-    n = len(state.boxes)
-    if n == 0 or index.volume == 0 or not index.counts:
+    if not index.counts:
         return math.inf
-    share = state.container.volume / (index.volume / n) / len(index.counts)
+    share = _mean_fit(state, index) / len(index.counts)
     return max(1.0, share - index.counts.get(box, 0))
+
+
+def _mean_fit(state: ShipmentState, index: _Index) -> float:
+    """How many boxes of the mean volume placed the container holds (some box placed)."""
+    return state.container.volume / (index.volume / len(state.boxes))
 
 
 def _kind_share(dz: int, roof: int, copies: float) -> float:
@@ -310,7 +314,7 @@ def _many_boxes_admit(state: ShipmentState, index: _Index) -> bool:
     distinct = len(state.box_counts)
     if n - distinct < 1 or _many_boxes(state.container.volume, n, index.counts) < MANY_BOXES:
         return False
-    kinds = state.container.volume / (index.volume / n) / COPIES  # the most kinds COPIES boxes each fill
+    kinds = _mean_fit(state, index) / COPIES  # the most kinds COPIES boxes each fill
     return distinct <= _plausible_distinct(n, kinds, PLAUSIBLE_SIGMAS)
 
 
